@@ -1,0 +1,242 @@
+"""One episode: timesteps of (prune, explore) until a budget ends it (SPEC 5).
+
+A *timestep* is one decision of the pruner: prune with the patch-wise rule, then run explorer
+steps until the tree is larger than it was right after pruning (normally one step). The episode
+ends when moves reach lambda_M, growth attempts reach lambda_R, coverage reaches the goal (95 %),
+or, only when one is set, the wall-clock limit passes.
+
+:class:`Episode` exposes the timestep as two calls (``prune`` then ``advance``) so that the
+learning environment can put an agent between them; :func:`run_episode` drives it with a
+:class:`Pruner` and returns the result row and per-timestep trace.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+
+from graphsparse_cli import __version__
+from graphsparse_cli.config import SimConfig
+from graphsparse_cli.explore import rrt
+from graphsparse_cli.explore.explorer import R_HEADING, R_X, R_Y, Explorer
+from graphsparse_cli.prune.base import PruneView, Pruner, prune_budget, select_prune
+from graphsparse_cli.sim.knownmap import C_FREE_TOTAL, C_OBSERVED_FREE
+from graphsparse_cli.sim.render import render_frame
+from graphsparse_cli.sim.world import make_world
+
+END_MOVES = "moves"
+END_GROWTH = "growth_attempts"
+END_COVERAGE = "coverage"
+END_TIME = "time_limit"
+
+
+@njit(cache=True)
+def _alive_nodes(tree, out):
+    """Alive ids through the cell lists into ``out``; returns the count (order: by cell)."""
+    n = 0
+    for c in range(tree.cell_head.shape[0]):
+        i = tree.cell_head[c]
+        while i != rrt.NONE:
+            out[n] = i
+            n += 1
+            i = tree.cell_next[i]
+    return n
+
+
+@njit(cache=True)
+def _delete_many(tree, ids):
+    for k in range(ids.shape[0]):
+        rrt.delete_node(tree, ids[k])
+    tree.meta[rrt.M_PRUNED] += ids.shape[0]
+
+
+@dataclass
+class TimestepInfo:
+    """What the exploring half of a timestep did; ``gain`` and ``mean_attempts`` are the
+    reward's terms (SPEC 6)."""
+
+    moves: int  # explorer steps that moved
+    gain: float  # fraction of free space newly observed during the timestep
+    mean_attempts: float  # N_a averaged over the timestep's moves (0 when none moved)
+
+
+@dataclass
+class Trace:
+    """Per-timestep series of one episode (for curves)."""
+
+    moves: list[int] = field(default_factory=list)
+    growth_attempts: list[int] = field(default_factory=list)
+    coverage: list[float] = field(default_factory=list)
+    nodes: list[int] = field(default_factory=list)
+    pruned: list[int] = field(default_factory=list)
+
+
+class Episode:
+    """The simulator side of one episode on world ``seed``."""
+
+    def __init__(self, config: SimConfig, seed: int) -> None:
+        self.config = config
+        self.seed = seed
+        self.world = make_world(seed, config.world)
+        self.explorer = Explorer(self.world, config)
+        self.size_after_prune = self.explorer.tree.n_alive
+        self.end_reason: str | None = None
+        self.timesteps = 0
+        self.peak_nodes = self.explorer.tree.n_alive
+        self.sim_s = 0.0
+        self.pruner_s = 0.0
+        self._started = time.perf_counter()
+        self._ids = np.empty(0, dtype=np.int32)
+
+    @property
+    def done(self) -> bool:
+        return self.end_reason is not None
+
+    @property
+    def tree(self) -> rrt.Tree:
+        return self.explorer.tree
+
+    @property
+    def coverage(self) -> float:
+        return self.explorer.coverage
+
+    def frame(self, out: np.ndarray | None = None) -> np.ndarray:
+        """The rendered state: known map, graph, field of view, robot (uint8[H, W, 3])."""
+        r = self.explorer.robot
+        return render_frame(self.explorer.km, self.tree, (r[R_X], r[R_Y]), r[R_HEADING], out)
+
+    def prunable_nodes(self) -> tuple[np.ndarray, np.ndarray]:
+        """(ids int64[n] ascending, xy float64[n, 2]) of every alive node but the root and the
+        node the robot stands on."""
+        tree = self.tree
+        if self._ids.shape[0] < tree.capacity:
+            self._ids = np.empty(tree.capacity, dtype=np.int32)
+        n = _alive_nodes(tree, self._ids)
+        ids = np.sort(self._ids[:n]).astype(np.int64)
+        keep = (ids != rrt.ROOT) & (ids != self.explorer.robot_node())
+        ids = ids[keep]
+        return ids, tree.xy[ids]
+
+    def prune_budget(self, prunable: int) -> int:
+        return prune_budget(
+            self.tree.n_alive, self.size_after_prune, self.config.episode.prune_frac, prunable
+        )
+
+    def prune(self, pruner: Pruner) -> tuple[int, int]:
+        """The pruning half of a timestep; returns (budget, pruned)."""
+        t0 = time.perf_counter()
+        budget = 0
+        pruned = 0
+        if pruner.prunes and self.tree.n_alive > self.size_after_prune:
+            ids, xy = self.prunable_nodes()
+            budget = self.prune_budget(len(ids))
+            if budget > 0:
+                size = self.config.world.size
+                view = PruneView(ids, xy, (size, size), budget, self.frame)
+                scores = pruner.retention_scores(view)
+                chosen = select_prune(
+                    ids, xy, scores, budget, self.config.episode.patch_size, size
+                )
+                _delete_many(self.tree, chosen.astype(np.int32))
+                pruned = len(chosen)
+        self.size_after_prune = self.tree.n_alive
+        self.pruner_s += time.perf_counter() - t0
+        return budget, pruned
+
+    def advance(self) -> TimestepInfo:
+        """The exploring half of a timestep: explorer steps until the tree outgrows its size
+        right after pruning, or the episode ends."""
+        t0 = time.perf_counter()
+        ex = self.explorer
+        before = ex.km.counters.copy()
+        moves = 0
+        attempts = 0
+        while not self.done:
+            result = ex.step()
+            self.peak_nodes = max(self.peak_nodes, ex.tree.n_alive)
+            if result.moved:
+                moves += 1
+                attempts += result.attempts
+            self._check_end(result.moved)
+            if ex.tree.n_alive > self.size_after_prune:
+                break
+        self.timesteps += 1
+        self.sim_s += time.perf_counter() - t0
+        gain = (ex.km.counters[C_OBSERVED_FREE] - before[C_OBSERVED_FREE]) / float(
+            ex.km.counters[C_FREE_TOTAL]
+        )
+        return TimestepInfo(moves, float(gain), attempts / moves if moves else 0.0)
+
+    def _check_end(self, moved: bool) -> None:
+        ep = self.config.episode
+        ex = self.explorer
+        if ex.coverage >= ep.coverage_goal:
+            self.end_reason = END_COVERAGE
+        elif ex.moves >= ep.max_moves:
+            self.end_reason = END_MOVES
+        elif ex.growth_attempts >= ep.max_growth_attempts or not moved:
+            self.end_reason = END_GROWTH
+        elif ep.time_limit_s is not None and time.perf_counter() - self._started >= ep.time_limit_s:
+            self.end_reason = END_TIME
+
+
+@dataclass
+class EpisodeResult:
+    row: dict
+    trace: Trace
+
+
+def run_episode(config: SimConfig, pruner: Pruner, seed: int, episode_index: int = 0) -> EpisodeResult:
+    """Run one episode of ``pruner`` on world ``seed``; returns its result row and trace."""
+    t0 = time.perf_counter()
+    pruner.reset(seed)
+    ep = Episode(config, seed)
+    trace = Trace()
+    node_sum = 0
+    while not ep.done:
+        _, pruned = ep.prune(pruner)
+        ep.advance()
+        ex = ep.explorer
+        trace.moves.append(ex.moves)
+        trace.growth_attempts.append(ex.growth_attempts)
+        trace.coverage.append(100.0 * ex.coverage)
+        trace.nodes.append(ex.tree.n_alive)
+        trace.pruned.append(pruned)
+        node_sum += ex.tree.n_alive
+    wall = time.perf_counter() - t0
+    ex = ep.explorer
+    meta = ex.tree.meta
+    e = config.episode
+    row = {
+        "pruner": pruner.name,
+        "checkpoint": pruner.checkpoint,
+        "density": config.world.density.value,
+        "max_moves": e.max_moves,
+        "max_growth_attempts": e.max_growth_attempts,
+        "prune_frac": e.prune_frac,
+        "time_limit_s": e.time_limit_s,
+        "episode": episode_index,
+        "seed": seed,
+        "coverage_pct": 100.0 * ex.coverage,
+        "moves": ex.moves,
+        "growth_attempts": ex.growth_attempts,
+        "timesteps": ep.timesteps,
+        "end_reason": ep.end_reason,
+        "nodes_end": ex.tree.n_alive,
+        "nodes_peak": ep.peak_nodes,
+        "nodes_mean": node_sum / max(ep.timesteps, 1),
+        "nodes_grown": int(meta[rrt.M_GROWN]),
+        "nodes_pruned": int(meta[rrt.M_PRUNED]),
+        "nodes_invalidated": int(meta[rrt.M_INVALIDATED]),
+        "growth_failures": int(meta[rrt.M_GROWTH_FAILURES]),
+        "collisions": ex.collisions,
+        "distance_px": ex.distance,
+        "wall_s": wall,
+        "sim_s": ep.sim_s,
+        "pruner_s": ep.pruner_s,
+        "version": __version__,
+    }
+    return EpisodeResult(row=row, trace=trace)

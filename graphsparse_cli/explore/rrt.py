@@ -1,0 +1,572 @@
+"""The global RRT of the explorer (SPEC 3) as a structure of arrays with a uniform-grid index.
+
+Node ``i`` is row ``i`` of every per-node array; ids are never reused, so an id is also the
+node's birth order (newest = highest id). The root is node 0 and is never deleted. Children are
+kept in doubly linked sibling lists so that deletion re-parents them in O(children); nodes are
+kept in doubly linked per-cell lists of a uniform grid (``cell_size`` px cells) so that a nearest
+query searches rings of cells outward instead of scanning the tree, and invalidation visits only
+the cells near newly known obstacles.
+
+Kernels here are pure functions of the arrays they are given; the Python functions validate and
+allocate. Capacity grows by reallocation (:func:`reserve`), which every caller runs before
+growing, so kernels never write past the end.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from graphsparse_cli.sim.knownmap import (
+    NEAR_EXPLORED,
+    NEAR_FREE,
+    NEAR_OBSTACLE,
+    C_NEW_OBSTACLES,
+    pixel_of,
+    segment_blocked,
+)
+from graphsparse_cli.sim.rng import uniform
+
+ROOT = 0
+NONE = -1
+
+# Indices of Tree.meta.
+M_TOTAL, M_ALIVE, M_STACK, M_DIRTY, M_STAMP, M_GRID, M_GROWN, M_INVALIDATED = range(8)
+M_PRUNED, M_GROWTH_FAILURES = 8, 9
+N_META = 10
+
+
+class Tree(NamedTuple):
+    """Arrays of the tree. ``cap`` rows per node array, ``G * G`` per cell array.
+
+    xy : float64[cap, 2]         node position (x, y) in px
+    parent : int32[cap]          parent id (NONE for the root)
+    first_child, next_sibling, prev_sibling : int32[cap]   child lists
+    alive : uint8[cap]           1 while the node is in the tree
+    cell_of : int32[cap]         grid cell of the node
+    cell_next, cell_prev : int32[cap]                      per-cell node lists
+    cell_head : int32[G * G]     first node of each cell (NONE if empty)
+    cell_stamp : int32[G * G]    scratch marks for invalidation
+    frontier_stack : int32[cap]  candidate frontier ids in birth order (stale ones removed lazily)
+    dirty : int32[cap], dirty_flag : uint8[cap]  nodes whose parent edge changed (re-check)
+    work : int32[2 * cap]        scratch worklist / path buffer
+    stamp : int32[cap]           scratch marks for path search
+    meta : int64[N_META]         counters, see the M_* indices
+    params : float64[4]          cell size, edge-length upper bound, map width, map height
+    """
+
+    xy: np.ndarray
+    parent: np.ndarray
+    first_child: np.ndarray
+    next_sibling: np.ndarray
+    prev_sibling: np.ndarray
+    alive: np.ndarray
+    cell_of: np.ndarray
+    cell_next: np.ndarray
+    cell_prev: np.ndarray
+    cell_head: np.ndarray
+    cell_stamp: np.ndarray
+    frontier_stack: np.ndarray
+    dirty: np.ndarray
+    dirty_flag: np.ndarray
+    work: np.ndarray
+    stamp: np.ndarray
+    meta: np.ndarray
+    params: np.ndarray
+
+    @property
+    def capacity(self) -> int:
+        return int(self.xy.shape[0])
+
+    @property
+    def n_total(self) -> int:
+        """Nodes ever added (alive or not)."""
+        return int(self.meta[M_TOTAL])
+
+    @property
+    def n_alive(self) -> int:
+        return int(self.meta[M_ALIVE])
+
+    def alive_ids(self) -> np.ndarray:
+        """int64[n]: ids of the alive nodes, ascending (O(n_total); for tests, rows, rendering)."""
+        return np.flatnonzero(self.alive[: self.n_total])
+
+
+P_CELL, P_EDGE_BOUND, P_WIDTH, P_HEIGHT = 0, 1, 2, 3
+
+_PER_NODE = (
+    "xy", "parent", "first_child", "next_sibling", "prev_sibling", "alive", "cell_of",
+    "cell_next", "cell_prev", "frontier_stack", "dirty", "dirty_flag", "stamp",
+)  # fmt: skip
+
+
+def new_tree(
+    root_xy: tuple[float, float],
+    width: int,
+    height: int,
+    cell_size: int = 5,
+    capacity: int = 4096,
+    frontier_root: bool = False,
+) -> Tree:
+    """A tree holding only its root at ``root_xy``."""
+    if cell_size <= 0:
+        raise ValueError(f"cell size must be positive, got {cell_size}")
+    capacity = max(int(capacity), 16)
+    grid = int(math.ceil(max(width, height) / cell_size))
+    i32 = np.int32
+    tree = Tree(
+        xy=np.zeros((capacity, 2), dtype=np.float64),
+        parent=np.full(capacity, NONE, dtype=i32),
+        first_child=np.full(capacity, NONE, dtype=i32),
+        next_sibling=np.full(capacity, NONE, dtype=i32),
+        prev_sibling=np.full(capacity, NONE, dtype=i32),
+        alive=np.zeros(capacity, dtype=np.uint8),
+        cell_of=np.full(capacity, NONE, dtype=i32),
+        cell_next=np.full(capacity, NONE, dtype=i32),
+        cell_prev=np.full(capacity, NONE, dtype=i32),
+        cell_head=np.full(grid * grid, NONE, dtype=i32),
+        cell_stamp=np.zeros(grid * grid, dtype=i32),
+        frontier_stack=np.zeros(capacity, dtype=i32),
+        dirty=np.zeros(capacity, dtype=i32),
+        dirty_flag=np.zeros(capacity, dtype=np.uint8),
+        work=np.zeros(2 * capacity, dtype=i32),
+        stamp=np.zeros(capacity, dtype=i32),
+        meta=np.zeros(N_META, dtype=np.int64),
+        params=np.array([cell_size, 0.0, width, height], dtype=np.float64),
+    )
+    tree.meta[M_GRID] = grid
+    _insert_root(tree, float(root_xy[0]), float(root_xy[1]), frontier_root)
+    return tree
+
+
+def reserve(tree: Tree, extra: int) -> Tree:
+    """Return ``tree`` with room for ``extra`` more nodes (reallocating, doubling, if needed)."""
+    need = tree.n_total + int(extra)
+    if need <= tree.capacity:
+        return tree
+    cap = tree.capacity
+    while cap < need:
+        cap *= 2
+    fields = {}
+    for name in _PER_NODE:
+        old = getattr(tree, name)
+        fill = NONE if old.dtype == np.int32 and name not in ("frontier_stack", "dirty", "stamp") else 0
+        new = np.full((cap,) + old.shape[1:], fill, dtype=old.dtype)
+        new[: old.shape[0]] = old
+        fields[name] = new
+    fields["work"] = np.zeros(2 * cap, dtype=np.int32)
+    return tree._replace(**fields)
+
+
+@njit(cache=True)
+def _cell_index(tree, x, y):
+    g = tree.meta[M_GRID]
+    cs = tree.params[P_CELL]
+    cx = min(max(int(x // cs), 0), g - 1)
+    cy = min(max(int(y // cs), 0), g - 1)
+    return cy * g + cx
+
+
+@njit(cache=True)
+def _cell_insert(tree, i):
+    c = _cell_index(tree, tree.xy[i, 0], tree.xy[i, 1])
+    tree.cell_of[i] = c
+    head = tree.cell_head[c]
+    tree.cell_prev[i] = NONE
+    tree.cell_next[i] = head
+    if head != NONE:
+        tree.cell_prev[head] = i
+    tree.cell_head[c] = i
+
+
+@njit(cache=True)
+def _cell_remove(tree, i):
+    c = tree.cell_of[i]
+    p = tree.cell_prev[i]
+    n = tree.cell_next[i]
+    if p != NONE:
+        tree.cell_next[p] = n
+    else:
+        tree.cell_head[c] = n
+    if n != NONE:
+        tree.cell_prev[n] = p
+    tree.cell_next[i] = NONE
+    tree.cell_prev[i] = NONE
+
+
+@njit(cache=True)
+def _link_child(tree, c, p):
+    """Push ``c`` to the front of ``p``'s child list and set its parent."""
+    tree.parent[c] = p
+    head = tree.first_child[p]
+    tree.prev_sibling[c] = NONE
+    tree.next_sibling[c] = head
+    if head != NONE:
+        tree.prev_sibling[head] = c
+    tree.first_child[p] = c
+
+
+@njit(cache=True)
+def _unlink_child(tree, c):
+    p = tree.parent[c]
+    prv = tree.prev_sibling[c]
+    nxt = tree.next_sibling[c]
+    if prv != NONE:
+        tree.next_sibling[prv] = nxt
+    else:
+        tree.first_child[p] = nxt
+    if nxt != NONE:
+        tree.prev_sibling[nxt] = prv
+    tree.prev_sibling[c] = NONE
+    tree.next_sibling[c] = NONE
+
+
+@njit(cache=True)
+def _note_edge(tree, c):
+    p = tree.parent[c]
+    length = math.hypot(tree.xy[c, 0] - tree.xy[p, 0], tree.xy[c, 1] - tree.xy[p, 1])
+    if length > tree.params[P_EDGE_BOUND]:
+        tree.params[P_EDGE_BOUND] = length
+
+
+@njit(cache=True)
+def _insert_root(tree, x, y, frontier):
+    tree.xy[ROOT, 0] = x
+    tree.xy[ROOT, 1] = y
+    tree.parent[ROOT] = NONE
+    tree.alive[ROOT] = 1
+    _cell_insert(tree, ROOT)
+    tree.meta[M_TOTAL] = 1
+    tree.meta[M_ALIVE] = 1
+    if frontier:
+        tree.frontier_stack[0] = ROOT
+        tree.meta[M_STACK] = 1
+
+
+@njit(cache=True)
+def add_node(tree, flags, x, y, p):
+    """Append a node at (x, y) under parent ``p``; returns its id. Capacity must be reserved."""
+    i = tree.meta[M_TOTAL]
+    tree.xy[i, 0] = x
+    tree.xy[i, 1] = y
+    tree.alive[i] = 1
+    tree.first_child[i] = NONE
+    _link_child(tree, i, p)
+    _note_edge(tree, i)
+    _cell_insert(tree, i)
+    tree.meta[M_TOTAL] = i + 1
+    tree.meta[M_ALIVE] += 1
+    tree.meta[M_GROWN] += 1
+    if not flags[pixel_of(y), pixel_of(x)] & NEAR_FREE:
+        s = tree.meta[M_STACK]
+        tree.frontier_stack[s] = i
+        tree.meta[M_STACK] = s + 1
+    return i
+
+
+@njit(cache=True)
+def delete_node(tree, i):
+    """Delete node ``i`` (not the root): its children are re-parented to its parent and queued
+    as dirty, since their new edge has not been checked against the map."""
+    p = tree.parent[i]
+    _unlink_child(tree, i)
+    c = tree.first_child[i]
+    while c != NONE:
+        nxt = tree.next_sibling[c]
+        _link_child(tree, c, p)
+        _note_edge(tree, c)
+        if tree.dirty_flag[c] == 0:
+            tree.dirty_flag[c] = 1
+            d = tree.meta[M_DIRTY]
+            tree.dirty[d] = c
+            tree.meta[M_DIRTY] = d + 1
+        c = nxt
+    tree.first_child[i] = NONE
+    tree.parent[i] = NONE
+    _cell_remove(tree, i)
+    tree.alive[i] = 0
+    tree.meta[M_ALIVE] -= 1
+
+
+@njit(cache=True)
+def _scan_cell(tree, c, qx, qy, best, best_d2):
+    i = tree.cell_head[c]
+    while i != NONE:
+        dx = tree.xy[i, 0] - qx
+        dy = tree.xy[i, 1] - qy
+        d2 = dx * dx + dy * dy
+        if d2 < best_d2 or (d2 == best_d2 and i < best):
+            best = i
+            best_d2 = d2
+        i = tree.cell_next[i]
+    return best, best_d2
+
+
+@njit(cache=True)
+def nearest(tree, qx, qy):
+    """Id of the alive node nearest to (qx, qy) (lowest id on ties), by ring search of cells."""
+    g = tree.meta[M_GRID]
+    cs = tree.params[P_CELL]
+    c0 = _cell_index(tree, qx, qy)
+    cx = c0 % g
+    cy = c0 // g
+    best = NONE
+    best_d2 = np.inf
+    max_ring = max(max(cx, g - 1 - cx), max(cy, g - 1 - cy))
+    for r in range(max_ring + 1):
+        if best != NONE and r > 1:
+            lower = (r - 1) * cs  # no point of ring r is nearer than this
+            if lower * lower > best_d2:
+                break
+        for iy in range(cy - r, cy + r + 1):
+            if iy < 0 or iy >= g:
+                continue
+            if iy == cy - r or iy == cy + r:
+                for ix in range(max(cx - r, 0), min(cx + r, g - 1) + 1):
+                    best, best_d2 = _scan_cell(tree, iy * g + ix, qx, qy, best, best_d2)
+            else:
+                if cx - r >= 0:
+                    best, best_d2 = _scan_cell(tree, iy * g + cx - r, qx, qy, best, best_d2)
+                if cx + r < g:
+                    best, best_d2 = _scan_cell(tree, iy * g + cx + r, qx, qy, best, best_d2)
+    return best
+
+
+@njit(cache=True)
+def grow(tree, flags, rng, k, step, max_tries):
+    """Grow ``k`` nodes (SPEC 3); returns how many hit the ``max_tries`` bound instead.
+
+    One try: sample a point uniformly over the map, find the nearest alive node, place a node
+    ``step`` px from it toward the sample; accept if its pixel is inside the map, has no known
+    obstacle within the clearance (``NEAR_OBSTACLE``) and some observed free pixel within reach
+    (``NEAR_EXPLORED``). ``rng`` (uint64[4]) is advanced.
+    """
+    h, w = flags.shape
+    failures = 0
+    for _ in range(k):
+        placed = False
+        for _try in range(max_tries):
+            sx = uniform(rng) * (w - 1)
+            sy = uniform(rng) * (h - 1)
+            near = nearest(tree, sx, sy)
+            dx = sx - tree.xy[near, 0]
+            dy = sy - tree.xy[near, 1]
+            d = math.hypot(dx, dy)
+            if d < 1e-12:
+                continue
+            nx = tree.xy[near, 0] + dx / d * step
+            ny = tree.xy[near, 1] + dy / d * step
+            px = pixel_of(nx)
+            py = pixel_of(ny)
+            if not (0 <= px < w and 0 <= py < h):
+                continue
+            f = flags[py, px]
+            if f & NEAR_OBSTACLE or not f & NEAR_EXPLORED:
+                continue
+            add_node(tree, flags, nx, ny, near)
+            placed = True
+            break
+        if not placed:
+            failures += 1
+    tree.meta[M_GROWTH_FAILURES] += failures
+    return failures
+
+
+@njit(cache=True)
+def node_invalid(tree, flags, i):
+    """SPEC 3 invalidation test: known obstacle within the clearance, or parent edge blocked."""
+    x = tree.xy[i, 0]
+    y = tree.xy[i, 1]
+    if flags[pixel_of(y), pixel_of(x)] & NEAR_OBSTACLE:
+        return True
+    p = tree.parent[i]
+    return segment_blocked(flags, x, y, tree.xy[p, 0], tree.xy[p, 1])
+
+
+@njit(cache=True)
+def _drain_dirty(tree, top):
+    for d in range(tree.meta[M_DIRTY]):
+        c = tree.dirty[d]
+        tree.dirty_flag[c] = 0
+        tree.work[top] = c
+        top += 1
+    tree.meta[M_DIRTY] = 0
+    return top
+
+
+@njit(cache=True)
+def invalidate(tree, km, clearance):
+    """Delete every node that the map made invalid since the last call; returns how many.
+
+    Candidates are the nodes of the cells within ``max(clearance, edge bound + 1)`` px (+ pixel
+    rounding) of an obstacle made known since the last call, plus every node whose parent edge
+    changed by re-parenting (the dirty list). Deleting a node re-parents its children, which are
+    checked in turn, so on return no alive node violates the rule. Consumes ``km.new_obstacles``.
+    """
+    flags = km.flags
+    g = tree.meta[M_GRID]
+    cs = tree.params[P_CELL]
+    n_new = km.counters[C_NEW_OBSTACLES]
+    top = 0
+    if n_new > 0:
+        tree.meta[M_STAMP] += 1
+        s_obst = np.int32(tree.meta[M_STAMP])
+        # 1. unique cells holding new obstacles, listed in cell_stamp order into work's tail
+        n_cells = 0
+        base = tree.work.shape[0] // 2
+        for k in range(n_new):
+            c = _cell_index(tree, km.new_obstacles[k, 0], km.new_obstacles[k, 1])
+            if tree.cell_stamp[c] != s_obst:
+                tree.cell_stamp[c] = s_obst
+                if base + n_cells < tree.work.shape[0]:
+                    tree.work[base + n_cells] = c
+                n_cells += 1
+        reach = max(clearance + 0.71, tree.params[P_EDGE_BOUND] + 1.71)
+        cr = int(math.ceil(reach / cs))
+        tree.meta[M_STAMP] += 1
+        s_cand = np.int32(tree.meta[M_STAMP])
+        all_cells = n_cells > base or n_cells * (2 * cr + 1) ** 2 >= g * g
+        # 2. every node of the cells within cr of those cells is a candidate
+        if all_cells:
+            for c in range(g * g):
+                i = tree.cell_head[c]
+                while i != NONE:
+                    tree.work[top] = i
+                    top += 1
+                    i = tree.cell_next[i]
+        else:
+            for j in range(n_cells):
+                c0 = tree.work[base + j]
+                cx0 = c0 % g
+                cy0 = c0 // g
+                for cy in range(max(cy0 - cr, 0), min(cy0 + cr, g - 1) + 1):
+                    for cx in range(max(cx0 - cr, 0), min(cx0 + cr, g - 1) + 1):
+                        c = cy * g + cx
+                        if tree.cell_stamp[c] == s_cand:
+                            continue
+                        tree.cell_stamp[c] = s_cand
+                        i = tree.cell_head[c]
+                        while i != NONE:
+                            tree.work[top] = i
+                            top += 1
+                            i = tree.cell_next[i]
+        km.counters[C_NEW_OBSTACLES] = 0
+    top = _drain_dirty(tree, top)
+    deleted = 0
+    while top > 0:
+        while top > 0:
+            top -= 1
+            i = tree.work[top]
+            if i != ROOT and tree.alive[i] and node_invalid(tree, flags, i):
+                delete_node(tree, i)
+                deleted += 1
+        top = _drain_dirty(tree, 0)
+    tree.meta[M_INVALIDATED] += deleted
+    return deleted
+
+
+@njit(cache=True)
+def is_frontier(tree, flags, i):
+    """A frontier node has no observed free pixel within the frontier radius (SPEC 3)."""
+    return not flags[pixel_of(tree.xy[i, 1]), pixel_of(tree.xy[i, 0])] & NEAR_FREE
+
+
+@njit(cache=True)
+def _frontier_live(tree, flags, i):
+    return tree.alive[i] == 1 and is_frontier(tree, flags, i)
+
+
+@njit(cache=True)
+def newest_visible_frontier(tree, flags, rx, ry):
+    """Newest frontier node with a clear corridor from the robot at (rx, ry), not on the
+    robot's own pixel; NONE if there is none. Stale stack entries seen on the way are dropped
+    (frontier status only ever goes away, so the stack stays a superset of the frontier)."""
+    stack = tree.frontier_stack
+    top = tree.meta[M_STACK]
+    write = top
+    r = top - 1
+    found = NONE
+    rpx = pixel_of(rx)
+    rpy = pixel_of(ry)
+    while r >= 0:
+        i = stack[r]
+        r -= 1
+        if not _frontier_live(tree, flags, i):
+            continue
+        write -= 1
+        stack[write] = i
+        x = tree.xy[i, 0]
+        y = tree.xy[i, 1]
+        if pixel_of(x) == rpx and pixel_of(y) == rpy:
+            continue
+        if not segment_blocked(flags, rx, ry, x, y):
+            found = i
+            break
+    kept = top - write
+    for j in range(kept):  # close the gap left by dropped entries, order preserved
+        stack[r + 1 + j] = stack[write + j]
+    tree.meta[M_STACK] = r + 1 + kept
+    return found
+
+
+@njit(cache=True)
+def nearest_frontier(tree, flags, rx, ry):
+    """Frontier node nearest to (rx, ry), not on the robot's own pixel; NONE if none.
+    Compacts the whole frontier stack on the way."""
+    stack = tree.frontier_stack
+    top = tree.meta[M_STACK]
+    kept = 0
+    best = NONE
+    best_d2 = np.inf
+    rpx = pixel_of(rx)
+    rpy = pixel_of(ry)
+    for r in range(top):
+        i = stack[r]
+        if not _frontier_live(tree, flags, i):
+            continue
+        stack[kept] = i
+        kept += 1
+        x = tree.xy[i, 0]
+        y = tree.xy[i, 1]
+        if pixel_of(x) == rpx and pixel_of(y) == rpy:
+            continue
+        d2 = (x - rx) ** 2 + (y - ry) ** 2
+        if d2 <= best_d2:  # later entries are newer: newest wins ties
+            best = i
+            best_d2 = d2
+    tree.meta[M_STACK] = kept
+    return best
+
+
+@njit(cache=True)
+def tree_path(tree, a, b, out):
+    """Write the node ids of the tree path from ``a`` to ``b`` (both ends included) into
+    ``out`` (int32[>= cap], mutated); returns its length."""
+    tree.meta[M_STAMP] += 1
+    s = np.int32(tree.meta[M_STAMP])
+    u = a
+    while u != NONE:
+        tree.stamp[u] = s
+        u = tree.parent[u]
+    v = b
+    nb = 0
+    while tree.stamp[v] != s:
+        v = tree.parent[v]
+        nb += 1
+    lca = v
+    k = 0
+    u = a
+    while u != lca:
+        out[k] = u
+        k += 1
+        u = tree.parent[u]
+    out[k] = lca
+    k += 1
+    v = b
+    for j in range(nb):
+        out[k + nb - 1 - j] = v
+        v = tree.parent[v]
+    return k + nb

@@ -1,0 +1,159 @@
+"""The pruner interface and the patch-wise retention rule shared by every pruner (SPEC 5).
+
+A pruner only *scores*: it returns a retention score for every prunable node. Which nodes go is
+decided here, identically for all pruners:
+
+- the budget of a timestep is ``floor(lambda_f * (size now - size right after the last prune))``,
+  capped at the number of prunable nodes (every alive node but the root and the robot's node);
+- the map is split into the tokenizer's ``patch_size`` (25 px) patches; patch ``p`` holding
+  ``n_p`` of the ``N`` prunable nodes prunes a share ``budget * n_p / N``, rounded by the largest
+  remainder method (floors first, then one more to the patches with the largest remainders,
+  lower patch index first on ties), so the shares sum to the budget exactly;
+- inside a patch the lowest-score nodes go; equal scores go oldest (lowest id) first.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from graphsparse_cli.sim.world import STREAM_PRUNER, episode_streams
+
+
+@dataclass(frozen=True)
+class PruneView:
+    """What a pruner may look at when it scores.
+
+    node_ids : int64[n]      ids of the prunable nodes (ascending)
+    node_xy : float64[n, 2]  their positions (x, y) in px
+    map_size : (width, height) in px
+    budget : int             how many of them will be pruned
+    frame : () -> uint8[H, W, 3]   the rendered known map with the graph (the agent's state);
+                                   rendered on demand, so pruners that do not look pay nothing
+    """
+
+    node_ids: np.ndarray
+    node_xy: np.ndarray
+    map_size: tuple[int, int]
+    budget: int
+    frame: Callable[[], np.ndarray]
+
+
+class Pruner(ABC):
+    """Scores prunable nodes; higher score = keep. Stateless across episodes except via reset."""
+
+    name: str = "pruner"
+    #: Recorded in result rows (e.g. a checkpoint path); None when not applicable.
+    checkpoint: str | None = None
+    #: False for the unpruned baseline: its budget is zero and it is never asked to score.
+    prunes: bool = True
+
+    def reset(self, seed: int) -> None:
+        """Start of an episode on world seed ``seed``."""
+
+    @abstractmethod
+    def retention_scores(self, view: PruneView) -> np.ndarray:
+        """float64[n]: one finite score per node of ``view.node_ids``."""
+
+
+class NonePruner(Pruner):
+    """The unpruned baseline: never asked to score, since its budget is always zero."""
+
+    name = "none"
+    prunes = False
+
+    def retention_scores(self, view: PruneView) -> np.ndarray:
+        return np.ones(len(view.node_ids))
+
+
+class RandomPruner(Pruner):
+    """Uniform random retention scores, from the episode seed's pruner stream."""
+
+    name = "random"
+
+    def __init__(self) -> None:
+        self._rng = np.random.default_rng(0)
+
+    def reset(self, seed: int) -> None:
+        self._rng = np.random.default_rng(episode_streams(seed)[STREAM_PRUNER])
+
+    def retention_scores(self, view: PruneView) -> np.ndarray:
+        return self._rng.random(len(view.node_ids))
+
+
+PRUNERS: dict[str, Callable[[], Pruner]] = {"none": NonePruner, "random": RandomPruner}
+
+
+def make_pruner(name: str, checkpoint: str | None = None) -> Pruner:
+    """The pruner called ``name``; ``learned`` is registered by the agent package when present."""
+    if name not in PRUNERS:
+        raise ValueError(f"unknown pruner {name!r}; accepted: {', '.join(PRUNERS)}")
+    pruner = PRUNERS[name]()
+    if checkpoint is not None:
+        pruner.checkpoint = checkpoint
+    return pruner
+
+
+def prune_budget(size_now: int, size_after_last_prune: int, prune_frac: float, prunable: int) -> int:
+    """``floor(lambda_f * growth)`` since the last prune, within ``[0, prunable]`` (SPEC 5)."""
+    growth = size_now - size_after_last_prune
+    if growth <= 0 or prune_frac <= 0.0:
+        return 0
+    # The small epsilon keeps e.g. 0.96 * 25 = 24 from flooring to 23 on float error.
+    return min(int(math.floor(prune_frac * growth + 1e-9)), prunable)
+
+
+def patch_of(node_xy: np.ndarray, patch_size: int, patches_per_row: int) -> np.ndarray:
+    """int64[n]: patch index ``row * patches_per_row + col`` of each position."""
+    col = np.clip((node_xy[:, 0] + 0.5) // patch_size, 0, patches_per_row - 1).astype(np.int64)
+    row = np.clip((node_xy[:, 1] + 0.5) // patch_size, 0, patches_per_row - 1).astype(np.int64)
+    return row * patches_per_row + col
+
+
+def patch_shares(counts: np.ndarray, budget: int) -> np.ndarray:
+    """int64[P]: budget split over patches in proportion to ``counts`` (largest remainder)."""
+    counts = np.asarray(counts, dtype=np.int64)
+    total = int(counts.sum())
+    if budget <= 0 or total == 0:
+        return np.zeros_like(counts)
+    if budget > total:
+        raise ValueError(f"budget {budget} exceeds the {total} prunable nodes")
+    exact = budget * counts  # share p = exact[p] / total, kept in integers
+    shares = exact // total
+    left = budget - int(shares.sum())
+    if left:
+        remainder = exact % total
+        order = np.lexsort((np.arange(len(counts)), -remainder))
+        shares[order[:left]] += 1
+    return shares
+
+
+def select_prune(
+    node_ids: np.ndarray,
+    node_xy: np.ndarray,
+    scores: np.ndarray,
+    budget: int,
+    patch_size: int,
+    map_size: int,
+) -> np.ndarray:
+    """Ids to prune under the patch-wise rule: per patch, its share of lowest-score nodes."""
+    scores = np.asarray(scores, dtype=np.float64)
+    if scores.shape != (len(node_ids),):
+        raise ValueError(f"pruner returned {scores.shape} scores for {len(node_ids)} nodes")
+    if not np.all(np.isfinite(scores)):
+        raise ValueError("pruner returned non-finite retention scores (NaN or inf)")
+    if budget <= 0 or len(node_ids) == 0:
+        return np.empty(0, dtype=np.int64)
+    per_row = int(math.ceil(map_size / patch_size))
+    patch = patch_of(node_xy, patch_size, per_row)
+    shares = patch_shares(np.bincount(patch, minlength=per_row * per_row), budget)
+    order = np.lexsort((node_ids, scores, patch))  # by patch, then score, then age
+    sorted_patch = patch[order]
+    first = np.searchsorted(sorted_patch, sorted_patch, side="left")
+    rank = np.arange(len(order)) - first
+    chosen = order[rank < shares[sorted_patch]]
+    return np.sort(np.asarray(node_ids)[chosen])

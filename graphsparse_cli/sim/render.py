@@ -1,0 +1,117 @@
+"""Frames: the known map with the graph drawn over it (SPEC 6 colours).
+
+One renderer serves both the learned pruner's state and what people look at (PNG panels, MP4).
+The frame is ``uint8[H, W, 3]`` in RGB: unknown black, observed free gray, known obstacle
+magenta, the current field of view yellow, tree edges and nodes blue, the robot red (a disk of
+radius 2 px, drawn last).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from graphsparse_cli.explore import rrt
+from graphsparse_cli.sim.knownmap import FREE_SEEN, OBSTACLE_KNOWN, KnownMap, cast_fov, pixel_of
+
+UNKNOWN = (0, 0, 0)
+FREE = (128, 128, 128)
+KNOWN_OBSTACLE = (255, 0, 255)
+FOV = (255, 255, 0)
+GRAPH = (0, 0, 255)
+ROBOT = (255, 0, 0)
+ROBOT_RADIUS = 2
+
+
+@njit(cache=True)
+def _put(out, x, y, r, g, b):
+    h, w = out.shape[0], out.shape[1]
+    if 0 <= x < w and 0 <= y < h:
+        out[y, x, 0] = r
+        out[y, x, 1] = g
+        out[y, x, 2] = b
+
+
+@njit(cache=True)
+def _line(out, x0, y0, x1, y1):
+    """Bresenham line in the graph colour."""
+    dx = abs(x1 - x0)
+    dy = abs(y1 - y0)
+    sx = 1 if x1 > x0 else -1
+    sy = 1 if y1 > y0 else -1
+    err = dx - dy
+    x = x0
+    y = y0
+    while True:
+        _put(out, x, y, 0, 0, 255)
+        if x == x1 and y == y1:
+            break
+        e2 = 2 * err
+        if e2 > -dy:
+            err -= dy
+            x += sx
+        if e2 < dx:
+            err += dx
+            y += sy
+
+
+@njit(cache=True)
+def _draw(km, tree, rx, ry, heading, out):
+    flags = km.flags
+    h, w = flags.shape
+    km.fov_buf[:] = 0
+    cast_fov(km, rx, ry, heading, False, True)
+    for y in range(h):
+        for x in range(w):
+            f = flags[y, x]
+            if f & OBSTACLE_KNOWN:
+                out[y, x, 0], out[y, x, 1], out[y, x, 2] = 255, 0, 255
+            elif km.fov_buf[y, x]:
+                out[y, x, 0], out[y, x, 1], out[y, x, 2] = 255, 255, 0
+            elif f & FREE_SEEN:
+                out[y, x, 0], out[y, x, 1], out[y, x, 2] = 128, 128, 128
+            else:
+                out[y, x, 0], out[y, x, 1], out[y, x, 2] = 0, 0, 0
+    # The graph: alive nodes through the cell lists (no scan of dead ids).
+    for c in range(tree.cell_head.shape[0]):
+        i = tree.cell_head[c]
+        while i != rrt.NONE:
+            p = tree.parent[i]
+            xi = pixel_of(tree.xy[i, 0])
+            yi = pixel_of(tree.xy[i, 1])
+            if p != rrt.NONE:
+                _line(out, xi, yi, pixel_of(tree.xy[p, 0]), pixel_of(tree.xy[p, 1]))
+            else:
+                _put(out, xi, yi, 0, 0, 255)
+            i = tree.cell_next[i]
+    px = pixel_of(rx)
+    py = pixel_of(ry)
+    for oy in range(-ROBOT_RADIUS, ROBOT_RADIUS + 1):
+        for ox in range(-ROBOT_RADIUS, ROBOT_RADIUS + 1):
+            if ox * ox + oy * oy <= ROBOT_RADIUS * ROBOT_RADIUS:
+                _put(out, px + ox, py + oy, 255, 0, 0)
+
+
+def render_frame(
+    km: KnownMap, tree: rrt.Tree, robot_xy: tuple[float, float], heading: float,
+    out: np.ndarray | None = None,
+) -> np.ndarray:
+    """Render the known map, the tree and the robot into ``out`` (uint8[H, W, 3], RGB)."""
+    h, w = km.flags.shape
+    if out is None:
+        out = np.empty((h, w, 3), dtype=np.uint8)
+    elif out.shape != (h, w, 3) or out.dtype != np.uint8:
+        raise ValueError(f"frame buffer must be uint8[{h}, {w}, 3], got {out.dtype}{list(out.shape)}")
+    _draw(km, tree, float(robot_xy[0]), float(robot_xy[1]), float(heading), out)
+    return out
+
+
+def render_world(obstacles: np.ndarray, start: tuple[float, float]) -> np.ndarray:
+    """Ground-truth panel (the paper's Fig. 1 left): obstacles magenta, free gray, start red."""
+    out = np.empty(obstacles.shape + (3,), dtype=np.uint8)
+    out[:] = FREE
+    out[obstacles > 0] = KNOWN_OBSTACLE
+    sx, sy = (int(np.floor(v + 0.5)) for v in start)
+    yy, xx = np.ogrid[: obstacles.shape[0], : obstacles.shape[1]]
+    out[(xx - sx) ** 2 + (yy - sy) ** 2 <= ROBOT_RADIUS**2] = ROBOT
+    return out
