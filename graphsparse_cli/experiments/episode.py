@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 from numba import njit
@@ -189,8 +190,15 @@ class EpisodeResult:
     trace: Trace
 
 
-def run_episode(config: SimConfig, pruner: Pruner, seed: int, episode_index: int = 0) -> EpisodeResult:
-    """Run one episode of ``pruner`` on world ``seed``; returns its result row and trace."""
+def run_episode(
+    config: SimConfig,
+    pruner: Pruner,
+    seed: int,
+    episode_index: int = 0,
+    on_timestep: Callable[[Episode], None] | None = None,
+) -> EpisodeResult:
+    """Run one episode of ``pruner`` on world ``seed``; returns its result row and trace.
+    ``on_timestep`` (e.g. a video writer) sees the episode after every timestep."""
     t0 = time.perf_counter()
     pruner.reset(seed)
     ep = Episode(config, seed)
@@ -206,6 +214,8 @@ def run_episode(config: SimConfig, pruner: Pruner, seed: int, episode_index: int
         trace.nodes.append(ex.tree.n_alive)
         trace.pruned.append(pruned)
         node_sum += ex.tree.n_alive
+        if on_timestep is not None:
+            on_timestep(ep)
     wall = time.perf_counter() - t0
     ex = ep.explorer
     meta = ex.tree.meta
@@ -218,6 +228,7 @@ def run_episode(config: SimConfig, pruner: Pruner, seed: int, episode_index: int
         "max_growth_attempts": e.max_growth_attempts,
         "prune_frac": e.prune_frac,
         "time_limit_s": e.time_limit_s,
+        "config_hash": config.digest(),
         "episode": episode_index,
         "seed": seed,
         "coverage_pct": 100.0 * ex.coverage,
@@ -240,3 +251,12 @@ def run_episode(config: SimConfig, pruner: Pruner, seed: int, episode_index: int
         "version": __version__,
     }
     return EpisodeResult(row=row, trace=trace)
+
+
+def warm_up() -> None:
+    """Load (or compile) every kernel an episode uses, so no episode's wall time pays for it."""
+    from graphsparse_cli.config import make_sim_config
+    from graphsparse_cli.prune.base import RandomPruner
+
+    ep_config = make_sim_config("dense", moves=3)
+    run_episode(ep_config, RandomPruner(), seed=0, on_timestep=lambda ep: ep.frame())

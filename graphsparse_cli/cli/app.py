@@ -1,0 +1,45 @@
+"""The ``gsparse`` command line: one module per command, all thin over the library.
+
+Errors a user can cause (bad values, unusable paths) end in one line on stderr naming what is
+accepted, with exit code 2, before anything is written.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import typer
+
+from graphsparse_cli.cli import eval as eval_cmd
+from graphsparse_cli.cli.common import Abort, ClickException
+from graphsparse_cli.cli import render as render_cmd
+
+app = typer.Typer(
+    name="gsparse",
+    help="Learned sparsification of RRT exploration graphs: simulate, evaluate, render.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+app.command("eval")(eval_cmd.eval_command)
+app.command("render")(render_cmd.render_command)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console entry point; raises SystemExit with the command's exit code."""
+    command = typer.main.get_command(app)
+    try:
+        rv = command.main(args=argv, prog_name="gsparse", standalone_mode=False)
+    except ClickException as err:
+        message = err.format_message()
+        if not message:  # bare `gsparse`: the help was printed
+            sys.exit(0)
+        print(f"gsparse: error: {message}", file=sys.stderr)
+        sys.exit(err.exit_code)
+    except Abort:
+        sys.exit(130)
+    sys.exit(rv if isinstance(rv, int) else 0)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,59 @@
+"""Option parsing shared by the commands."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from typer import Abort
+
+try:  # typer >= 0.2x vendors its own click
+    from typer._click.exceptions import ClickException, UsageError
+except ImportError:  # pragma: no cover - older typer on real click
+    from click.exceptions import ClickException, UsageError  # type: ignore[no-redef]
+
+__all__ = ["Abort", "ClickException", "UsageError"]
+
+from graphsparse_cli.config import SimConfig, make_sim_config
+from graphsparse_cli.experiments.results import ResultsError, check_output_dir
+from graphsparse_cli.prune.base import PRUNERS
+
+
+def usage_error(message: str) -> UsageError:
+    return UsageError(message)
+
+
+def parse_pruners(text: str) -> list[str]:
+    """Comma-separated pruner names, validated, duplicates dropped, order kept."""
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise usage_error(f"--pruner is empty; accepted: a comma list of {', '.join(PRUNERS)}")
+    for n in names:
+        if n not in PRUNERS:
+            raise usage_error(f"unknown pruner {n!r}; accepted: a comma list of {', '.join(PRUNERS)}")
+    return list(dict.fromkeys(names))
+
+
+def build_config(
+    density: str,
+    moves: int,
+    growth_budget: int | None,
+    prune_frac: float,
+    time_limit: float | None,
+) -> SimConfig:
+    try:
+        return make_sim_config(density, moves, growth_budget, prune_frac, time_limit)
+    except ValueError as err:
+        raise usage_error(str(err)) from None
+
+
+def require_positive(name: str, value: int) -> None:
+    if value <= 0:
+        raise usage_error(f"{name} must be a positive integer, got {value}")
+
+
+def output_dir(path: Path) -> Path:
+    try:
+        check_output_dir(path)
+    except ResultsError as err:
+        raise usage_error(str(err)) from None
+    return path

@@ -1,0 +1,64 @@
+"""``gsparse eval``: paired evaluation of pruners, a summary table, a Parquet dataset."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Annotated, Optional
+
+import polars as pl
+import typer
+
+from graphsparse_cli.cli.common import build_config, output_dir, parse_pruners, require_positive
+from graphsparse_cli.config import Density
+from graphsparse_cli.experiments.evaluate import evaluate
+from graphsparse_cli.experiments.summary import format_table, summarize
+
+DEFAULT_OUT = Path("results") / "eval"
+
+
+def eval_command(
+    density: Annotated[Density, typer.Option(help="Obstacle density of the worlds.")] = Density.dense,
+    moves: Annotated[int, typer.Option(help="Move budget lambda_M (also lambda_R unless --growth-budget).")] = 100,
+    growth_budget: Annotated[
+        Optional[int], typer.Option(help="Growth-attempt budget lambda_R [default: = --moves].")
+    ] = None,
+    episodes: Annotated[int, typer.Option(help="Episodes per pruner (episode i on world seed + i).")] = 40,
+    pruner: Annotated[str, typer.Option(help="Comma list of pruners: none, random.")] = "none,random",
+    seed: Annotated[int, typer.Option(help="Base world seed.")] = 0,
+    workers: Annotated[
+        int, typer.Option(help="Worker processes [default: all cores].", show_default=False)
+    ] = 0,
+    prune_frac: Annotated[float, typer.Option(help="lambda_f: fraction of growth pruned, in [0, 1).")] = 0.96,
+    time_limit: Annotated[
+        Optional[float], typer.Option(help="Wall-clock limit per episode in s (off by default).")
+    ] = None,
+    out: Annotated[Path, typer.Option(help="Parquet dataset folder; every run adds its own files.")] = DEFAULT_OUT,
+    progress: Annotated[bool, typer.Option(help="Show the progress bar.")] = True,
+) -> int:
+    """Run paired episodes of each pruner and print coverage, graph size and time per pruner."""
+    require_positive("--episodes", episodes)
+    if seed < 0:
+        raise typer.BadParameter(f"must be a non-negative integer, got {seed}", param_hint="--seed")
+    if workers < 0:
+        raise typer.BadParameter(f"must be >= 0 (0 = all cores), got {workers}", param_hint="--workers")
+    names = parse_pruners(pruner)
+    config = build_config(density.value, moves, growth_budget, prune_frac, time_limit)
+    out = output_dir(out)
+    n_workers = workers or os.cpu_count() or 1
+    e = config.episode
+    limit = f", time limit {e.time_limit_s:g} s" if e.time_limit_s else ""
+    typer.echo(
+        f"{config.world.density.value} worlds, lambda_M {e.max_moves}, lambda_R {e.max_growth_attempts}, "
+        f"lambda_f {e.prune_frac:g}{limit}; {episodes} episodes x {len(names)} pruners, "
+        f"seeds {seed}..{seed + episodes - 1}, {n_workers} workers"
+    )
+    outcome = evaluate(config, names, episodes, seed, out, n_workers, progress=progress)
+    if outcome.rows:
+        typer.echo(format_table(summarize(pl.DataFrame(outcome.rows))))
+    saved = f"{len(outcome.rows)} episodes in {out}/ (run {outcome.run_id})"
+    if outcome.interrupted:
+        typer.echo(f"interrupted after {outcome.wall_s:.1f} s: {saved}; rerun to start a new run", err=True)
+        return 130
+    typer.echo(f"{outcome.wall_s:.1f} s; wrote {saved}")
+    return 0

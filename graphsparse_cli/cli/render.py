@@ -1,0 +1,40 @@
+"""``gsparse render``: the final state of one world per pruner as PNG (Fig. 1), or an MP4."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from graphsparse_cli.cli.common import build_config, output_dir, parse_pruners, usage_error
+from graphsparse_cli.config import Density
+from graphsparse_cli.experiments.render import render_episode_files
+
+
+def render_command(
+    density: Annotated[Density, typer.Option(help="Obstacle density of the world.")] = Density.dense,
+    seed: Annotated[int, typer.Option(help="World seed.")] = 3,
+    moves: Annotated[int, typer.Option(help="Move budget lambda_M = lambda_R.")] = 300,
+    pruner: Annotated[str, typer.Option(help="Comma list of pruners: none, random.")] = "none,random",
+    prune_frac: Annotated[float, typer.Option(help="lambda_f, in [0, 1).")] = 0.96,
+    out: Annotated[Path, typer.Option(help="Folder for the images.")] = Path("results") / "render",
+    video: Annotated[bool, typer.Option(help="Also write an MP4 of each episode, one frame per timestep.")] = False,
+    scale: Annotated[int, typer.Option(help="Upscaling of the 250 px frames (nearest neighbour), 1..8.")] = 3,
+) -> int:
+    """Render the world and each pruner's final known map with its graph (the paper's Fig. 1)."""
+    if seed < 0:
+        raise usage_error(f"--seed must be a non-negative integer, got {seed}")
+    if not 1 <= scale <= 8:
+        raise usage_error(f"--scale must be an integer in 1..8, got {scale}")
+    names = parse_pruners(pruner)
+    config = build_config(density.value, moves, None, prune_frac, None)
+    out = output_dir(out)
+    try:
+        written = render_episode_files(config, names, seed, out, scale, video)
+    except FileExistsError as err:
+        raise usage_error(f"{err.filename} exists; choose another --out or remove it") from None
+    for path, row in written:
+        extra = f": coverage {row['coverage_pct']:.1f} %, {row['nodes_end']} nodes" if row else ""
+        typer.echo(f"wrote {path}{extra}")
+    return 0

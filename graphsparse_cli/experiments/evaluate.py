@@ -1,0 +1,153 @@
+"""``gsparse eval``: paired episodes of several pruners, in worker processes, to Parquet.
+
+Episode ``i`` of every pruner runs on world seed ``seed + i`` (common random numbers). Work units
+are (episode, pruner) pairs, handed to a process pool in episode order so that pairs complete
+together; finished episodes are written as they arrive (see :mod:`results`), so an interrupted
+evaluation keeps every finished episode on disk.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import signal
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterator
+
+from tqdm import tqdm
+
+from graphsparse_cli.config import SimConfig
+from graphsparse_cli.experiments.episode import EpisodeResult, run_episode, warm_up
+from graphsparse_cli.experiments.results import ResultsWriter, new_run_id
+from graphsparse_cli.prune.base import Pruner, make_pruner
+
+
+@dataclass(frozen=True)
+class Unit:
+    """One episode of one pruner."""
+
+    config: SimConfig
+    pruner: str
+    checkpoint: str | None
+    episode: int
+    seed: int
+
+
+@dataclass
+class EvalOutcome:
+    run_id: str
+    rows: list[dict] = field(default_factory=list)
+    files: list[Path] = field(default_factory=list)
+    interrupted: bool = False
+    wall_s: float = 0.0
+
+
+_PRUNERS: dict[tuple[str, str | None], Pruner] = {}
+
+
+def run_unit(unit: Unit) -> EpisodeResult:
+    """Run one unit (in whatever process); pruners are built once per process."""
+    key = (unit.pruner, unit.checkpoint)
+    if key not in _PRUNERS:
+        _PRUNERS[key] = make_pruner(unit.pruner, unit.checkpoint)
+    return run_episode(unit.config, _PRUNERS[key], unit.seed, unit.episode)
+
+
+def _init_worker() -> None:
+    # Ctrl-C reaches the whole process group; only the parent handles it.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    warm_up()
+
+
+def _results(units: list[Unit], workers: int) -> Iterator[EpisodeResult]:
+    if workers <= 1 or len(units) <= 1:
+        warm_up()
+        yield from map(run_unit, units)
+        return
+    pool = mp.get_context("spawn").Pool(workers, initializer=_init_worker)
+    try:
+        yield from pool.imap_unordered(run_unit, units, chunksize=1)
+        pool.close()
+    finally:
+        pool.terminate()
+        pool.join()
+
+
+def _raise_interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def run_units(
+    units: list[Unit],
+    out_dir: Path,
+    run_id: str,
+    timestamp: str,
+    workers: int = 1,
+    progress: bool = True,
+    on_result: Callable[[dict], None] | None = None,
+) -> EvalOutcome:
+    """Run ``units``, writing each finished episode to ``out_dir``; Ctrl-C / SIGTERM stop it
+    with every finished episode saved (``outcome.interrupted``)."""
+    outcome = EvalOutcome(run_id=run_id)
+    writer = ResultsWriter(out_dir, run_id)
+    t0 = time.perf_counter()
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    bar = tqdm(total=len(units), desc="episodes", unit="ep", disable=not progress, dynamic_ncols=True)
+    try:
+        for result in _results(units, workers):
+            row = {"run_id": run_id, "timestamp": timestamp, **result.row}
+            writer.add(row, trace_rows(row, result))
+            outcome.rows.append(row)
+            if on_result:
+                on_result(row)
+            bar.update(1)
+    except KeyboardInterrupt:
+        outcome.interrupted = True
+    finally:
+        bar.close()
+        signal.signal(signal.SIGTERM, previous)
+        writer.flush()
+        outcome.files = writer.files
+        outcome.wall_s = time.perf_counter() - t0
+    return outcome
+
+
+def trace_rows(row: dict, result: EpisodeResult) -> list[dict]:
+    t = result.trace
+    fixed = {k: row[k] for k in ("run_id", "pruner", "density", "max_moves", "episode", "seed")}
+    return [
+        {**fixed, "timestep": i, "moves": m, "growth_attempts": a, "coverage_pct": c, "nodes": n, "pruned": p}
+        for i, (m, a, c, n, p) in enumerate(
+            zip(t.moves, t.growth_attempts, t.coverage, t.nodes, t.pruned)
+        )
+    ]
+
+
+def plan_units(
+    config: SimConfig, pruners: list[str], episodes: int, seed: int, checkpoint: str | None = None
+) -> list[Unit]:
+    """Episode-major units: episode i of every pruner on world seed ``seed + i``."""
+    return [
+        Unit(config, p, checkpoint if p == "learned" else None, i, seed + i)
+        for i in range(episodes)
+        for p in pruners
+    ]
+
+
+def evaluate(
+    config: SimConfig,
+    pruners: list[str],
+    episodes: int,
+    seed: int,
+    out_dir: Path,
+    workers: int = 1,
+    checkpoint: str | None = None,
+    progress: bool = True,
+) -> EvalOutcome:
+    """Run the paired evaluation and write it to ``out_dir`` (a new run's files)."""
+    run_id, timestamp = new_run_id(config.digest())
+    units = plan_units(config, pruners, episodes, seed, checkpoint)
+    for u in units[: len(pruners)]:  # fail fast on a bad pruner name in this process
+        make_pruner(u.pruner, u.checkpoint)
+    return run_units(units, out_dir, run_id, timestamp, workers, progress)

@@ -1,0 +1,181 @@
+"""Results as a Parquet dataset folder: schema, run ids, atomic no-clobber writes.
+
+A results folder holds two kinds of files, told apart by their name:
+
+- ``episodes-<run_id>-part<k>.parquet``: one row per (pruner, episode), schema :data:`EPISODE_SCHEMA`;
+- ``traces-<run_id>-part<k>.parquet``: one row per (pruner, episode, timestep), :data:`TRACE_SCHEMA`.
+
+Every run writes its own files (the run id is in the name) and flushes a new part every few
+seconds, so an interrupted run keeps what it finished. A part is written to a temporary file and
+hard-linked into place, which fails instead of replacing an existing file: nothing is ever
+overwritten. Read the whole folder with ``polars.read_parquet(folder / "episodes-*.parquet")``.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+#: (column, type, meaning). The README's schema section is generated from these lists.
+EPISODE_COLUMNS: list[tuple[str, pa.DataType, str]] = [
+    ("run_id", pa.string(), "id of the run that wrote the row: UTC time, config hash, random suffix"),
+    ("timestamp", pa.string(), "UTC time the run started, ISO 8601"),
+    ("version", pa.string(), "graphsparse-cli version"),
+    ("pruner", pa.string(), "none | random | learned"),
+    ("checkpoint", pa.string(), "checkpoint of a learned pruner, else null"),
+    ("density", pa.string(), "sparse | moderate | dense"),
+    ("max_moves", pa.int64(), "lambda_M, the move budget"),
+    ("max_growth_attempts", pa.int64(), "lambda_R, the growth-attempt budget"),
+    ("prune_frac", pa.float64(), "lambda_f, fraction of each timestep's growth pruned"),
+    ("time_limit_s", pa.float64(), "wall-clock limit per episode in s, null when off"),
+    ("config_hash", pa.string(), "hash of the resolved simulation config"),
+    ("episode", pa.int64(), "episode index i within the run"),
+    ("seed", pa.int64(), "world seed (base seed + i), shared by every pruner"),
+    ("coverage_pct", pa.float64(), "final observed free pixels / free pixels, %"),
+    ("moves", pa.int64(), "moves made"),
+    ("growth_attempts", pa.int64(), "growth attempts used"),
+    ("timesteps", pa.int64(), "pruning decisions (timesteps)"),
+    ("end_reason", pa.string(), "coverage | moves | growth_attempts | time_limit"),
+    ("nodes_end", pa.int64(), "alive tree nodes at the end"),
+    ("nodes_peak", pa.int64(), "most alive nodes after any move"),
+    ("nodes_mean", pa.float64(), "alive nodes averaged over timesteps"),
+    ("nodes_grown", pa.int64(), "nodes ever added"),
+    ("nodes_pruned", pa.int64(), "nodes deleted by the pruner"),
+    ("nodes_invalidated", pa.int64(), "nodes deleted by invalidation"),
+    ("growth_failures", pa.int64(), "node growths that hit the tries-per-node bound"),
+    ("collisions", pa.int64(), "collisions"),
+    ("distance_px", pa.float64(), "distance travelled, px"),
+    ("wall_s", pa.float64(), "wall time of the episode, s"),
+    ("sim_s", pa.float64(), "of which simulation (explorer steps), s"),
+    ("pruner_s", pa.float64(), "of which pruning (scoring, selection, deletion), s"),
+]
+
+TRACE_COLUMNS: list[tuple[str, pa.DataType, str]] = [
+    ("run_id", pa.string(), "run id, as in the episode rows"),
+    ("pruner", pa.string(), "pruner"),
+    ("density", pa.string(), "density"),
+    ("max_moves", pa.int64(), "lambda_M"),
+    ("episode", pa.int64(), "episode index"),
+    ("seed", pa.int64(), "world seed"),
+    ("timestep", pa.int64(), "timestep index, from 0"),
+    ("moves", pa.int64(), "moves made by the end of the timestep"),
+    ("growth_attempts", pa.int64(), "growth attempts used by the end of the timestep"),
+    ("coverage_pct", pa.float64(), "coverage at the end of the timestep, %"),
+    ("nodes", pa.int64(), "alive nodes at the end of the timestep"),
+    ("pruned", pa.int64(), "nodes pruned at the start of the timestep"),
+]
+
+EPISODE_SCHEMA = pa.schema([(n, t) for n, t, _ in EPISODE_COLUMNS])
+TRACE_SCHEMA = pa.schema([(n, t) for n, t, _ in TRACE_COLUMNS])
+
+
+class ResultsError(Exception):
+    """A results folder that cannot be used; the message says why."""
+
+
+def new_run_id(config_hash: str) -> tuple[str, str]:
+    """(run id, ISO timestamp): unique per run, sortable by start time."""
+    now = datetime.now(timezone.utc)
+    return f"{now:%Y%m%dT%H%M%SZ}-{config_hash}-{secrets.token_hex(3)}", now.isoformat()
+
+
+def check_output_dir(path: Path) -> None:
+    """Raise :class:`ResultsError` unless ``path`` is, or can become, a writable folder.
+
+    Creates nothing: the first parent that exists must be a writable folder.
+    """
+    probe = path
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if not probe.is_dir():
+        raise ResultsError(f"--out {path}: {probe} is not a folder; give a folder path")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise ResultsError(f"--out {path}: {probe} is not writable; give a writable folder")
+
+
+def temp_path(path: Path) -> Path:
+    """A hidden temporary sibling of ``path`` that keeps its suffix (writers pick formats by it)."""
+    return path.with_name(f".{path.stem}.{os.getpid()}.{secrets.token_hex(4)}.tmp{path.suffix}")
+
+
+def publish(tmp: Path, path: Path) -> None:
+    """Move the finished ``tmp`` to ``path`` atomically; FileExistsError if ``path`` exists."""
+    try:
+        os.link(tmp, path)  # atomic, and never replaces an existing file
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def write_table_new(table: pa.Table, path: Path) -> None:
+    """Write ``table`` to ``path`` atomically; raise FileExistsError if it exists already."""
+    tmp = temp_path(path)
+    try:
+        pq.write_table(table, tmp)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    publish(tmp, path)
+
+
+def write_bytes_new(data: bytes, path: Path) -> None:
+    """Write ``data`` to ``path`` atomically; raise FileExistsError if it exists already."""
+    tmp = temp_path(path)
+    tmp.write_bytes(data)
+    publish(tmp, path)
+
+
+class ResultsWriter:
+    """Buffers finished episodes and flushes them as new parts of one run's files."""
+
+    def __init__(self, out_dir: Path, run_id: str, flush_every_s: float = 5.0) -> None:
+        self.out_dir = Path(out_dir)
+        self.run_id = run_id
+        self.flush_every_s = flush_every_s
+        self._rows: list[dict] = []
+        self._traces: list[dict] = []
+        self._part = 0
+        self._last_flush = time.monotonic()
+        self.files: list[Path] = []
+        self.rows_written = 0
+
+    def add(self, row: dict, trace_rows: list[dict]) -> None:
+        self._rows.append(row)
+        self._traces.extend(trace_rows)
+        if time.monotonic() - self._last_flush >= self.flush_every_s:
+            self.flush()
+
+    def flush(self) -> None:
+        """Write buffered rows as a new part (no-op when nothing is buffered)."""
+        self._last_flush = time.monotonic()
+        if not self._rows:
+            return
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        name = f"{self.run_id}-part{self._part:04d}.parquet"
+        episodes = pa.Table.from_pylist(self._rows, schema=EPISODE_SCHEMA)
+        traces = pa.Table.from_pylist(self._traces, schema=TRACE_SCHEMA)
+        for prefix, table in (("traces", traces), ("episodes", episodes)):
+            path = self.out_dir / f"{prefix}-{name}"
+            write_table_new(table, path)
+            self.files.append(path)
+        self.rows_written += len(self._rows)
+        self._part += 1
+        self._rows.clear()
+        self._traces.clear()
+
+
+def schema_markdown() -> str:
+    """The dataset schema as Markdown tables (kept in the README)."""
+    lines = []
+    for title, cols in (("episodes-*.parquet", EPISODE_COLUMNS), ("traces-*.parquet", TRACE_COLUMNS)):
+        lines += [f"`{title}`:", "", "| column | type | meaning |", "|---|---|---|"]
+        lines += [f"| `{n}` | {t} | {d} |" for n, t, d in cols]
+        lines.append("")
+    return "\n".join(lines)

@@ -1,0 +1,90 @@
+"""Per-pruner summaries of episode rows, with paired differences to a baseline.
+
+Episodes are paired by world seed: episode ``i`` of every pruner ran on the same world, so the
+difference ``d_i = coverage_i(pruner) - coverage_i(baseline)`` removes the (large) spread between
+worlds. The standard error of the mean difference is ``std(d, ddof=1) / sqrt(n)``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import polars as pl
+
+CONFIG_KEYS = ["density", "max_moves", "max_growth_attempts", "prune_frac", "time_limit_s"]
+
+
+def paired_difference(values: list[float], baseline: list[float]) -> tuple[float, float, int]:
+    """(mean, standard error, n) of ``values - baseline``, pairwise; SE is nan when n < 2."""
+    if len(values) != len(baseline):
+        raise ValueError("paired samples must have the same length")
+    d = [v - b for v, b in zip(values, baseline)]
+    n = len(d)
+    if n == 0:
+        return math.nan, math.nan, 0
+    mean = sum(d) / n
+    if n < 2:
+        return mean, math.nan, n
+    var = sum((x - mean) ** 2 for x in d) / (n - 1)
+    return mean, math.sqrt(var / n), n
+
+
+def summarize(rows: pl.DataFrame, baseline: str = "none") -> pl.DataFrame:
+    """One row per (config, pruner): coverage mean / std, nodes, pruned, moves, wall time and
+    the paired coverage difference to ``baseline`` in pp with its SE (null for the baseline or
+    when it is missing)."""
+    keys = [k for k in CONFIG_KEYS if k in rows.columns]
+    agg = (
+        rows.group_by(keys + ["pruner"], maintain_order=True)
+        .agg(
+            pl.len().alias("n"),
+            pl.col("coverage_pct").mean().alias("coverage_mean"),
+            pl.col("coverage_pct").std().alias("coverage_std"),
+            pl.col("nodes_mean").mean().alias("nodes_mean"),
+            pl.col("nodes_end").mean().alias("nodes_end"),
+            pl.col("nodes_pruned").mean().alias("pruned_mean"),
+            pl.col("moves").mean().alias("moves_mean"),
+            pl.col("wall_s").mean().alias("wall_s_mean"),
+        )
+    )
+    base = rows.filter(pl.col("pruner") == baseline).select(
+        keys + ["seed", pl.col("coverage_pct").alias("_base")]
+    )
+    paired = (
+        rows.join(base, on=keys + ["seed"], how="inner", nulls_equal=True)
+        .with_columns((pl.col("coverage_pct") - pl.col("_base")).alias("_d"))
+        .group_by(keys + ["pruner"], maintain_order=True)
+        .agg(
+            pl.col("_d").mean().alias("diff_pp"),
+            (pl.col("_d").std() / pl.len().sqrt()).alias("diff_se"),
+            pl.len().alias("n_paired"),
+        )
+    )
+    out = agg.join(paired, on=keys + ["pruner"], how="left", nulls_equal=True)
+    return out.with_columns(
+        pl.when(pl.col("pruner") == baseline).then(None).otherwise(pl.col(c)).alias(c)
+        for c in ("diff_pp", "diff_se")
+    )
+
+
+def format_table(summary: pl.DataFrame) -> str:
+    """The summary as an aligned plain-text table (one line per pruner)."""
+    header = (
+        f"{'pruner':<8} {'n':>4} {'coverage %':>15} {'nodes mean':>11} {'nodes end':>10} "
+        f"{'pruned':>8} {'moves':>7} {'wall s':>7} {'vs none (pp)':>16}"
+    )
+    lines = [header, "-" * len(header)]
+    for r in summary.iter_rows(named=True):
+        std = r["coverage_std"]
+        cov = f"{r['coverage_mean']:6.2f} +- {std:5.2f}" if std is not None else f"{r['coverage_mean']:6.2f}"
+        if r["diff_pp"] is None:
+            diff = "-"
+        elif r["diff_se"] is None or math.isnan(r["diff_se"]):
+            diff = f"{r['diff_pp']:+.2f}"
+        else:
+            diff = f"{r['diff_pp']:+.2f} +- {r['diff_se']:.2f}"
+        lines.append(
+            f"{r['pruner']:<8} {r['n']:>4} {cov:>15} {r['nodes_mean']:>11.0f} {r['nodes_end']:>10.0f} "
+            f"{r['pruned_mean']:>8.0f} {r['moves_mean']:>7.1f} {r['wall_s_mean']:>7.2f} {diff:>16}"
+        )
+    return "\n".join(lines)

@@ -1,0 +1,44 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from graphsparse_cli.config import SimConfig, make_sim_config
+from graphsparse_cli.explore import rrt
+from graphsparse_cli.sim.knownmap import C_NEW_OBSTACLES, mark_free, mark_obstacle, new_known_map
+from graphsparse_cli.sim.rng import make_state
+from graphsparse_cli.sim.world import make_world
+
+
+def known_world(seed: int = 0, density: str = "dense"):
+    """A world whose every pixel is known: (world, known map)."""
+    world = make_world(seed, make_sim_config(density).world)
+    km = new_known_map(world.obstacles)
+    h, w = world.obstacles.shape
+    for y in range(h):
+        for x in range(w):
+            if world.obstacles[y, x]:
+                mark_obstacle(km, x, y)
+            else:
+                mark_free(km, x, y)
+    km.counters[C_NEW_OBSTACLES] = 0
+    return world, km
+
+
+@pytest.fixture(scope="session")
+def dense_known():
+    return known_world(0, "dense")
+
+
+def grown_tree(km, start, n: int, seed: int = 0, cell_size: int = 5) -> rrt.Tree:
+    h, w = km.flags.shape
+    tree = rrt.new_tree(start, w, h, cell_size, 64)
+    rng = make_state(np.random.SeedSequence(seed))
+    tree = rrt.reserve(tree, n)
+    rrt.grow(tree, km.flags, rng, n, 1.0, 1000)
+    return tree
+
+
+@pytest.fixture
+def sim_config() -> SimConfig:
+    return make_sim_config("dense", 30)

@@ -1,0 +1,94 @@
+"""Slow, obvious oracles for the kernels (pure Python / NumPy, no shared code paths)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from graphsparse_cli.explore import rrt
+
+
+def line_cells(x0: int, y0: int, x1: int, y1: int) -> list[tuple[int, int]]:
+    """Cells of the integer line from (x0, y0) to (x1, y1), both ends included (Bresenham)."""
+    cells = []
+    dx, dy = abs(x1 - x0), -abs(y1 - y0)
+    sx, sy = (1 if x0 < x1 else -1), (1 if y0 < y1 else -1)
+    err = dx + dy
+    x, y = x0, y0
+    while True:
+        cells.append((x, y))
+        if (x, y) == (x1, y1):
+            return cells
+        e2 = 2 * err
+        if e2 >= dy:
+            err += dy
+            x += sx
+        if e2 <= dx:
+            err += dx
+            y += sy
+
+
+def pix(v: float) -> int:
+    return int(math.floor(v + 0.5))
+
+
+def brute_nearest_d2(tree: rrt.Tree, qx: float, qy: float) -> float:
+    ids = tree.alive_ids()
+    d = tree.xy[ids] - np.array([qx, qy])
+    return float((d * d).sum(axis=1).min())
+
+
+def dilate(mask: np.ndarray, radius: float) -> np.ndarray:
+    """Pixels with a True pixel within ``radius`` (Euclidean, centres)."""
+    h, w = mask.shape
+    out = np.zeros_like(mask, dtype=bool)
+    r = int(radius)
+    ys, xs = np.nonzero(mask)
+    for dy in range(-r, r + 1):
+        for dx in range(-r, r + 1):
+            if dx * dx + dy * dy <= radius * radius:
+                yy, xx = ys + dy, xs + dx
+                ok = (yy >= 0) & (yy < h) & (xx >= 0) & (xx < w)
+                out[yy[ok], xx[ok]] = True
+    return out
+
+
+def check_tree(tree: rrt.Tree) -> None:
+    """Assert the tree's structural invariants: alive root, valid parents, consistent child and
+    cell lists, and every node reaches the root (no cycle, no orphan)."""
+    n = tree.n_total
+    alive = tree.alive[:n].astype(bool)
+    ids = np.flatnonzero(alive)
+    assert alive[rrt.ROOT], "root deleted"
+    assert tree.n_alive == len(ids), "alive count out of sync"
+    assert tree.parent[rrt.ROOT] == rrt.NONE
+    children_seen = 0
+    for i in ids:
+        if i != rrt.ROOT:
+            p = tree.parent[i]
+            assert 0 <= p < n and alive[p], f"node {i} has dead or invalid parent {p}"
+        c = tree.first_child[i]
+        prev = rrt.NONE
+        while c != rrt.NONE:
+            assert alive[c], f"dead child {c} listed under {i}"
+            assert tree.parent[c] == i, f"child {c} listed under {i} has parent {tree.parent[c]}"
+            assert tree.prev_sibling[c] == prev
+            children_seen += 1
+            assert children_seen < n, "cycle in a sibling list"
+            prev, c = c, tree.next_sibling[c]
+    assert children_seen == len(ids) - 1, "child lists do not cover every non-root node once"
+    for i in ids:  # every node reaches the root: no cycle, no orphan
+        u, steps = i, 0
+        while u != rrt.ROOT:
+            u = tree.parent[u]
+            steps += 1
+            assert steps <= n, f"cycle above node {i}"
+    in_cells = []
+    for c in range(len(tree.cell_head)):
+        i = tree.cell_head[c]
+        while i != rrt.NONE:
+            assert alive[i] and tree.cell_of[i] == c
+            in_cells.append(i)
+            i = tree.cell_next[i]
+    assert sorted(in_cells) == list(ids), "cell lists differ from the alive set"

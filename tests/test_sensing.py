@@ -1,0 +1,104 @@
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from graphsparse_cli.config import make_sim_config
+from graphsparse_cli.sim.knownmap import (
+    CORRIDOR, FREE_SEEN, NEAR_EXPLORED, NEAR_FREE, NEAR_OBSTACLE, OBSTACLE_KNOWN,
+    collides, fov_mask, new_known_map, sense,
+)
+from graphsparse_cli.sim.world import make_world
+from naive import dilate, pix
+
+
+def _poses(world, rng, n):
+    free = np.argwhere(world.obstacles == 0)
+    for _ in range(n):
+        y, x = free[rng.integers(len(free))]
+        yield float(x) + rng.uniform(-0.4, 0.4), float(y) + rng.uniform(-0.4, 0.4), rng.uniform(0, 2 * np.pi)
+
+
+def _behind_obstacle(obstacles, rx, ry, px, py) -> bool:
+    """Some obstacle pixel centre lies within 0.35 px of the open segment robot -> p: every
+    pixel line would pass through it, so p is hidden behind it."""
+    ys, xs = np.nonzero(obstacles)
+    vx, vy = px - rx, py - ry
+    L2 = vx * vx + vy * vy
+    t = ((xs - rx) * vx + (ys - ry) * vy) / L2
+    perp = np.abs((xs - rx) * vy - (ys - ry) * vx) / math.sqrt(L2)
+    between = (t > 0) & (t < 1) & ~((xs == px) & (ys == py)) & ~((xs == rx) & (ys == ry))
+    return bool(np.any(between & (perp < 0.35)))
+
+
+@pytest.mark.parametrize("density", ["sparse", "dense"])
+def test_fov_never_marks_a_pixel_behind_an_obstacle(density):
+    rng = np.random.default_rng(7)
+    for seed in range(3):
+        world = make_world(seed, make_sim_config(density).world)
+        for x, y, heading in _poses(world, rng, 6):
+            km = new_known_map(world.obstacles)
+            sense(km, x, y, heading)
+            rx, ry = pix(x), pix(y)
+            seen = np.argwhere(km.flags & (FREE_SEEN | OBSTACLE_KNOWN))
+            assert len(seen) > 0
+            for py, px in seen:
+                if (px, py) == (rx, ry):
+                    continue
+                d = math.hypot(px - rx, py - ry)
+                assert d <= 21 + 1e-9
+                if km.flags[py, px] & FREE_SEEN:
+                    cos = ((px - rx) * math.cos(heading) + (py - ry) * math.sin(heading)) / d
+                    assert cos >= math.cos(math.radians(60)) - 1e-9, "observed outside the cone"
+                    assert world.obstacles[py, px] == 0
+                    assert not _behind_obstacle(world.obstacles, rx, ry, px, py)
+                else:  # a known obstacle: the first obstacle on some ray of the cone
+                    assert world.obstacles[py, px] == 1
+
+
+def test_open_field_sees_the_whole_cone():
+    world = make_world(0, make_sim_config("sparse").world)
+    empty = np.zeros_like(world.obstacles)
+    km = new_known_map(empty)
+    sense(km, 125.0, 125.0, 0.0)
+    ys, xs = np.nonzero(km.flags & FREE_SEEN)
+    d = np.hypot(xs - 125, ys - 125)
+    expected = sum(
+        1
+        for dy in range(-21, 22)
+        for dx in range(-21, 22)
+        if dx * dx + dy * dy <= 441 and (dx == dy == 0 or dx >= 0.5 * math.hypot(dx, dy) - 1e-9)
+    )
+    assert len(xs) == expected and d.max() <= 21
+    assert np.array_equal(fov_mask(km, 125.0, 125.0, 0.0).astype(bool), (km.flags & FREE_SEEN) > 0)
+
+
+def test_masks_equal_brute_force_dilation():
+    world = make_world(4)
+    km = new_known_map(world.obstacles)
+    rng = np.random.default_rng(1)
+    for x, y, h in _poses(world, rng, 25):
+        sense(km, x, y, h)
+    free = (km.flags & FREE_SEEN) > 0
+    obst = (km.flags & OBSTACLE_KNOWN) > 0
+    assert obst.any() and free.any()
+    assert np.array_equal((km.flags & NEAR_OBSTACLE) > 0, dilate(obst, 5))
+    assert np.array_equal((km.flags & CORRIDOR) > 0, dilate(obst, 1))
+    assert np.array_equal((km.flags & NEAR_EXPLORED) > 0, dilate(free, 7))
+    assert np.array_equal((km.flags & NEAR_FREE) > 0, dilate(free, 2))
+    assert km.counters[1] == free.sum()
+
+
+def test_collision_is_on_or_8_adjacent_to_an_obstacle():
+    world = make_world(6)
+    km = new_known_map(world.obstacles)
+    rng = np.random.default_rng(3)
+    h, w = world.obstacles.shape
+    for _ in range(2000):
+        x, y = rng.uniform(0, w - 1), rng.uniform(0, h - 1)
+        px, py = pix(x), pix(y)
+        block = world.obstacles[max(py - 1, 0) : py + 2, max(px - 1, 0) : px + 2]
+        assert collides(km.flags, x, y) == bool(block.any())
+    assert collides(km.flags, -1.0, 5.0) and collides(km.flags, 5.0, 250.0)

@@ -1,0 +1,38 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from graphsparse_cli.config import make_sim_config
+from graphsparse_cli.sim.world import make_world
+
+
+def test_same_seed_same_world_and_different_seeds_differ():
+    a, b, c = make_world(11), make_world(11), make_world(12)
+    assert np.array_equal(a.obstacles, b.obstacles) and a.start == b.start and a.heading == b.heading
+    assert not np.array_equal(a.obstacles, c.obstacles)
+
+
+@pytest.mark.parametrize("density", ["sparse", "moderate", "dense"])
+def test_world_follows_spec_1(density):
+    cfg = make_sim_config(density).world
+    lo, hi = cfg.obstacle_count_range
+    for seed in range(20):
+        world = make_world(seed, cfg)
+        g = world.obstacles
+        assert g.shape == (250, 250) and g.dtype == np.uint8
+        sx, sy = world.start
+        assert 10 <= sx <= 240 and 10 <= sy <= 240 and sx == int(sx)
+        ys, xs = np.mgrid[0:250, 0:250]
+        assert not g[(xs - sx) ** 2 + (ys - sy) ** 2 <= 40**2].any(), "start not cleared"
+        assert not g[:30, :30].any(), "no rectangle starts left of / above 30 px"
+        assert world.free_pixels == int((g == 0).sum())
+    sparse_area = np.mean([make_world(s, make_sim_config("sparse").world).obstacles.mean() for s in range(20)])
+    dense_area = np.mean([make_world(s, make_sim_config("dense").world).obstacles.mean() for s in range(20)])
+    assert dense_area > 3 * sparse_area
+    assert lo <= hi
+
+
+def test_bad_density_is_rejected():
+    with pytest.raises(ValueError, match="accepted: sparse, moderate, dense"):
+        make_sim_config("foggy")
