@@ -72,7 +72,7 @@ def bench_ours(world, n_nodes: int, tcfg: TreeConfig) -> tuple[int, float]:
     rng = make_state(episode_streams(world.seed)[STREAM_TREE])
     elapsed = 0.0
     while tree.n_total - 1 < n_nodes:
-        k = min(5000, n_nodes - (tree.n_total - 1))  # chunks, as the explorer grows
+        k = min(50, n_nodes - (tree.n_total - 1))  # 50 per call, as the explorer grows
         tree = rrt.reserve(tree, k)
         t0 = time.perf_counter()
         fails = rrt.grow(tree, flags, rng, k, 1.0, 1000)

@@ -85,10 +85,10 @@ def check_tree(tree: rrt.Tree) -> None:
             steps += 1
             assert steps <= n, f"cycle above node {i}"
     in_cells = []
-    for c in range(len(tree.cell_head)):
-        i = tree.cell_head[c]
-        while i != rrt.NONE:
-            assert alive[i] and tree.cell_of[i] == c
+    for c in range(len(tree.cell_count)):
+        for s in range(tree.cell_count[c]):
+            i = tree.cell_ids[c, s]
+            assert alive[i] and tree.cell_of[i] == c and tree.slot_of[i] == s
+            assert tuple(tree.cell_xy[c, s]) == tuple(tree.xy[i]), "stale position in a bucket"
             in_cells.append(i)
-            i = tree.cell_next[i]
-    assert sorted(in_cells) == list(ids), "cell lists differ from the alive set"
+    assert sorted(in_cells) == list(ids), "cell buckets differ from the alive set"

@@ -35,19 +35,6 @@ END_TIME = "time_limit"
 
 
 @njit(cache=True)
-def _alive_nodes(tree, out):
-    """Alive ids through the cell lists into ``out``; returns the count (order: by cell)."""
-    n = 0
-    for c in range(tree.cell_head.shape[0]):
-        i = tree.cell_head[c]
-        while i != rrt.NONE:
-            out[n] = i
-            n += 1
-            i = tree.cell_next[i]
-    return n
-
-
-@njit(cache=True)
 def _delete_many(tree, ids):
     for k in range(ids.shape[0]):
         rrt.delete_node(tree, ids[k])
@@ -115,7 +102,7 @@ class Episode:
         tree = self.tree
         if self._ids.shape[0] < tree.capacity:
             self._ids = np.empty(tree.capacity, dtype=np.int32)
-        n = _alive_nodes(tree, self._ids)
+        n = rrt.alive_nodes(tree, self._ids)
         ids = np.sort(self._ids[:n]).astype(np.int64)
         keep = (ids != rrt.ROOT) & (ids != self.explorer.robot_node())
         ids = ids[keep]

@@ -2,10 +2,11 @@
 
 Node ``i`` is row ``i`` of every per-node array; ids are never reused, so an id is also the
 node's birth order (newest = highest id). The root is node 0 and is never deleted. Children are
-kept in doubly linked sibling lists so that deletion re-parents them in O(children); nodes are
-kept in doubly linked per-cell lists of a uniform grid (``cell_size`` px cells) so that a nearest
-query searches rings of cells outward instead of scanning the tree, and invalidation visits only
-the cells near newly known obstacles.
+kept in doubly linked sibling lists so that deletion re-parents them in O(children). The spatial
+index is a uniform grid of ``cell_size`` px cells, each a bucket holding its nodes' ids and a
+contiguous copy of their positions (swap-remove on deletion): a nearest query scans rings of
+cells outward from the query instead of the tree, and invalidation visits only the cells near
+newly known obstacles.
 
 Kernels here are pure functions of the arrays they are given; the Python functions validate and
 allocate. Capacity grows by reallocation (:func:`reserve`), which every caller runs before
@@ -35,21 +36,27 @@ NONE = -1
 
 # Indices of Tree.meta.
 M_TOTAL, M_ALIVE, M_STACK, M_DIRTY, M_STAMP, M_GRID, M_GROWN, M_INVALIDATED = range(8)
-M_PRUNED, M_GROWTH_FAILURES = 8, 9
-N_META = 10
+M_PRUNED, M_GROWTH_FAILURES, M_LEVELS = 8, 9, 10
+N_META = 11
 
 
 class Tree(NamedTuple):
-    """Arrays of the tree. ``cap`` rows per node array, ``G * G`` per cell array.
+    """Arrays of the tree: ``cap`` rows per node array, ``C = G * G`` grid cells of ``B`` slots.
 
     xy : float64[cap, 2]         node position (x, y) in px
-    parent : int32[cap]          parent id (NONE for the root)
+    parent : int32[cap]          parent id (NONE for the root and dead nodes)
     first_child, next_sibling, prev_sibling : int32[cap]   child lists
     alive : uint8[cap]           1 while the node is in the tree
     cell_of : int32[cap]         grid cell of the node
-    cell_next, cell_prev : int32[cap]                      per-cell node lists
-    cell_head : int32[G * G]     first node of each cell (NONE if empty)
-    cell_stamp : int32[G * G]    scratch marks for invalidation
+    slot_of : int32[cap]         its slot in that cell's bucket
+    cell_count : int32[C]        alive nodes per cell
+    cell_ids : int32[C, B]       ids of each cell's nodes (first ``cell_count`` slots)
+    cell_xy : float64[C, B, 2]   their positions, stored contiguously for nearest queries
+    pyramid : int32[...]         count quadtree over the cells: level k (1..L) holds the alive
+                                 nodes of each 2^k x 2^k block of cells, levels stored one after
+                                 the other, (2^L / 2^k)^2 entries each, 2^L >= G
+    cell_stamp : int32[C]        scratch marks for invalidation
+    search : int64[64, 3]        scratch stack of the quadtree descent
     frontier_stack : int32[cap]  candidate frontier ids in birth order (stale ones removed lazily)
     dirty : int32[cap], dirty_flag : uint8[cap]  nodes whose parent edge changed (re-check)
     work : int32[2 * cap]        scratch worklist / path buffer
@@ -65,10 +72,13 @@ class Tree(NamedTuple):
     prev_sibling: np.ndarray
     alive: np.ndarray
     cell_of: np.ndarray
-    cell_next: np.ndarray
-    cell_prev: np.ndarray
-    cell_head: np.ndarray
+    slot_of: np.ndarray
+    cell_count: np.ndarray
+    cell_ids: np.ndarray
+    cell_xy: np.ndarray
+    pyramid: np.ndarray
     cell_stamp: np.ndarray
+    search: np.ndarray
     frontier_stack: np.ndarray
     dirty: np.ndarray
     dirty_flag: np.ndarray
@@ -91,16 +101,18 @@ class Tree(NamedTuple):
         return int(self.meta[M_ALIVE])
 
     def alive_ids(self) -> np.ndarray:
-        """int64[n]: ids of the alive nodes, ascending (O(n_total); for tests, rows, rendering)."""
+        """int64[n]: ids of the alive nodes, ascending (O(n_total); for tests and checks)."""
         return np.flatnonzero(self.alive[: self.n_total])
 
 
 P_CELL, P_EDGE_BOUND, P_WIDTH, P_HEIGHT = 0, 1, 2, 3
 
-_PER_NODE = (
-    "xy", "parent", "first_child", "next_sibling", "prev_sibling", "alive", "cell_of",
-    "cell_next", "cell_prev", "frontier_stack", "dirty", "dirty_flag", "stamp",
-)  # fmt: skip
+# Per-node arrays and the value their new rows start with when capacity grows.
+_PER_NODE = {
+    "xy": 0, "parent": NONE, "first_child": NONE, "next_sibling": NONE, "prev_sibling": NONE,
+    "alive": 0, "cell_of": NONE, "slot_of": NONE, "frontier_stack": 0, "dirty": 0,
+    "dirty_flag": 0, "stamp": 0,
+}  # fmt: skip
 
 
 def new_tree(
@@ -109,13 +121,16 @@ def new_tree(
     height: int,
     cell_size: int = 5,
     capacity: int = 4096,
-    frontier_root: bool = False,
+    bucket: int = 64,
 ) -> Tree:
     """A tree holding only its root at ``root_xy``."""
     if cell_size <= 0:
         raise ValueError(f"cell size must be positive, got {cell_size}")
     capacity = max(int(capacity), 16)
     grid = int(math.ceil(max(width, height) / cell_size))
+    cells = grid * grid
+    levels = max(1, int(math.ceil(math.log2(grid))))
+    pyramid_size = sum((2 ** (levels - k)) ** 2 for k in range(1, levels + 1))
     i32 = np.int32
     tree = Tree(
         xy=np.zeros((capacity, 2), dtype=np.float64),
@@ -125,10 +140,13 @@ def new_tree(
         prev_sibling=np.full(capacity, NONE, dtype=i32),
         alive=np.zeros(capacity, dtype=np.uint8),
         cell_of=np.full(capacity, NONE, dtype=i32),
-        cell_next=np.full(capacity, NONE, dtype=i32),
-        cell_prev=np.full(capacity, NONE, dtype=i32),
-        cell_head=np.full(grid * grid, NONE, dtype=i32),
-        cell_stamp=np.zeros(grid * grid, dtype=i32),
+        slot_of=np.full(capacity, NONE, dtype=i32),
+        cell_count=np.zeros(cells, dtype=i32),
+        cell_ids=np.full((cells, bucket), NONE, dtype=i32),
+        cell_xy=np.zeros((cells, bucket, 2), dtype=np.float64),
+        pyramid=np.zeros(pyramid_size, dtype=i32),
+        cell_stamp=np.zeros(cells, dtype=i32),
+        search=np.zeros((64, 3), dtype=np.int64),
         frontier_stack=np.zeros(capacity, dtype=i32),
         dirty=np.zeros(capacity, dtype=i32),
         dirty_flag=np.zeros(capacity, dtype=np.uint8),
@@ -138,30 +156,42 @@ def new_tree(
         params=np.array([cell_size, 0.0, width, height], dtype=np.float64),
     )
     tree.meta[M_GRID] = grid
-    _insert_root(tree, float(root_xy[0]), float(root_xy[1]), frontier_root)
+    tree.meta[M_LEVELS] = levels
+    _insert_root(tree, float(root_xy[0]), float(root_xy[1]))
     return tree
 
 
 def reserve(tree: Tree, extra: int) -> Tree:
-    """Return ``tree`` with room for ``extra`` more nodes (reallocating, doubling, if needed)."""
-    need = tree.n_total + int(extra)
-    if need <= tree.capacity:
-        return tree
-    cap = tree.capacity
-    while cap < need:
-        cap *= 2
-    fields = {}
-    for name in _PER_NODE:
-        old = getattr(tree, name)
-        fill = NONE if old.dtype == np.int32 and name not in ("frontier_stack", "dirty", "stamp") else 0
-        new = np.full((cap,) + old.shape[1:], fill, dtype=old.dtype)
-        new[: old.shape[0]] = old
-        fields[name] = new
-    fields["work"] = np.zeros(2 * cap, dtype=np.int32)
-    return tree._replace(**fields)
+    """Return ``tree`` with room for ``extra`` more nodes, in the node arrays and in every cell
+    bucket (reallocating, doubling, when needed). Kernels that add nodes rely on it."""
+    extra = int(extra)
+    need = tree.n_total + extra
+    fields: dict[str, np.ndarray] = {}
+    if need > tree.capacity:
+        cap = tree.capacity
+        while cap < need:
+            cap *= 2
+        for name, fill in _PER_NODE.items():
+            old = getattr(tree, name)
+            new = np.full((cap,) + old.shape[1:], fill, dtype=old.dtype)
+            new[: old.shape[0]] = old
+            fields[name] = new
+        fields["work"] = np.zeros(2 * cap, dtype=np.int32)
+    bucket = tree.cell_ids.shape[1]
+    need_slots = int(tree.cell_count.max()) + extra
+    if need_slots > bucket:
+        while bucket < need_slots:
+            bucket *= 2
+        cells = tree.cell_ids.shape[0]
+        ids = np.full((cells, bucket), NONE, dtype=np.int32)
+        ids[:, : tree.cell_ids.shape[1]] = tree.cell_ids
+        xy = np.zeros((cells, bucket, 2), dtype=np.float64)
+        xy[:, : tree.cell_xy.shape[1]] = tree.cell_xy
+        fields["cell_ids"], fields["cell_xy"] = ids, xy
+    return tree._replace(**fields) if fields else tree
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _cell_index(tree, x, y):
     g = tree.meta[M_GRID]
     cs = tree.params[P_CELL]
@@ -170,34 +200,66 @@ def _cell_index(tree, x, y):
     return cy * g + cx
 
 
+@njit(cache=True, inline="always")
+def _level_offset(levels, k):
+    """Start of level ``k`` (1..levels) in the pyramid array: sum of 4^(levels - j), j < k."""
+    return ((1 << (2 * levels)) - (1 << (2 * (levels - k + 1)))) // 3
+
+
 @njit(cache=True)
+def _pyramid_add(pyramid, levels, g, c, delta):
+    cx = c % g
+    cy = c // g
+    off = 0
+    for k in range(1, levels + 1):
+        side = 1 << (levels - k)
+        pyramid[off + (cy >> k) * side + (cx >> k)] += delta
+        off += side * side
+
+
+@njit(cache=True, inline="always")
 def _cell_insert(tree, i):
     c = _cell_index(tree, tree.xy[i, 0], tree.xy[i, 1])
+    s = tree.cell_count[c]
+    tree.cell_ids[c, s] = i
+    tree.cell_xy[c, s, 0] = tree.xy[i, 0]
+    tree.cell_xy[c, s, 1] = tree.xy[i, 1]
     tree.cell_of[i] = c
-    head = tree.cell_head[c]
-    tree.cell_prev[i] = NONE
-    tree.cell_next[i] = head
-    if head != NONE:
-        tree.cell_prev[head] = i
-    tree.cell_head[c] = i
+    tree.slot_of[i] = s
+    tree.cell_count[c] = s + 1
+    _pyramid_add(tree.pyramid, tree.meta[M_LEVELS], tree.meta[M_GRID], c, 1)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _cell_remove(tree, i):
+    """Swap-remove ``i`` from its cell's bucket."""
     c = tree.cell_of[i]
-    p = tree.cell_prev[i]
-    n = tree.cell_next[i]
-    if p != NONE:
-        tree.cell_next[p] = n
-    else:
-        tree.cell_head[c] = n
-    if n != NONE:
-        tree.cell_prev[n] = p
-    tree.cell_next[i] = NONE
-    tree.cell_prev[i] = NONE
+    s = tree.slot_of[i]
+    last = tree.cell_count[c] - 1
+    if s != last:
+        moved = tree.cell_ids[c, last]
+        tree.cell_ids[c, s] = moved
+        tree.cell_xy[c, s, 0] = tree.cell_xy[c, last, 0]
+        tree.cell_xy[c, s, 1] = tree.cell_xy[c, last, 1]
+        tree.slot_of[moved] = s
+    tree.cell_ids[c, last] = NONE
+    tree.cell_count[c] = last
+    tree.slot_of[i] = NONE
+    _pyramid_add(tree.pyramid, tree.meta[M_LEVELS], tree.meta[M_GRID], c, -1)
 
 
 @njit(cache=True)
+def alive_nodes(tree, out):
+    """Write the alive ids into ``out`` (int32[>= n_alive]) by cell; returns how many."""
+    n = 0
+    for c in range(tree.cell_count.shape[0]):
+        for slot in range(tree.cell_count[c]):
+            out[n] = tree.cell_ids[c, slot]
+            n += 1
+    return n
+
+
+@njit(cache=True, inline="always")
 def _link_child(tree, c, p):
     """Push ``c`` to the front of ``p``'s child list and set its parent."""
     tree.parent[c] = p
@@ -209,7 +271,7 @@ def _link_child(tree, c, p):
     tree.first_child[p] = c
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _unlink_child(tree, c):
     p = tree.parent[c]
     prv = tree.prev_sibling[c]
@@ -224,7 +286,7 @@ def _unlink_child(tree, c):
     tree.next_sibling[c] = NONE
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _note_edge(tree, c):
     p = tree.parent[c]
     length = math.hypot(tree.xy[c, 0] - tree.xy[p, 0], tree.xy[c, 1] - tree.xy[p, 1])
@@ -233,7 +295,7 @@ def _note_edge(tree, c):
 
 
 @njit(cache=True)
-def _insert_root(tree, x, y, frontier):
+def _insert_root(tree, x, y):
     tree.xy[ROOT, 0] = x
     tree.xy[ROOT, 1] = y
     tree.parent[ROOT] = NONE
@@ -241,12 +303,9 @@ def _insert_root(tree, x, y, frontier):
     _cell_insert(tree, ROOT)
     tree.meta[M_TOTAL] = 1
     tree.meta[M_ALIVE] = 1
-    if frontier:
-        tree.frontier_stack[0] = ROOT
-        tree.meta[M_STACK] = 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def add_node(tree, flags, x, y, p):
     """Append a node at (x, y) under parent ``p``; returns its id. Capacity must be reserved."""
     i = tree.meta[M_TOTAL]
@@ -291,47 +350,136 @@ def delete_node(tree, i):
     tree.meta[M_ALIVE] -= 1
 
 
-@njit(cache=True)
-def _scan_cell(tree, c, qx, qy, best, best_d2):
-    i = tree.cell_head[c]
-    while i != NONE:
-        dx = tree.xy[i, 0] - qx
-        dy = tree.xy[i, 1] - qy
+@njit(cache=True, inline="always")
+def _scan_cell(cell_count, cell_ids, cell_xy, c, qx, qy, best, best_d2):
+    for s in range(cell_count[c]):
+        dx = cell_xy[c, s, 0] - qx
+        dy = cell_xy[c, s, 1] - qy
         d2 = dx * dx + dy * dy
-        if d2 < best_d2 or (d2 == best_d2 and i < best):
-            best = i
-            best_d2 = d2
-        i = tree.cell_next[i]
+        if d2 <= best_d2:
+            i = cell_ids[c, s]
+            if d2 < best_d2 or i < best:
+                best = i
+                best_d2 = d2
     return best, best_d2
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def _inner_bound(q, c, r, size):
+    """Distance from coordinate ``q`` (in cell ``c`` of edge ``size``) to the outside of the
+    band of cells ``c - r + 1 .. c + r - 1``: no cell of ring ``r`` is nearer along this axis."""
+    return min(q - (c - r + 1) * size, (c + r) * size - q)
+
+
+@njit(cache=True, inline="always")
+def _gap(q, i, size):
+    """Distance along one axis from coordinate ``q`` to cell ``i`` of edge ``size`` (0 inside)."""
+    return max(max(i * size - q, q - (i + 1) * size), 0.0)
+
+
+@njit(cache=True, inline="always")
 def nearest(tree, qx, qy):
-    """Id of the alive node nearest to (qx, qy) (lowest id on ties), by ring search of cells."""
-    g = tree.meta[M_GRID]
-    cs = tree.params[P_CELL]
-    c0 = _cell_index(tree, qx, qy)
-    cx = c0 % g
-    cy = c0 // g
+    """Id of the alive node nearest to (qx, qy) (lowest id on ties); see :func:`_nearest`."""
+    return _nearest(
+        tree.cell_count, tree.cell_ids, tree.cell_xy, tree.pyramid, tree.search,
+        tree.meta[M_GRID], tree.meta[M_LEVELS], tree.params[P_CELL], qx, qy,
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def _nearest(cell_count, cell_ids, cell_xy, pyramid, stack, g, levels, cs, qx, qy):
+    """Nearest alive node to (qx, qy) in the grid index (lowest id on ties).
+
+    Two levels of the grid index. First the query's cell, then those of its 8 neighbours that
+    come nearer than the best found are scanned; that settles most queries, since no farther
+    cell can be nearer once the distance to the outside of the 3 x 3 cells exceeds the best.
+    Otherwise a count quadtree over the cells is descended best-first, nearest child first,
+    skipping empty blocks and every block or cell whose nearest point is farther than the best
+    found: far queries cost O(log G) blocks instead of rings of empty cells.
+    """
+    cx = min(max(int(qx // cs), 0), g - 1)
+    cy = min(max(int(qy // cs), 0), g - 1)
+    c0 = cy * g + cx
     best = NONE
     best_d2 = np.inf
-    max_ring = max(max(cx, g - 1 - cx), max(cy, g - 1 - cy))
-    for r in range(max_ring + 1):
-        if best != NONE and r > 1:
-            lower = (r - 1) * cs  # no point of ring r is nearer than this
-            if lower * lower > best_d2:
-                break
-        for iy in range(cy - r, cy + r + 1):
-            if iy < 0 or iy >= g:
+    if cell_count[c0]:
+        best, best_d2 = _scan_cell(cell_count, cell_ids, cell_xy, c0, qx, qy, best, best_d2)
+    inner = min(_inner_bound(qx, cx, 1, cs), _inner_bound(qy, cy, 1, cs))
+    if best != NONE and inner > 0.0 and inner * inner > best_d2:
+        return best
+    for iy in range(max(cy - 1, 0), min(cy + 1, g - 1) + 1):
+        dy = _gap(qy, iy, cs)
+        for ix in range(max(cx - 1, 0), min(cx + 1, g - 1) + 1):
+            c = iy * g + ix
+            if c == c0 or cell_count[c] == 0:
                 continue
-            if iy == cy - r or iy == cy + r:
-                for ix in range(max(cx - r, 0), min(cx + r, g - 1) + 1):
-                    best, best_d2 = _scan_cell(tree, iy * g + ix, qx, qy, best, best_d2)
-            else:
-                if cx - r >= 0:
-                    best, best_d2 = _scan_cell(tree, iy * g + cx - r, qx, qy, best, best_d2)
-                if cx + r < g:
-                    best, best_d2 = _scan_cell(tree, iy * g + cx + r, qx, qy, best, best_d2)
+            dx = _gap(qx, ix, cs)
+            if dx * dx + dy * dy <= best_d2:
+                best, best_d2 = _scan_cell(cell_count, cell_ids, cell_xy, c, qx, qy, best, best_d2)
+    inner = min(_inner_bound(qx, cx, 2, cs), _inner_bound(qy, cy, 2, cs))
+    if best != NONE and inner > 0.0 and inner * inner > best_d2:
+        return best
+    # Best-first descent of the count quadtree; stack entries are (level, bx, by).
+    stack[0, 0] = levels
+    stack[0, 1] = 0
+    stack[0, 2] = 0
+    top = 1
+    while top > 0:
+        top -= 1
+        k = stack[top, 0]
+        bx = stack[top, 1]
+        by = stack[top, 2]
+        size = cs * (1 << k)
+        gx = _gap(qx, bx, size)
+        gy = _gap(qy, by, size)
+        if gx * gx + gy * gy > best_d2:
+            continue
+        if k == 1:
+            for iy in range(2 * by, min(2 * by + 2, g)):
+                for ix in range(2 * bx, min(2 * bx + 2, g)):
+                    c = iy * g + ix
+                    if cell_count[c] == 0 or (abs(ix - cx) <= 1 and abs(iy - cy) <= 1):
+                        continue
+                    dx = _gap(qx, ix, cs)
+                    dy = _gap(qy, iy, cs)
+                    if dx * dx + dy * dy <= best_d2:
+                        best, best_d2 = _scan_cell(cell_count, cell_ids, cell_xy, c, qx, qy, best, best_d2)
+            continue
+        # children, pushed farthest first so that the nearest is searched first
+        n = 0
+        child_off = _level_offset(levels, k - 1)
+        child_side = 1 << (levels - k + 1)
+        for j in range(4):
+            kx = 2 * bx + (j & 1)
+            ky = 2 * by + (j >> 1)
+            if kx << (k - 1) >= g or ky << (k - 1) >= g:
+                continue
+            if k > 1 and pyramid[child_off + ky * child_side + kx] == 0:
+                continue
+            dx = _gap(qx, kx, size * 0.5)
+            dy = _gap(qy, ky, size * 0.5)
+            if dx * dx + dy * dy > best_d2:
+                continue
+            stack[top + n, 0] = k - 1
+            stack[top + n, 1] = kx
+            stack[top + n, 2] = ky
+            n += 1
+        # order the n new entries by lower bound, descending (insertion sort of <= 4)
+        for a in range(top + 1, top + n):
+            e1 = stack[a, 1]
+            e2 = stack[a, 2]
+            da = _gap(qx, e1, size * 0.5) ** 2 + _gap(qy, e2, size * 0.5) ** 2
+            b = a
+            while b > top:
+                db = _gap(qx, stack[b - 1, 1], size * 0.5) ** 2 + _gap(qy, stack[b - 1, 2], size * 0.5) ** 2
+                if db >= da:
+                    break
+                stack[b, 1] = stack[b - 1, 1]
+                stack[b, 2] = stack[b - 1, 2]
+                b -= 1
+            stack[b, 1] = e1
+            stack[b, 2] = e2
+        top += n
     return best
 
 
@@ -432,11 +580,9 @@ def invalidate(tree, km, clearance):
         # 2. every node of the cells within cr of those cells is a candidate
         if all_cells:
             for c in range(g * g):
-                i = tree.cell_head[c]
-                while i != NONE:
-                    tree.work[top] = i
+                for slot in range(tree.cell_count[c]):
+                    tree.work[top] = tree.cell_ids[c, slot]
                     top += 1
-                    i = tree.cell_next[i]
         else:
             for j in range(n_cells):
                 c0 = tree.work[base + j]
@@ -448,11 +594,9 @@ def invalidate(tree, km, clearance):
                         if tree.cell_stamp[c] == s_cand:
                             continue
                         tree.cell_stamp[c] = s_cand
-                        i = tree.cell_head[c]
-                        while i != NONE:
-                            tree.work[top] = i
+                        for slot in range(tree.cell_count[c]):
+                            tree.work[top] = tree.cell_ids[c, slot]
                             top += 1
-                            i = tree.cell_next[i]
         km.counters[C_NEW_OBSTACLES] = 0
     top = _drain_dirty(tree, top)
     deleted = 0

@@ -72,10 +72,10 @@ def _draw(km, tree, rx, ry, heading, out):
                 out[y, x, 0], out[y, x, 1], out[y, x, 2] = 128, 128, 128
             else:
                 out[y, x, 0], out[y, x, 1], out[y, x, 2] = 0, 0, 0
-    # The graph: alive nodes through the cell lists (no scan of dead ids).
-    for c in range(tree.cell_head.shape[0]):
-        i = tree.cell_head[c]
-        while i != rrt.NONE:
+    # The graph: alive nodes through the cell buckets (no scan of dead ids).
+    for c in range(tree.cell_count.shape[0]):
+        for slot in range(tree.cell_count[c]):
+            i = tree.cell_ids[c, slot]
             p = tree.parent[i]
             xi = pixel_of(tree.xy[i, 0])
             yi = pixel_of(tree.xy[i, 1])
@@ -83,7 +83,6 @@ def _draw(km, tree, rx, ry, heading, out):
                 _line(out, xi, yi, pixel_of(tree.xy[p, 0]), pixel_of(tree.xy[p, 1]))
             else:
                 _put(out, xi, yi, 0, 0, 255)
-            i = tree.cell_next[i]
     px = pixel_of(rx)
     py = pixel_of(ry)
     for oy in range(-ROBOT_RADIUS, ROBOT_RADIUS + 1):
