@@ -1,0 +1,125 @@
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import polars as pl
+import pytest
+
+from graphsparse_cli.cli.app import main
+from graphsparse_cli.experiments.results import EPISODE_SCHEMA, TRACE_SCHEMA
+
+
+def run(argv, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    out, err = capsys.readouterr()
+    return exit_info.value.code, out, err
+
+
+@pytest.mark.parametrize(
+    "args, says",
+    [
+        (["--density", "foggy"], "sparse"),
+        (["--moves", "0"], "positive"),
+        (["--moves", "-5"], "positive"),
+        (["--episodes", "0"], "positive"),
+        (["--prune-frac", "1.0"], "[0, 1)"),
+        (["--prune-frac", "-0.1"], "[0, 1)"),
+        (["--growth-budget", "0"], "positive"),
+        (["--pruner", "magic"], "accepted"),
+        (["--time-limit", "0"], "> 0"),
+        (["--moves", "abc"], "integer"),
+    ],
+)
+def test_bad_eval_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, args, says):
+    out = tmp_path / "res"
+    code, stdout, err = run(["eval", "--out", str(out), "--episodes", "1", *args], capsys)
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("gsparse: error:") and says in lines[0]
+    assert not out.exists()
+
+
+def test_unwritable_out_is_rejected(tmp_path, capsys):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    code, _, err = run(["eval", "--out", str(blocker / "sub"), "--episodes", "1"], capsys)
+    assert code == 2 and "not a folder" in err and len(err.strip().splitlines()) == 1
+    assert blocker.read_text() == "x"
+
+
+def _files(folder: Path, prefix: str) -> list[Path]:
+    return sorted(folder.glob(f"{prefix}-*.parquet"))
+
+
+def test_eval_writes_episodes_and_traces_and_never_overwrites(tmp_path, capsys):
+    out = tmp_path / "res"
+    argv = ["eval", "--out", str(out), "--episodes", "2", "--moves", "8", "--workers", "1", "--no-progress"]
+    code, stdout, _ = run(argv, capsys)
+    assert code == 0 and "random" in stdout and "vs none" in stdout
+    episodes, traces = _files(out, "episodes"), _files(out, "traces")
+    assert episodes and traces
+    rows = pl.read_parquet(episodes)
+    assert rows.height == 4 and set(rows["pruner"]) == {"none", "random"}
+    assert rows.columns == EPISODE_SCHEMA.names
+    assert sorted(rows.filter(pl.col("pruner") == "none")["seed"]) == [0, 1]
+    assert pl.read_parquet(traces).columns == TRACE_SCHEMA.names
+    before = {p: p.read_bytes() for p in out.iterdir()}
+    code, _, _ = run(argv, capsys)
+    assert code == 0
+    after = {p: p.read_bytes() for p in out.iterdir()}
+    assert len(after) > len(before) and all(after[p] == b for p, b in before.items())
+    both = pl.read_parquet(_files(out, "episodes"))
+    assert both.height == 8 and both["run_id"].n_unique() == 2
+    timing = {"wall_s", "sim_s", "pruner_s", "run_id", "timestamp"}
+    first, second = (both.filter(pl.col("run_id") == r).drop(timing).sort("pruner", "seed") for r in both["run_id"].unique())
+    assert first.equals(second)  # same seed, same config: same rows
+
+
+def test_ctrl_c_keeps_finished_episodes(tmp_path):
+    out = tmp_path / "res"
+    cmd = [sys.executable, "-m", "graphsparse_cli.cli.app", "eval", "--out", str(out),
+           "--episodes", "400", "--moves", "20", "--workers", "1"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    seen = ""
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:  # wait until a few episodes finished
+        chunk = os.read(proc.stderr.fileno(), 4096).decode()
+        seen += chunk
+        if "| 3/800" in seen or "| 4/800" in seen:
+            break
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    assert "interrupted" in stderr and str(out) in stderr
+    rows = pl.read_parquet(_files(out, "episodes"))
+    assert 3 <= rows.height < 800
+
+
+def test_render_writes_the_panels_and_refuses_to_overwrite(tmp_path, capsys):
+    argv = ["render", "--density", "sparse", "--seed", "1", "--moves", "15", "--out", str(tmp_path), "--scale", "2"]
+    code, stdout, _ = run(argv, capsys)
+    assert code == 0
+    pngs = sorted(tmp_path.glob("*.png"))
+    assert [p.name.rsplit("-", 1)[1] for p in pngs] == ["none.png", "random.png", "world.png"]
+    for p in pngs:
+        image = cv2.imread(str(p))
+        assert image.shape == (500 + 30, 500, 3)
+    code, _, err = run(argv, capsys)
+    assert code == 2 and "exists" in err
+
+
+def test_render_video(tmp_path, capsys):
+    code, _, _ = run(["render", "--moves", "6", "--pruner", "random", "--video", "--out", str(tmp_path), "--scale", "1"], capsys)
+    assert code == 0
+    (mp4,) = tmp_path.glob("*.mp4")
+    cap = cv2.VideoCapture(str(mp4))
+    ok, frame = cap.read()
+    assert ok and frame.shape == (280, 250, 3)
