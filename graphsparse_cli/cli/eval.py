@@ -55,7 +55,10 @@ def eval_command(
     )
     outcome = evaluate(config, names, episodes, seed, out, n_workers, progress=progress)
     if outcome.rows:
-        typer.echo(format_table(summarize(pl.DataFrame(outcome.rows))))
+        summary = summarize(pl.DataFrame(outcome.rows))
+        order = {name: i for i, name in enumerate(names)}
+        summary = summary.sort(pl.col("pruner").replace_strict(order, return_dtype=pl.Int64))
+        typer.echo(format_table(summary))
     saved = f"{len(outcome.rows)} episodes in {out}/ (run {outcome.run_id})"
     if outcome.interrupted:
         typer.echo(f"interrupted after {outcome.wall_s:.1f} s: {saved}; rerun to start a new run", err=True)

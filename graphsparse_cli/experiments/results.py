@@ -5,8 +5,9 @@ A results folder holds two kinds of files, told apart by their name:
 - ``episodes-<run_id>-part<k>.parquet``: one row per (pruner, episode), schema :data:`EPISODE_SCHEMA`;
 - ``traces-<run_id>-part<k>.parquet``: one row per (pruner, episode, timestep), :data:`TRACE_SCHEMA`.
 
-Every run writes its own files (the run id is in the name) and flushes a new part every few
-seconds, so an interrupted run keeps what it finished. A part is written to a temporary file and
+Every run writes its own files (the run id is in the name) and flushes finished episodes as a
+new part every 20 s and when it stops: Ctrl-C or SIGTERM saves every finished episode; a hard
+kill (SIGKILL, power loss) loses at most the last 20 s of finished episodes. A part is written to a temporary file and
 hard-linked into place, which fails instead of replacing an existing file: nothing is ever
 overwritten. Read the whole folder with ``polars.read_parquet(folder / "episodes-*.parquet")``.
 """
@@ -135,7 +136,7 @@ def write_bytes_new(data: bytes, path: Path) -> None:
 class ResultsWriter:
     """Buffers finished episodes and flushes them as new parts of one run's files."""
 
-    def __init__(self, out_dir: Path, run_id: str, flush_every_s: float = 5.0) -> None:
+    def __init__(self, out_dir: Path, run_id: str, flush_every_s: float = 20.0) -> None:
         self.out_dir = Path(out_dir)
         self.run_id = run_id
         self.flush_every_s = flush_every_s

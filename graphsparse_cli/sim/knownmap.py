@@ -157,7 +157,7 @@ def pixel_of(v):
     return int(math.floor(v + 0.5))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _spread(flags, x, y, disk, bit):
     h, w = flags.shape
     for k in range(disk.shape[0]):
@@ -167,34 +167,50 @@ def _spread(flags, x, y, disk, bit):
             flags[py, px] |= bit
 
 
+# The kernels below take the arrays they touch, not the KnownMap tuple: numba copies a large
+# tuple at every call, which costs more than the work of a call on a pixel.
+
+
+@njit(cache=True, inline="always")
+def _mark_free(flags, counters, reach, frontier, x, y):
+    f = flags[y, x]
+    if f & FREE_SEEN:
+        return 0
+    flags[y, x] = f | FREE_SEEN
+    counters[C_OBSERVED_FREE] += 1
+    _spread(flags, x, y, reach, NEAR_EXPLORED)
+    _spread(flags, x, y, frontier, NEAR_FREE)
+    return 1
+
+
+@njit(cache=True, inline="always")
+def _mark_obstacle(flags, counters, new_obstacles, clearance, corridor, x, y):
+    f = flags[y, x]
+    if f & OBSTACLE_KNOWN:
+        return 0
+    flags[y, x] = f | OBSTACLE_KNOWN
+    counters[C_KNOWN_OBSTACLES] += 1
+    _spread(flags, x, y, clearance, NEAR_OBSTACLE)
+    _spread(flags, x, y, corridor, CORRIDOR)
+    n = counters[C_NEW_OBSTACLES]
+    new_obstacles[n, 0] = x
+    new_obstacles[n, 1] = y
+    counters[C_NEW_OBSTACLES] = n + 1
+    return 1
+
+
 @njit(cache=True)
 def mark_free(km, x, y):
     """Mark pixel (x, y) observed free and update the masks; returns 1 if it was new."""
-    f = km.flags[y, x]
-    if f & FREE_SEEN:
-        return 0
-    km.flags[y, x] = f | FREE_SEEN
-    km.counters[C_OBSERVED_FREE] += 1
-    _spread(km.flags, x, y, km.disk_reach, NEAR_EXPLORED)
-    _spread(km.flags, x, y, km.disk_frontier, NEAR_FREE)
-    return 1
+    return _mark_free(km.flags, km.counters, km.disk_reach, km.disk_frontier, x, y)
 
 
 @njit(cache=True)
 def mark_obstacle(km, x, y):
     """Mark pixel (x, y) a known obstacle, update the masks, queue it for invalidation."""
-    f = km.flags[y, x]
-    if f & OBSTACLE_KNOWN:
-        return 0
-    km.flags[y, x] = f | OBSTACLE_KNOWN
-    km.counters[C_KNOWN_OBSTACLES] += 1
-    _spread(km.flags, x, y, km.disk_clearance, NEAR_OBSTACLE)
-    _spread(km.flags, x, y, km.disk_corridor, CORRIDOR)
-    n = km.counters[C_NEW_OBSTACLES]
-    km.new_obstacles[n, 0] = x
-    km.new_obstacles[n, 1] = y
-    km.counters[C_NEW_OBSTACLES] = n + 1
-    return 1
+    return _mark_obstacle(
+        km.flags, km.counters, km.new_obstacles, km.disk_clearance, km.disk_corridor, x, y
+    )
 
 
 @njit(cache=True)
@@ -204,47 +220,58 @@ def cast_fov(km, x, y, heading, mark, write_fov):
     With ``mark`` the known map is updated (sensing); with ``write_fov`` the visible cone pixels
     are set to 1 in ``km.fov_buf`` (rendering). Returns newly observed free pixels.
     """
-    flags = km.flags
+    return _cast(
+        km.flags, km.counters, km.new_obstacles, km.disk_clearance, km.disk_corridor,
+        km.disk_reach, km.disk_frontier, km.ray_offsets, km.ray_norm, km.ray_ptr, km.ray_cells,
+        km.fov[1], km.fov_buf, x, y, heading, mark, write_fov,
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def _cast(
+    flags, counters, new_obstacles, clearance, corridor, reach, frontier,
+    offsets, norms, ptr, cells, cos_half, fov_out, x, y, heading, mark, write_fov,
+):  # fmt: skip
     h, w = flags.shape
     rx = pixel_of(x)
     ry = pixel_of(y)
     c = math.cos(heading)
     s = math.sin(heading)
-    cos_half = km.fov[1]
-    fov_out = km.fov_buf
     gained = 0
     if not (0 <= rx < w and 0 <= ry < h):
         return 0
-    for k in range(km.ray_offsets.shape[0]):
-        dx = km.ray_offsets[k, 0]
-        dy = km.ray_offsets[k, 1]
-        if k > 0 and dx * c + dy * s < cos_half * km.ray_norm[k] - 1e-9:
+    for k in range(offsets.shape[0]):
+        dx = offsets[k, 0]
+        dy = offsets[k, 1]
+        if k > 0 and dx * c + dy * s < cos_half * norms[k] - 1e-9:
             continue
         tx = rx + dx
         ty = ry + dy
         if not (0 <= tx < w and 0 <= ty < h):
             continue
         blocked = False
-        for j in range(km.ray_ptr[k], km.ray_ptr[k + 1] - 1):  # cells before the target
-            cx = rx + km.ray_cells[j, 0]
-            cy = ry + km.ray_cells[j, 1]
+        for j in range(ptr[k], ptr[k + 1] - 1):  # cells before the target
+            cx = rx + cells[j, 0]
+            cy = ry + cells[j, 1]
             if not (0 <= cx < w and 0 <= cy < h):
                 blocked = True
                 break
-            if flags[cy, cx] & OBSTACLE:
-                if mark:
-                    mark_obstacle(km, cx, cy)
+            f = flags[cy, cx]
+            if f & OBSTACLE:
+                if mark and not f & OBSTACLE_KNOWN:
+                    _mark_obstacle(flags, counters, new_obstacles, clearance, corridor, cx, cy)
                 blocked = True
                 break
         if blocked:
             continue
         if write_fov:
             fov_out[ty, tx] = 1
-        if mark:
-            if flags[ty, tx] & OBSTACLE:
-                mark_obstacle(km, tx, ty)
+        f = flags[ty, tx]
+        if mark and not f & (FREE_SEEN | OBSTACLE_KNOWN):
+            if f & OBSTACLE:
+                _mark_obstacle(flags, counters, new_obstacles, clearance, corridor, tx, ty)
             else:
-                gained += mark_free(km, tx, ty)
+                gained += _mark_free(flags, counters, reach, frontier, tx, ty)
     return gained
 
 

@@ -1,0 +1,52 @@
+"""Episode wall time per configuration, one core, kernels warm (JIT load excluded).
+
+Configs: sparse / moderate / dense at 100 moves, dense at 1000 and 2000 moves, each with the
+none and random pruners, lambda_M = lambda_R = moves, on world seeds 0..n-1 (paired).
+
+Run:  python benchmarks/bench_episodes.py [--episodes-100 10] [--episodes-long 3]
+Last line: ``dense_2000_unpruned_wall_s: <mean seconds>`` (target <= 15 s on one core).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # repo root
+
+from graphsparse_cli.config import make_sim_config  # noqa: E402
+from graphsparse_cli.experiments.episode import run_episode, warm_up  # noqa: E402
+from graphsparse_cli.prune.base import make_pruner  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--episodes-100", type=int, default=10)
+    ap.add_argument("--episodes-long", type=int, default=3)
+    args = ap.parse_args()
+    warm_up()
+    configs = [("sparse", 100), ("moderate", 100), ("dense", 100), ("dense", 1000), ("dense", 2000)]
+    print(f"{'config':<14} {'pruner':<7} {'n':>3} {'wall s mean':>11} {'min':>7} {'max':>7} "
+          f"{'sim s':>7} {'pruner s':>8} {'moves':>6} {'nodes end':>9} {'coverage %':>10}")
+    headline = float("nan")
+    for density, moves in configs:
+        n = args.episodes_100 if moves == 100 else args.episodes_long
+        config = make_sim_config(density, moves)
+        for name in ("none", "random"):
+            rows = [run_episode(config, make_pruner(name), seed).row for seed in range(n)]
+            wall = [r["wall_s"] for r in rows]
+            mean = statistics.fmean
+            print(f"{density + ' ' + str(moves):<14} {name:<7} {n:>3} {mean(wall):>11.3f} {min(wall):>7.3f} "
+                  f"{max(wall):>7.3f} {mean(r['sim_s'] for r in rows):>7.3f} "
+                  f"{mean(r['pruner_s'] for r in rows):>8.3f} {mean(r['moves'] for r in rows):>6.0f} "
+                  f"{mean(r['nodes_end'] for r in rows):>9.0f} {mean(r['coverage_pct'] for r in rows):>10.2f}",
+                  flush=True)
+            if (density, moves, name) == ("dense", 2000, "none"):
+                headline = mean(wall)
+    print(f"dense_2000_unpruned_wall_s: {headline:.2f}")
+
+
+if __name__ == "__main__":
+    main()
