@@ -445,41 +445,23 @@ def _nearest(cell_count, cell_ids, cell_xy, pyramid, stack, g, levels, cs, qx, q
                     if dx * dx + dy * dy <= best_d2:
                         best, best_d2 = _scan_cell(cell_count, cell_ids, cell_xy, c, qx, qy, best, best_d2)
             continue
-        # children, pushed farthest first so that the nearest is searched first
-        n = 0
+        # children, pushed farthest first so that the one nearest the query pops first: the
+        # diagonal opposite, then the two beside, then the quadrant toward the query
         child_off = _level_offset(levels, k - 1)
         child_side = 1 << (levels - k + 1)
+        ax = 1 if qx >= (bx + 0.5) * size else 0
+        ay = 1 if qy >= (by + 0.5) * size else 0
         for j in range(4):
-            kx = 2 * bx + (j & 1)
-            ky = 2 * by + (j >> 1)
+            kx = 2 * bx + (ax ^ (1 - (j >> 1)))  # j: 0 flips both, 1 flips x, 2 flips y
+            ky = 2 * by + (ay ^ (1 - (j & 1)))
             if kx << (k - 1) >= g or ky << (k - 1) >= g:
                 continue
-            if k > 1 and pyramid[child_off + ky * child_side + kx] == 0:
+            if pyramid[child_off + ky * child_side + kx] == 0:
                 continue
-            dx = _gap(qx, kx, size * 0.5)
-            dy = _gap(qy, ky, size * 0.5)
-            if dx * dx + dy * dy > best_d2:
-                continue
-            stack[top + n, 0] = k - 1
-            stack[top + n, 1] = kx
-            stack[top + n, 2] = ky
-            n += 1
-        # order the n new entries by lower bound, descending (insertion sort of <= 4)
-        for a in range(top + 1, top + n):
-            e1 = stack[a, 1]
-            e2 = stack[a, 2]
-            da = _gap(qx, e1, size * 0.5) ** 2 + _gap(qy, e2, size * 0.5) ** 2
-            b = a
-            while b > top:
-                db = _gap(qx, stack[b - 1, 1], size * 0.5) ** 2 + _gap(qy, stack[b - 1, 2], size * 0.5) ** 2
-                if db >= da:
-                    break
-                stack[b, 1] = stack[b - 1, 1]
-                stack[b, 2] = stack[b - 1, 2]
-                b -= 1
-            stack[b, 1] = e1
-            stack[b, 2] = e2
-        top += n
+            stack[top, 0] = k - 1
+            stack[top, 1] = kx
+            stack[top, 2] = ky
+            top += 1
     return best
 
 
