@@ -23,7 +23,7 @@ def eval_command(
     growth_budget: Annotated[
         Optional[int], typer.Option(help="Growth-attempt budget lambda_R [default: = --moves].")
     ] = None,
-    episodes: Annotated[int, typer.Option(help="Episodes per pruner (episode i on world seed + i).")] = 40,
+    episodes: Annotated[int, typer.Option(help="Episodes per pruner (episode i on world seed + i).")] = 200,
     pruner: Annotated[str, typer.Option(help="Comma list of pruners: none, random.")] = "none,random",
     seed: Annotated[int, typer.Option(help="Base world seed.")] = 0,
     workers: Annotated[
