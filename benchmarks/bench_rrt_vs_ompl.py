@@ -23,14 +23,22 @@ import time
 
 import numpy as np
 from numba import njit
-from ompl import base as ob, geometric as og, util as ou
+from ompl import base as ob
+from ompl import geometric as og
+from ompl import util as ou
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # repo root
 
 from graphsparse_cli.config import TreeConfig, WorldConfig
 from graphsparse_cli.explore import rrt
 from graphsparse_cli.sim.knownmap import (
-    NEAR_EXPLORED, NEAR_OBSTACLE, OBSTACLE, disk_offsets, mark_free, mark_obstacle, new_known_map,
+    NEAR_EXPLORED,
+    NEAR_OBSTACLE,
+    OBSTACLE,
+    disk_offsets,
+    mark_free,
+    mark_obstacle,
+    new_known_map,
 )  # fmt: skip
 from graphsparse_cli.sim.rng import make_state
 from graphsparse_cli.sim.world import STREAM_TREE, episode_streams, make_world

@@ -5,7 +5,7 @@ import pytest
 
 from graphsparse_cli.config import SimConfig, make_sim_config
 from graphsparse_cli.explore import rrt
-from graphsparse_cli.sim.knownmap import C_NEW_OBSTACLES, mark_free, mark_obstacle, new_known_map
+from graphsparse_cli.sim.knownmap import C_NEW_OBSTACLES, mark_free, mark_obstacle, new_known_map, sense
 from graphsparse_cli.sim.rng import make_state
 from graphsparse_cli.sim.world import make_world
 
@@ -28,6 +28,14 @@ def known_world(seed: int = 0, density: str = "dense"):
 @pytest.fixture(scope="session")
 def dense_known():
     return known_world(0, "dense")
+
+
+def sensed_world(seed: int, density: str = "dense"):
+    """A world and its known map after one sensing from the start: (world, known map)."""
+    world = make_world(seed, make_sim_config(density).world)
+    km = new_known_map(world.obstacles)
+    sense(km, *world.start, world.heading)
+    return world, km
 
 
 def grown_tree(km, start, n: int, seed: int = 0, cell_size: int = 5) -> rrt.Tree:

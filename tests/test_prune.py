@@ -1,7 +1,5 @@
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -11,7 +9,13 @@ from graphsparse_cli.config import make_sim_config
 from graphsparse_cli.experiments.episode import Episode
 from graphsparse_cli.explore import rrt
 from graphsparse_cli.prune.base import (
-    Pruner, PruneView, RandomPruner, patch_of, patch_shares, prune_budget, select_prune,
+    Pruner,
+    PruneView,
+    RandomPruner,
+    patch_of,
+    patch_shares,
+    prune_budget,
+    select_prune,
 )
 
 

@@ -3,15 +3,15 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from conftest import grown_tree, known_world, sensed_world
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from naive import brute_nearest_d2, check_tree, pix
 
-from conftest import grown_tree, known_world
 from graphsparse_cli.explore import rrt
-from graphsparse_cli.sim.knownmap import NEAR_EXPLORED, NEAR_OBSTACLE, mark_obstacle, new_known_map, sense
+from graphsparse_cli.sim.knownmap import NEAR_EXPLORED, NEAR_OBSTACLE, mark_obstacle
 from graphsparse_cli.sim.rng import make_state
 from graphsparse_cli.sim.world import make_world
-from naive import brute_nearest_d2, check_tree, pix
 
 _, DENSE_KM = known_world(0, "dense")
 DENSE_START = make_world(0).start
@@ -72,9 +72,7 @@ def test_tree_stays_a_tree_under_growth_and_deletion(ops, seed):
 
 
 def test_growth_obeys_the_acceptance_rules():
-    world = make_world(5)
-    km = new_known_map(world.obstacles)
-    sense(km, *world.start, world.heading)
+    world, km = sensed_world(5)
     tree = grown_tree(km, world.start, 2000, 1)
     ids = tree.alive_ids()[1:]
     assert tree.n_alive == 2001
@@ -86,9 +84,7 @@ def test_growth_obeys_the_acceptance_rules():
 
 
 def test_invalidation_removes_every_violating_node_and_keeps_a_tree():
-    world = make_world(2)
-    km = new_known_map(world.obstacles)
-    sense(km, *world.start, world.heading)
+    world, km = sensed_world(2)
     tree = grown_tree(km, world.start, 3000, 4)
     rng = np.random.default_rng(0)
     # Make a patch of obstacles known in the middle of the tree, as a new map update would.
@@ -106,9 +102,7 @@ def test_invalidation_removes_every_violating_node_and_keeps_a_tree():
 
 
 def test_root_is_never_deleted_by_invalidation():
-    world = make_world(1)
-    km = new_known_map(world.obstacles)
-    sense(km, *world.start, world.heading)
+    world, km = sensed_world(1)
     tree = grown_tree(km, world.start, 200, 0)
     sx, sy = (pix(v) for v in world.start)
     mark_obstacle(km, sx + 1, sy)  # root now violates the clearance
@@ -118,9 +112,7 @@ def test_root_is_never_deleted_by_invalidation():
 
 
 def test_frontier_selection_prefers_the_newest_visible_node():
-    world = make_world(3)
-    km = new_known_map(world.obstacles)
-    sense(km, *world.start, world.heading)
+    world, km = sensed_world(3)
     tree = grown_tree(km, world.start, 1500, 2)
     rx, ry = world.start
     best = rrt.newest_visible_frontier(tree, km.flags, rx, ry)

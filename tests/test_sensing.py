@@ -4,14 +4,22 @@ import math
 
 import numpy as np
 import pytest
+from naive import dilate, pix
 
 from graphsparse_cli.config import make_sim_config
 from graphsparse_cli.sim.knownmap import (
-    CORRIDOR, FREE_SEEN, NEAR_EXPLORED, NEAR_FREE, NEAR_OBSTACLE, OBSTACLE_KNOWN,
-    collides, fov_mask, new_known_map, sense,
+    CORRIDOR,
+    FREE_SEEN,
+    NEAR_EXPLORED,
+    NEAR_FREE,
+    NEAR_OBSTACLE,
+    OBSTACLE_KNOWN,
+    collides,
+    fov_mask,
+    new_known_map,
+    sense,
 )
 from graphsparse_cli.sim.world import make_world
-from naive import dilate, pix
 
 
 def _poses(world, rng, n):

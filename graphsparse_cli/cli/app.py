@@ -11,8 +11,8 @@ import sys
 import typer
 
 from graphsparse_cli.cli import eval as eval_cmd
-from graphsparse_cli.cli.common import Abort, ClickException
 from graphsparse_cli.cli import render as render_cmd
+from graphsparse_cli.cli.common import Abort, ClickException
 
 app = typer.Typer(
     name="gsparse",

@@ -23,7 +23,7 @@ from graphsparse_cli import __version__
 from graphsparse_cli.config import SimConfig
 from graphsparse_cli.explore import rrt
 from graphsparse_cli.explore.explorer import R_HEADING, R_X, R_Y, Explorer
-from graphsparse_cli.prune.base import PruneView, Pruner, prune_budget, select_prune
+from graphsparse_cli.prune.base import Pruner, PruneView, prune_budget, select_prune
 from graphsparse_cli.sim.knownmap import C_FREE_TOTAL, C_OBSERVED_FREE
 from graphsparse_cli.sim.render import render_frame
 from graphsparse_cli.sim.world import make_world

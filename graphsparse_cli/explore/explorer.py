@@ -33,8 +33,8 @@ from graphsparse_cli.sim.knownmap import (
     cast_fov,
     collides,
     new_known_map,
-    sense,
     segment_blocked,
+    sense,
 )
 from graphsparse_cli.sim.rng import make_state
 from graphsparse_cli.sim.world import STREAM_TREE, World, episode_streams

@@ -22,10 +22,10 @@ import numpy as np
 from numba import njit
 
 from graphsparse_cli.sim.knownmap import (
+    C_NEW_OBSTACLES,
     NEAR_EXPLORED,
     NEAR_FREE,
     NEAR_OBSTACLE,
-    C_NEW_OBSTACLES,
     pixel_of,
     segment_blocked,
 )

@@ -91,23 +91,38 @@ def disk_offsets(radius: float) -> np.ndarray:
     return np.stack([dx[keep], dy[keep]], axis=1)[order].astype(np.int32)
 
 
+@njit(cache=True)
+def line_cells(x0, y0, x1, y1, out):
+    """Write the integer (Bresenham) cells from (x0, y0) to (x1, y1), both ends included, into
+    ``out`` (int32[>= max(|dx|, |dy|) + 1, 2], mutated); returns how many."""
+    dx = abs(x1 - x0)
+    dy = abs(y1 - y0)
+    sx = 1 if x1 > x0 else -1
+    sy = 1 if y1 > y0 else -1
+    err = dx - dy
+    x = x0
+    y = y0
+    n = 0
+    while True:
+        out[n, 0] = x
+        out[n, 1] = y
+        n += 1
+        if x == x1 and y == y1:
+            return n
+        e2 = 2 * err
+        if e2 > -dy:
+            err -= dy
+            x += sx
+        if e2 < dx:
+            err += dx
+            y += sy
+
+
 def bresenham(dx: int, dy: int) -> list[tuple[int, int]]:
     """Integer cells of the line from (0, 0) to (dx, dy), origin excluded, target included."""
-    cells = []
-    x = y = 0
-    ax, ay = abs(dx), abs(dy)
-    sx, sy = (1 if dx > 0 else -1), (1 if dy > 0 else -1)
-    err = ax - ay
-    while (x, y) != (dx, dy):
-        e2 = 2 * err
-        if e2 > -ay:
-            err -= ay
-            x += sx
-        if e2 < ax:
-            err += ax
-            y += sy
-        cells.append((x, y))
-    return cells
+    out = np.empty((max(abs(dx), abs(dy)) + 1, 2), dtype=np.int32)
+    n = line_cells(0, 0, dx, dy, out)
+    return [(int(x), int(y)) for x, y in out[1:n]]
 
 
 @lru_cache(maxsize=8)
@@ -167,8 +182,8 @@ def _spread(flags, x, y, disk, bit):
             flags[py, px] |= bit
 
 
-# The kernels below take the arrays they touch, not the KnownMap tuple: numba copies a large
-# tuple at every call, which costs more than the work of a call on a pixel.
+# The per-pixel kernels below take the arrays they touch rather than the KnownMap tuple, which
+# measured faster in the sensing loop.
 
 
 @njit(cache=True, inline="always")

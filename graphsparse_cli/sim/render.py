@@ -12,7 +12,7 @@ import numpy as np
 from numba import njit
 
 from graphsparse_cli.explore import rrt
-from graphsparse_cli.sim.knownmap import FREE_SEEN, OBSTACLE_KNOWN, KnownMap, cast_fov, pixel_of
+from graphsparse_cli.sim.knownmap import FREE_SEEN, OBSTACLE_KNOWN, KnownMap, cast_fov, line_cells, pixel_of
 
 UNKNOWN = (0, 0, 0)
 FREE = (128, 128, 128)
@@ -33,26 +33,10 @@ def _put(out, x, y, r, g, b):
 
 
 @njit(cache=True)
-def _line(out, x0, y0, x1, y1):
-    """Bresenham line in the graph colour."""
-    dx = abs(x1 - x0)
-    dy = abs(y1 - y0)
-    sx = 1 if x1 > x0 else -1
-    sy = 1 if y1 > y0 else -1
-    err = dx - dy
-    x = x0
-    y = y0
-    while True:
-        _put(out, x, y, 0, 0, 255)
-        if x == x1 and y == y1:
-            break
-        e2 = 2 * err
-        if e2 > -dy:
-            err -= dy
-            x += sx
-        if e2 < dx:
-            err += dx
-            y += sy
+def _line(out, cells, x0, y0, x1, y1):
+    """Draw a line in the graph colour; ``cells`` is scratch for its pixels."""
+    for k in range(line_cells(x0, y0, x1, y1, cells)):
+        _put(out, cells[k, 0], cells[k, 1], 0, 0, 255)
 
 
 @njit(cache=True)
@@ -73,6 +57,7 @@ def _draw(km, tree, rx, ry, heading, out):
             else:
                 out[y, x, 0], out[y, x, 1], out[y, x, 2] = 0, 0, 0
     # The graph: alive nodes through the cell buckets (no scan of dead ids).
+    cells = np.empty((h + w + 1, 2), dtype=np.int32)
     for c in range(tree.cell_count.shape[0]):
         for slot in range(tree.cell_count[c]):
             i = tree.cell_ids[c, slot]
@@ -80,7 +65,7 @@ def _draw(km, tree, rx, ry, heading, out):
             xi = pixel_of(tree.xy[i, 0])
             yi = pixel_of(tree.xy[i, 1])
             if p != rrt.NONE:
-                _line(out, xi, yi, pixel_of(tree.xy[p, 0]), pixel_of(tree.xy[p, 1]))
+                _line(out, cells, xi, yi, pixel_of(tree.xy[p, 0]), pixel_of(tree.xy[p, 1]))
             else:
                 _put(out, xi, yi, 0, 0, 255)
     px = pixel_of(rx)
