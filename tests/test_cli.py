@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -84,23 +85,28 @@ def test_eval_writes_episodes_and_traces_and_never_overwrites(tmp_path, capsys):
 
 def test_ctrl_c_keeps_finished_episodes(tmp_path):
     out = tmp_path / "res"
+    total = 2 * 5000
     cmd = [sys.executable, "-m", "graphsparse_cli.cli.app", "eval", "--out", str(out),
-           "--episodes", "400", "--moves", "20", "--workers", "1"]
+           "--episodes", "5000", "--moves", "30", "--workers", "1"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
     seen = ""
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:  # wait until a few episodes finished
+    done = 0
+    deadline = time.monotonic() + 180
+    while done < 3 and time.monotonic() < deadline:  # wait until a few episodes finished
         chunk = os.read(proc.stderr.fileno(), 4096).decode()
-        seen += chunk
-        if "| 3/800" in seen or "| 4/800" in seen:
+        if not chunk:
             break
+        seen += chunk
+        counts = [int(c) for c in re.findall(rf"(\d+)/{total}", seen)]
+        done = max(counts, default=0)
+    assert proc.poll() is None, "eval ended before it could be interrupted"
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130
     assert "interrupted" in stderr and str(out) in stderr
     rows = pl.read_parquet(_files(out, "episodes"))
-    assert 3 <= rows.height < 800
+    assert done <= rows.height < total
 
 
 def test_render_writes_the_panels_and_refuses_to_overwrite(tmp_path, capsys):
