@@ -112,10 +112,10 @@ class EpisodeConfig:
             raise ValueError(
                 f"growth budget must be a positive integer, got {self.max_growth_attempts}"
             )
-        if not 0.0 <= self.prune_frac < 1.0:
+        if not 0.0 <= self.prune_frac < 1.0:  # also rejects NaN
             raise ValueError(f"prune fraction must be in [0, 1), got {self.prune_frac}")
-        if self.time_limit_s is not None and self.time_limit_s <= 0:
-            raise ValueError(f"time limit must be > 0 seconds, got {self.time_limit_s}")
+        if self.time_limit_s is not None and not (math.isfinite(self.time_limit_s) and self.time_limit_s > 0):
+            raise ValueError(f"time limit must be a finite number of seconds > 0, got {self.time_limit_s}")
         if not 0.0 < self.coverage_goal <= 1.0:
             raise ValueError(f"coverage goal must be in (0, 1], got {self.coverage_goal}")
 

@@ -129,3 +129,29 @@ def test_render_video(tmp_path, capsys):
     cap = cv2.VideoCapture(str(mp4))
     ok, frame = cap.read()
     assert ok and frame.shape == (280, 250, 3)
+
+
+def test_publish_never_replaces_a_file(tmp_path):
+    from graphsparse_cli.experiments.results import write_bytes_new
+
+    target = tmp_path / "f.bin"
+    write_bytes_new(b"first", target)
+    with pytest.raises(FileExistsError):
+        write_bytes_new(b"second", target)
+    assert target.read_bytes() == b"first" and [p.name for p in tmp_path.iterdir()] == ["f.bin"]
+
+
+@pytest.mark.parametrize(
+    "args, says",
+    [
+        (["--seed", str(2**63)], "--seed"),
+        (["--seed", "-1"], "--seed"),
+        (["--time-limit", "nan"], "finite"),
+        (["--out", "/proc/gsparse-cannot-be-here"], "cannot write"),
+    ],
+)
+def test_more_bad_input(tmp_path, capsys, args, says):
+    argv = ["eval", "--episodes", "1", "--out", str(tmp_path / "res")]
+    code, _, err = run(argv + args, capsys)
+    assert code == 2 and says in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "res").exists()

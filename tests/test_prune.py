@@ -121,3 +121,9 @@ def test_episode_prunes_the_budget_and_never_the_root_or_the_robot_node():
     assert steps > 5 and pruner.views
     for ids, _ in pruner.views:
         assert rrt.ROOT not in ids
+
+
+def test_patch_of_hand_cases():
+    xy = np.array([[0.0, 0.0], [24.4, 0.0], [24.6, 0.0], [0.0, 24.6], [249.0, 249.0], [130.0, 60.0]])
+    # column = pixel x // 25, row = pixel y // 25, patch = row * 10 + column
+    assert patch_of(xy, 25, 10).tolist() == [0, 0, 1, 10, 99, 2 * 10 + 5]

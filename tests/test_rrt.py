@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from naive import brute_nearest_d2, check_tree, pix
 
 from graphsparse_cli.explore import rrt
-from graphsparse_cli.sim.knownmap import NEAR_EXPLORED, NEAR_OBSTACLE, mark_obstacle
+from graphsparse_cli.sim.knownmap import NEAR_EXPLORED, NEAR_OBSTACLE, mark_free, mark_obstacle, new_known_map, sense
 from graphsparse_cli.sim.rng import make_state
 from graphsparse_cli.sim.world import make_world
 
@@ -130,3 +130,82 @@ def test_frontier_selection_prefers_the_newest_visible_node():
     if frontier:
         d = [math.dist(tree.xy[i], (rx, ry)) for i in frontier if (pix(tree.xy[i, 0]), pix(tree.xy[i, 1])) != (pix(rx), pix(ry))]
         assert math.isclose(math.dist(tree.xy[near], (rx, ry)), min(d))
+
+
+def _free_known_map():
+    km = new_known_map(np.zeros((250, 250), dtype=np.uint8))
+    for y in range(250):
+        for x in range(250):
+            mark_free(km, x, y)
+    return km
+
+
+FREE_KM = _free_known_map()
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    seed=st.integers(0, 2**32),
+    cell=st.sampled_from([1, 3, 5, 17]),
+    queries=st.lists(st.tuples(st.floats(-30, 280), st.floats(-30, 280)), min_size=1, max_size=60),
+)
+def test_nearest_equals_brute_force_on_trees_that_touch_the_border(seed, cell, queries):
+    tree = grown_tree(FREE_KM, (125.0, 125.0), 6000, seed, cell)
+    xy = tree.xy[tree.alive_ids()]
+    assert xy.min() >= 0.0 and xy.max() <= 249.0  # nodes stay inside the map
+    for qx, qy in queries + [(-0.3, 5.0), (249.4, 0.0), (-25.0, -25.0), (260.0, 125.0)]:
+        i = rrt.nearest(tree, qx, qy)
+        d2 = (tree.xy[i, 0] - qx) ** 2 + (tree.xy[i, 1] - qy) ** 2
+        assert math.isclose(d2, brute_nearest_d2(tree, qx, qy), rel_tol=0, abs_tol=1e-9)
+
+
+def test_frontier_stack_compaction_after_the_map_grows():
+    world, km = sensed_world(3)
+    tree = grown_tree(km, world.start, 1500, 2)
+    rng = np.random.default_rng(4)
+    ids = tree.alive_ids()
+    stale_seen = 0
+    for _ in range(8):
+        i = int(ids[rng.integers(len(ids))])  # reveal more of the map around a random node
+        sense(km, tree.xy[i, 0], tree.xy[i, 1], rng.uniform(0, 2 * np.pi))
+        stack = tree.frontier_stack[: tree.meta[rrt.M_STACK]].copy()
+        stale_seen += sum(not rrt.is_frontier(tree, km.flags, j) for j in stack)
+        rx, ry = world.start
+        best = rrt.newest_visible_frontier(tree, km.flags, rx, ry)
+        frontier = [j for j in tree.alive_ids() if rrt.is_frontier(tree, km.flags, j)]
+        visible = [
+            j for j in frontier
+            if not rrt.segment_blocked(km.flags, rx, ry, tree.xy[j, 0], tree.xy[j, 1])
+            and (pix(tree.xy[j, 0]), pix(tree.xy[j, 1])) != (pix(rx), pix(ry))
+        ]
+        assert best == (max(visible) if visible else rrt.NONE)
+        after = tree.frontier_stack[: tree.meta[rrt.M_STACK]]
+        assert set(frontier) <= set(after.tolist())  # still a superset of the frontier
+        assert np.all(np.diff(after) > 0)  # birth order kept
+        assert len(after) <= len(stack)
+    assert stale_seen > 0  # the map update made entries stale, so compaction ran
+
+
+def test_invalidation_catches_long_re_parented_edges():
+    violators = 0
+    longest = 0.0
+    for trial in range(6):
+        km = FREE_KM._replace(flags=FREE_KM.flags.copy(), counters=FREE_KM.counters.copy(),
+                              new_obstacles=FREE_KM.new_obstacles.copy())
+        rng = np.random.default_rng(trial)
+        tree = grown_tree(km, (125.0, 125.0), 4000, trial)
+        ids = tree.alive_ids()[1:]
+        for i in rng.permutation(ids)[: int(0.97 * len(ids))]:  # prune 97 %: long edges
+            rrt.delete_node(tree, int(i))
+        rrt.invalidate(tree, km, 5.0)
+        alive = tree.alive_ids()[1:]
+        lengths = np.hypot(*(tree.xy[alive] - tree.xy[tree.parent[alive]]).T)
+        longest = max(longest, lengths.max())
+        for j in np.argsort(-lengths)[:5]:  # a new obstacle at the middle of the longest edges
+            i = alive[j]
+            mx, my = (tree.xy[i] + tree.xy[tree.parent[i]]) / 2
+            mark_obstacle(km, pix(mx), pix(my))
+        rrt.invalidate(tree, km, 5.0)
+        check_tree(tree)
+        violators += sum(rrt.node_invalid(tree, km.flags, i) for i in tree.alive_ids()[1:])
+    assert longest > 30 and violators == 0

@@ -16,7 +16,6 @@ def test_same_seed_same_world_and_different_seeds_differ():
 @pytest.mark.parametrize("density", ["sparse", "moderate", "dense"])
 def test_world_follows_spec_1(density):
     cfg = make_sim_config(density).world
-    lo, hi = cfg.obstacle_count_range
     for seed in range(20):
         world = make_world(seed, cfg)
         g = world.obstacles
@@ -30,9 +29,23 @@ def test_world_follows_spec_1(density):
     sparse_area = np.mean([make_world(s, make_sim_config("sparse").world).obstacles.mean() for s in range(20)])
     dense_area = np.mean([make_world(s, make_sim_config("dense").world).obstacles.mean() for s in range(20)])
     assert dense_area > 3 * sparse_area
-    assert lo <= hi
 
 
 def test_bad_density_is_rejected():
     with pytest.raises(ValueError, match="accepted: sparse, moderate, dense"):
         make_sim_config("foggy")
+
+
+@pytest.mark.parametrize("density", ["sparse", "moderate", "dense"])
+def test_rectangles_follow_spec_1(density):
+    cfg = make_sim_config(density).world
+    lo, hi = cfg.obstacle_count_range
+    counts = set()
+    for seed in range(60):
+        rects = make_world(seed, cfg).rectangles
+        counts.add(len(rects))
+        assert lo <= len(rects) <= hi
+        x, y, w, h = rects.T
+        assert x.min() >= 30 and y.min() >= 30 and x.max() < 250 and y.max() < 250
+        assert w.min() >= 3 and h.min() >= 3 and w.max() < 30 and h.max() < 30
+    assert min(counts) < max(counts)  # the count is drawn, not fixed

@@ -14,7 +14,7 @@ except ImportError:  # pragma: no cover - older typer on real click
 __all__ = ["Abort", "ClickException", "UsageError"]
 
 from graphsparse_cli.config import SimConfig, make_sim_config
-from graphsparse_cli.experiments.results import ResultsError, check_output_dir
+from graphsparse_cli.experiments.results import ResultsError, prepare_output_dir
 from graphsparse_cli.prune.base import PRUNERS
 
 
@@ -51,9 +51,19 @@ def require_positive(name: str, value: int) -> None:
         raise usage_error(f"{name} must be a positive integer, got {value}")
 
 
+MAX_SEED = 2**63 - 1
+
+
+def require_seeds(seed: int, count: int) -> None:
+    """Seeds ``seed .. seed + count - 1`` must be non-negative 64-bit integers."""
+    if seed < 0 or seed + count - 1 > MAX_SEED:
+        raise usage_error(f"--seed must be an integer in [0, {MAX_SEED - count + 1}] for {count} episodes, got {seed}")
+
+
 def output_dir(path: Path) -> Path:
+    """Validate (and create) the output folder; call it last, after every other check."""
     try:
-        check_output_dir(path)
+        prepare_output_dir(path)
     except ResultsError as err:
         raise usage_error(str(err)) from None
     return path

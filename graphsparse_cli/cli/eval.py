@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Annotated, Optional
 
 import polars as pl
 import typer
 
-from graphsparse_cli.cli.common import build_config, output_dir, parse_pruners, require_positive
+from graphsparse_cli.cli.common import build_config, output_dir, parse_pruners, require_positive, require_seeds
 from graphsparse_cli.config import Density
-from graphsparse_cli.experiments.evaluate import evaluate
+from graphsparse_cli.experiments.evaluate import available_cores, evaluate
 from graphsparse_cli.experiments.summary import format_table, summarize
 
 DEFAULT_OUT = Path("results") / "eval"
@@ -38,14 +37,13 @@ def eval_command(
 ) -> int:
     """Run paired episodes of each pruner and print coverage, graph size and time per pruner."""
     require_positive("--episodes", episodes)
-    if seed < 0:
-        raise typer.BadParameter(f"must be a non-negative integer, got {seed}", param_hint="--seed")
+    require_seeds(seed, episodes)
     if workers < 0:
         raise typer.BadParameter(f"must be >= 0 (0 = all cores), got {workers}", param_hint="--workers")
     names = parse_pruners(pruner)
     config = build_config(density.value, moves, growth_budget, prune_frac, time_limit)
     out = output_dir(out)
-    n_workers = workers or os.cpu_count() or 1
+    n_workers = min(workers or available_cores(), episodes * len(names))
     e = config.episode
     limit = f", time limit {e.time_limit_s:g} s" if e.time_limit_s else ""
     typer.echo(

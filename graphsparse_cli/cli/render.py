@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from graphsparse_cli.cli.common import build_config, output_dir, parse_pruners, usage_error
+from graphsparse_cli.cli.common import build_config, output_dir, parse_pruners, require_seeds, usage_error
 from graphsparse_cli.config import Density
 from graphsparse_cli.experiments.render import render_episode_files
 
@@ -23,8 +23,7 @@ def render_command(
     scale: Annotated[int, typer.Option(help="Upscaling of the 250 px frames (nearest neighbour), 1..8.")] = 3,
 ) -> int:
     """Render the world and each pruner's final known map with its graph (the paper's Fig. 1)."""
-    if seed < 0:
-        raise usage_error(f"--seed must be a non-negative integer, got {seed}")
+    require_seeds(seed, 1)
     if not 1 <= scale <= 8:
         raise usage_error(f"--scale must be an integer in 1..8, got {scale}")
     names = parse_pruners(pruner)

@@ -9,6 +9,7 @@ evaluation keeps every finished episode on disk.
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import signal
 import time
 from dataclasses import dataclass, field
@@ -72,6 +73,14 @@ def _results(units: list[Unit], workers: int) -> Iterator[EpisodeResult]:
     finally:
         pool.terminate()
         pool.join()
+
+
+def available_cores() -> int:
+    """Cores this process may run on (affinity-aware where the OS tells)."""
+    try:
+        return max(len(os.sched_getaffinity(0)), 1)
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
 
 
 def _raise_interrupt(signum: int, frame: object) -> None:

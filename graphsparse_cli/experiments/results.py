@@ -16,6 +16,9 @@ from __future__ import annotations
 
 import os
 import secrets
+import shutil
+import signal
+import threading
 import time
 from datetime import datetime, timezone
 from pathlib import Path
@@ -86,20 +89,27 @@ def new_run_id(config_hash: str) -> tuple[str, str]:
     return f"{now:%Y%m%dT%H%M%SZ}-{config_hash}-{secrets.token_hex(3)}", now.isoformat()
 
 
-def check_output_dir(path: Path) -> None:
-    """Raise :class:`ResultsError` unless ``path`` is, or can become, a writable folder.
-
-    Creates nothing: the first parent that exists must be a writable folder.
-    """
+def prepare_output_dir(path: Path) -> None:
+    """Make ``path`` a folder and prove it writable with a probe file, or raise
+    :class:`ResultsError` having left nothing behind (folders it created are removed)."""
+    path = Path(path)
+    missing = []
     probe = path
-    while not probe.exists():
-        if probe.parent == probe:
-            break
+    while not probe.exists() and probe.parent != probe:
+        missing.append(probe)
         probe = probe.parent
-    if not probe.is_dir():
+    if probe.exists() and not probe.is_dir():
         raise ResultsError(f"--out {path}: {probe} is not a folder; give a folder path")
-    if not os.access(probe, os.W_OK | os.X_OK):
-        raise ResultsError(f"--out {path}: {probe} is not writable; give a writable folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        test = temp_path(path / "write-probe")
+        test.write_bytes(b"")
+        test.unlink()
+    except OSError as err:
+        if missing:
+            shutil.rmtree(missing[-1], ignore_errors=True)
+        reason = err.strerror or type(err).__name__
+        raise ResultsError(f"--out {path}: cannot write there ({reason}); give a writable folder") from None
 
 
 def temp_path(path: Path) -> Path:
@@ -154,22 +164,36 @@ class ResultsWriter:
             self.flush()
 
     def flush(self) -> None:
-        """Write buffered rows as a new part (no-op when nothing is buffered)."""
+        """Write buffered rows as a new part (no-op when nothing is buffered).
+
+        Ctrl-C and SIGTERM are held off while a part is written (in the main thread), so a part
+        is published whole: its traces and its episodes, or neither.
+        """
         self._last_flush = time.monotonic()
         if not self._rows:
             return
-        self.out_dir.mkdir(parents=True, exist_ok=True)
-        name = f"{self.run_id}-part{self._part:04d}.parquet"
-        episodes = pa.Table.from_pylist(self._rows, schema=EPISODE_SCHEMA)
-        traces = pa.Table.from_pylist(self._traces, schema=TRACE_SCHEMA)
-        for prefix, table in (("traces", traces), ("episodes", episodes)):
-            path = self.out_dir / f"{prefix}-{name}"
-            write_table_new(table, path)
-            self.files.append(path)
-        self.rows_written += len(self._rows)
-        self._part += 1
-        self._rows.clear()
-        self._traces.clear()
+        main = threading.current_thread() is threading.main_thread()
+        if main:
+            signal.pthread_sigmask(signal.SIG_BLOCK, _HELD)
+        try:
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+            name = f"{self.run_id}-part{self._part:04d}.parquet"
+            self._part += 1
+            episodes = pa.Table.from_pylist(self._rows, schema=EPISODE_SCHEMA)
+            traces = pa.Table.from_pylist(self._traces, schema=TRACE_SCHEMA)
+            for prefix, table in (("traces", traces), ("episodes", episodes)):
+                path = self.out_dir / f"{prefix}-{name}"
+                write_table_new(table, path)
+                self.files.append(path)
+            self.rows_written += len(self._rows)
+            self._rows.clear()
+            self._traces.clear()
+        finally:
+            if main:
+                signal.pthread_sigmask(signal.SIG_UNBLOCK, _HELD)
+
+
+_HELD = {signal.SIGINT, signal.SIGTERM}
 
 
 def schema_markdown() -> str:

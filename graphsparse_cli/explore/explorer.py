@@ -2,7 +2,8 @@
 
 One explorer step ("move"):
 
-1. invalidate the nodes the last map updates made invalid, grow ``grow_per_move`` (50) nodes;
+1. invalidate nodes whose parent edge changed since the last move (pruning re-parents), grow
+   ``grow_per_move`` (50) nodes;
 2. destination = the newest frontier node with a clear 2 px corridor from the robot that is not
    on the robot's own pixel;
 3. none: grow ``grow_per_attempt`` (25) nodes, which is one *growth attempt*, and try again; on
@@ -10,7 +11,8 @@ One explorer step ("move"):
    tree to the frontier node nearest the robot and follow it leg by leg, each leg going to the
    farthest path node still in line of sight (corner cutting);
 4. travel in 1 px sub-steps, sensing after each; stop early when a newly known obstacle blocks
-   the remaining line, or on collision (back off 2 px).
+   the remaining line, or on collision (back off 2 px); then invalidate the nodes the map updates
+   of the move made invalid (SPEC 3), so that the tree a pruner sees is always valid.
 
 Our rules where SPEC is silent: the robot's tree node (start of a fallback path, protected from
 pruning) is the alive node nearest to the robot; a move that runs out of the episode's growth
@@ -195,5 +197,7 @@ class Explorer:
                     fallback = True
                     break
         self.moves += 1
+        # SPEC 3: invalidate after every map update, so the pruner never sees invalid nodes.
+        invalidated += self.invalidate()
         return MoveResult(True, attempts, int(outcome), fallback, invalidated)
 

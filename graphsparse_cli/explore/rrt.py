@@ -195,8 +195,9 @@ def reserve(tree: Tree, extra: int) -> Tree:
 def _cell_index(tree, x, y):
     g = tree.meta[M_GRID]
     cs = tree.params[P_CELL]
-    cx = min(max(int(x // cs), 0), g - 1)
-    cy = min(max(int(y // cs), 0), g - 1)
+    # int() truncates toward zero, which the clamp makes a floor; float // is far slower.
+    cx = min(max(int(x / cs), 0), g - 1)
+    cy = min(max(int(y / cs), 0), g - 1)
     return cy * g + cx
 
 
@@ -397,8 +398,8 @@ def _nearest(cell_count, cell_ids, cell_xy, pyramid, stack, g, levels, cs, qx, q
     skipping empty blocks and every block or cell whose nearest point is farther than the best
     found: far queries cost O(log G) blocks instead of rings of empty cells.
     """
-    cx = min(max(int(qx // cs), 0), g - 1)
-    cy = min(max(int(qy // cs), 0), g - 1)
+    cx = min(max(int(qx / cs), 0), g - 1)  # a floor, once clamped (see _cell_index)
+    cy = min(max(int(qy / cs), 0), g - 1)
     c0 = cy * g + cx
     best = NONE
     best_d2 = np.inf
@@ -470,8 +471,8 @@ def grow(tree, flags, rng, k, step, max_tries):
     """Grow ``k`` nodes (SPEC 3); returns how many hit the ``max_tries`` bound instead.
 
     One try: sample a point uniformly over the map, find the nearest alive node, place a node
-    ``step`` px from it toward the sample; accept if its pixel is inside the map, has no known
-    obstacle within the clearance (``NEAR_OBSTACLE``) and some observed free pixel within reach
+    ``step`` px from it toward the sample; accept if it lies inside the map (``0 <= x <= W - 1``,
+    same for y), its pixel has no known obstacle within the clearance (``NEAR_OBSTACLE``) and some observed free pixel within reach
     (``NEAR_EXPLORED``). ``rng`` (uint64[4]) is advanced.
     """
     h, w = flags.shape
@@ -489,10 +490,12 @@ def grow(tree, flags, rng, k, step, max_tries):
                 continue
             nx = tree.xy[near, 0] + dx / d * step
             ny = tree.xy[near, 1] + dy / d * step
+            # inside the map: within the pixel centres' range, so that every node lies inside
+            # its grid cell (the nearest search's distance bounds rely on it)
+            if not (0.0 <= nx <= w - 1 and 0.0 <= ny <= h - 1):
+                continue
             px = pixel_of(nx)
             py = pixel_of(ny)
-            if not (0 <= px < w and 0 <= py < h):
-                continue
             f = flags[py, px]
             if f & NEAR_OBSTACLE or not f & NEAR_EXPLORED:
                 continue

@@ -40,12 +40,15 @@ class World:
         Initial heading in radians (our rule: uniform in [0, 2 pi), SPEC is silent).
     seed : int
         The world seed it was made from.
+    rectangles : int64[n, 4]
+        The obstacles as drawn (x, y, width, height), before clipping and the start clearing.
     """
 
     obstacles: np.ndarray
     start: tuple[float, float]
     heading: float
     seed: int
+    rectangles: np.ndarray
 
     @property
     def free_pixels(self) -> int:
@@ -75,4 +78,5 @@ def make_world(seed: int, config: WorldConfig | None = None) -> World:
     heading = float(rng.uniform(0.0, 2.0 * np.pi))
     ys, xs = np.mgrid[0:size, 0:size]
     grid[(xs - sx) ** 2 + (ys - sy) ** 2 <= config.start_clearing**2] = 0
-    return World(obstacles=grid, start=(float(sx), float(sy)), heading=heading, seed=seed)
+    rectangles = np.concatenate([corners, extents], axis=1).astype(np.int64)
+    return World(grid, (float(sx), float(sy)), heading, seed, rectangles)
