@@ -7,7 +7,16 @@ import numpy as np
 from graphsparse_cli.config import make_sim_config
 from graphsparse_cli.explore import rrt
 from graphsparse_cli.explore.explorer import (
-    ARRIVED, BLOCKED, COLLIDED, R_COLLISIONS, R_DISTANCE, R_X, R_Y, Explorer, follow_path, travel,
+    ARRIVED,
+    BLOCKED,
+    COLLIDED,
+    R_COLLISIONS,
+    R_DISTANCE,
+    R_X,
+    R_Y,
+    Explorer,
+    follow_path,
+    travel,
 )
 from graphsparse_cli.sim.knownmap import FREE_SEEN, mark_obstacle, new_known_map
 from graphsparse_cli.sim.world import make_world
