@@ -472,8 +472,9 @@ def grow(tree, flags, rng, k, step, max_tries):
 
     One try: sample a point uniformly over the map, find the nearest alive node, place a node
     ``step`` px from it toward the sample; accept if it lies inside the map (``0 <= x <= W - 1``,
-    same for y), its pixel has no known obstacle within the clearance (``NEAR_OBSTACLE``) and some observed free pixel within reach
-    (``NEAR_EXPLORED``). ``rng`` (uint64[4]) is advanced.
+    same for y) and its pixel has no known obstacle within the clearance (``NEAR_OBSTACLE``)
+    and some observed free pixel within reach (``NEAR_EXPLORED``). ``rng`` (uint64[4]) is
+    advanced.
     """
     h, w = flags.shape
     failures = 0
