@@ -209,3 +209,25 @@ def test_invalidation_catches_long_re_parented_edges():
         check_tree(tree)
         violators += sum(rrt.node_invalid(tree, km.flags, i) for i in tree.alive_ids()[1:])
     assert longest > 30 and violators == 0
+
+
+def test_grow_appends_exactly_like_add_node():
+    world, km = sensed_world(8)
+    grown = grown_tree(km, world.start, 1200, 5)
+    replay = rrt.new_tree(world.start, 250, 250, 5, 64)
+    replay = rrt.reserve(replay, grown.n_total)
+    for i in range(1, grown.n_total):
+        assert rrt.add_node(replay, km.flags, grown.xy[i, 0], grown.xy[i, 1], grown.parent[i]) == i
+    for name in rrt.Tree._fields:
+        a, b = getattr(grown, name), getattr(replay, name)
+        if name in ("work", "stamp", "search", "cell_stamp"):
+            continue  # scratch
+        if name in ("cell_ids", "cell_xy"):
+            width = min(a.shape[1], b.shape[1])
+            a, b = a[:, :width], b[:, :width]
+        elif a.ndim and a.shape[0] != b.shape[0]:
+            a, b = a[: grown.n_total], b[: grown.n_total]
+        if name == "meta":
+            a, b = a.copy(), b.copy()
+            a[rrt.M_GROWTH_FAILURES] = b[rrt.M_GROWTH_FAILURES] = 0
+        assert np.array_equal(a, b), name

@@ -352,20 +352,6 @@ def delete_node(tree, i):
 
 
 @njit(cache=True, inline="always")
-def _scan_cell(cell_count, cell_ids, cell_xy, c, qx, qy, best, best_d2):
-    for s in range(cell_count[c]):
-        dx = cell_xy[c, s, 0] - qx
-        dy = cell_xy[c, s, 1] - qy
-        d2 = dx * dx + dy * dy
-        if d2 <= best_d2:
-            i = cell_ids[c, s]
-            if d2 < best_d2 or i < best:
-                best = i
-                best_d2 = d2
-    return best, best_d2
-
-
-@njit(cache=True, inline="always")
 def _inner_bound(q, c, r, size):
     """Distance from coordinate ``q`` (in cell ``c`` of edge ``size``) to the outside of the
     band of cells ``c - r + 1 .. c + r - 1``: no cell of ring ``r`` is nearer along this axis."""
@@ -398,13 +384,27 @@ def _nearest(cell_count, cell_ids, cell_xy, pyramid, stack, g, levels, cs, qx, q
     skipping empty blocks and every block or cell whose nearest point is farther than the best
     found: far queries cost O(log G) blocks instead of rings of empty cells.
     """
+    def scan(c, best, best_d2):
+        # A closure, not a function of the arrays: numba would count references to every
+        # array argument at each call, which costs more than scanning a cell.
+        for s in range(cell_count[c]):
+            dx = cell_xy[c, s, 0] - qx
+            dy = cell_xy[c, s, 1] - qy
+            d2 = dx * dx + dy * dy
+            if d2 <= best_d2:
+                i = cell_ids[c, s]
+                if d2 < best_d2 or i < best:
+                    best = i
+                    best_d2 = d2
+        return best, best_d2
+
     cx = min(max(int(qx / cs), 0), g - 1)  # a floor, once clamped (see _cell_index)
     cy = min(max(int(qy / cs), 0), g - 1)
     c0 = cy * g + cx
     best = NONE
     best_d2 = np.inf
     if cell_count[c0]:
-        best, best_d2 = _scan_cell(cell_count, cell_ids, cell_xy, c0, qx, qy, best, best_d2)
+        best, best_d2 = scan(c0, best, best_d2)
     inner = min(_inner_bound(qx, cx, 1, cs), _inner_bound(qy, cy, 1, cs))
     if best != NONE and inner > 0.0 and inner * inner > best_d2:
         return best
@@ -416,7 +416,7 @@ def _nearest(cell_count, cell_ids, cell_xy, pyramid, stack, g, levels, cs, qx, q
                 continue
             dx = _gap(qx, ix, cs)
             if dx * dx + dy * dy <= best_d2:
-                best, best_d2 = _scan_cell(cell_count, cell_ids, cell_xy, c, qx, qy, best, best_d2)
+                best, best_d2 = scan(c, best, best_d2)
     inner = min(_inner_bound(qx, cx, 2, cs), _inner_bound(qy, cy, 2, cs))
     if best != NONE and inner > 0.0 and inner * inner > best_d2:
         return best
@@ -444,7 +444,7 @@ def _nearest(cell_count, cell_ids, cell_xy, pyramid, stack, g, levels, cs, qx, q
                     dx = _gap(qx, ix, cs)
                     dy = _gap(qy, iy, cs)
                     if dx * dx + dy * dy <= best_d2:
-                        best, best_d2 = _scan_cell(cell_count, cell_ids, cell_xy, c, qx, qy, best, best_d2)
+                        best, best_d2 = scan(c, best, best_d2)
             continue
         # children, pushed farthest first so that the one nearest the query pops first: the
         # diagonal opposite, then the two beside, then the quadrant toward the query
@@ -477,30 +477,72 @@ def grow(tree, flags, rng, k, step, max_tries):
     advanced.
     """
     h, w = flags.shape
+    # Arrays bound once, and the node append as a closure over them: this is the hottest loop
+    # of the simulator, and numba counts references to arrays at every call that passes them.
+    # `append` does exactly what add_node does (tests hold the two to identical trees).
+    xy, parent, alive, meta, params = tree.xy, tree.parent, tree.alive, tree.meta, tree.params
+    first_child, next_sibling, prev_sibling = tree.first_child, tree.next_sibling, tree.prev_sibling
+    cell_count, cell_ids, cell_xy, cell_of, slot_of = (
+        tree.cell_count, tree.cell_ids, tree.cell_xy, tree.cell_of, tree.slot_of
+    )
+    pyramid, search, frontier_stack = tree.pyramid, tree.search, tree.frontier_stack
+    g = meta[M_GRID]
+    levels = meta[M_LEVELS]
+    cs = params[P_CELL]
+
+    def append(x, y, p):
+        i = meta[M_TOTAL]
+        xy[i, 0] = x
+        xy[i, 1] = y
+        alive[i] = 1
+        first_child[i] = NONE
+        parent[i] = p  # push to the front of p's child list
+        head = first_child[p]
+        prev_sibling[i] = NONE
+        next_sibling[i] = head
+        if head != NONE:
+            prev_sibling[head] = i
+        first_child[p] = i
+        params[P_EDGE_BOUND] = max(params[P_EDGE_BOUND], math.hypot(x - xy[p, 0], y - xy[p, 1]))
+        c = min(max(int(y / cs), 0), g - 1) * g + min(max(int(x / cs), 0), g - 1)
+        slot = cell_count[c]
+        cell_ids[c, slot] = i
+        cell_xy[c, slot, 0] = x
+        cell_xy[c, slot, 1] = y
+        cell_of[i] = c
+        slot_of[i] = slot
+        cell_count[c] = slot + 1
+        _pyramid_add(pyramid, levels, g, c, 1)
+        meta[M_TOTAL] = i + 1
+        meta[M_ALIVE] += 1
+        meta[M_GROWN] += 1
+        if not flags[pixel_of(y), pixel_of(x)] & NEAR_FREE:
+            top = meta[M_STACK]
+            frontier_stack[top] = i
+            meta[M_STACK] = top + 1
+
     failures = 0
     for _ in range(k):
         placed = False
         for _try in range(max_tries):
             sx = uniform(rng) * (w - 1)
             sy = uniform(rng) * (h - 1)
-            near = nearest(tree, sx, sy)
-            dx = sx - tree.xy[near, 0]
-            dy = sy - tree.xy[near, 1]
+            near = _nearest(cell_count, cell_ids, cell_xy, pyramid, search, g, levels, cs, sx, sy)
+            dx = sx - xy[near, 0]
+            dy = sy - xy[near, 1]
             d = math.hypot(dx, dy)
             if d < 1e-12:
                 continue
-            nx = tree.xy[near, 0] + dx / d * step
-            ny = tree.xy[near, 1] + dy / d * step
+            nx = xy[near, 0] + dx / d * step
+            ny = xy[near, 1] + dy / d * step
             # inside the map: within the pixel centres' range, so that every node lies inside
             # its grid cell (the nearest search's distance bounds rely on it)
             if not (0.0 <= nx <= w - 1 and 0.0 <= ny <= h - 1):
                 continue
-            px = pixel_of(nx)
-            py = pixel_of(ny)
-            f = flags[py, px]
+            f = flags[pixel_of(ny), pixel_of(nx)]
             if f & NEAR_OBSTACLE or not f & NEAR_EXPLORED:
                 continue
-            add_node(tree, flags, nx, ny, near)
+            append(nx, ny, near)
             placed = True
             break
         if not placed:
