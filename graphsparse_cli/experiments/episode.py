@@ -241,9 +241,25 @@ def run_episode(
 
 
 def warm_up() -> None:
-    """Load (or compile) every kernel an episode uses, so no episode's wall time pays for it."""
+    """Load (or compile) every kernel an episode uses, so no episode's wall time pays for it:
+    a short pruned episode with frames, then the tree-path fallback and a collision, which a
+    short episode may not reach."""
     from graphsparse_cli.config import make_sim_config
+    from graphsparse_cli.explore.explorer import follow_path, travel
     from graphsparse_cli.prune.base import RandomPruner
 
-    ep_config = make_sim_config("dense", moves=3)
-    run_episode(ep_config, RandomPruner(), seed=0, on_timestep=lambda ep: ep.frame())
+    config = make_sim_config("dense", moves=3)
+    ep = Episode(config, seed=0)
+    pruner = RandomPruner()
+    pruner.reset(0)
+    while not ep.done:
+        ep.prune(pruner)
+        ep.advance()
+        ep.frame()
+    ex = ep.explorer
+    tree = ex.tree
+    target = rrt.nearest_frontier(tree, ex.km.flags, ex.robot[R_X], ex.robot[R_Y])
+    n = rrt.tree_path(tree, ex.robot_node(), max(target, rrt.ROOT), tree.work)
+    follow_path(ex.km, tree, tree.work, n, ex.robot.copy(), 2.0)
+    ys, xs = np.nonzero(ep.world.obstacles)
+    travel(ex.km, ex.robot.copy(), float(xs[0]), float(ys[0]), 2.0)
