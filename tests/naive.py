@@ -92,3 +92,14 @@ def check_tree(tree: rrt.Tree) -> None:
             assert tuple(tree.cell_xy[c, s]) == tuple(tree.xy[i]), "stale position in a bucket"
             in_cells.append(i)
     assert sorted(in_cells) == list(ids), "cell buckets differ from the alive set"
+
+
+def visible_frontier(tree: rrt.Tree, flags: np.ndarray, rx: float, ry: float) -> tuple[list[int], list[int]]:
+    """(frontier ids, those with a clear corridor from the robot, not on its pixel), by scan."""
+    frontier = [int(i) for i in tree.alive_ids() if rrt.is_frontier(tree, flags, i)]
+    visible = [
+        i for i in frontier
+        if not rrt.segment_blocked(flags, rx, ry, tree.xy[i, 0], tree.xy[i, 1])
+        and (pix(tree.xy[i, 0]), pix(tree.xy[i, 1])) != (pix(rx), pix(ry))
+    ]
+    return frontier, visible

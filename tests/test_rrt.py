@@ -6,7 +6,7 @@ import numpy as np
 from conftest import grown_tree, known_world, sensed_world
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from naive import brute_nearest_d2, check_tree, pix
+from naive import brute_nearest_d2, check_tree, pix, visible_frontier
 
 from graphsparse_cli.explore import rrt
 from graphsparse_cli.sim.knownmap import NEAR_EXPLORED, NEAR_OBSTACLE, mark_free, mark_obstacle, new_known_map, sense
@@ -116,12 +116,7 @@ def test_frontier_selection_prefers_the_newest_visible_node():
     tree = grown_tree(km, world.start, 1500, 2)
     rx, ry = world.start
     best = rrt.newest_visible_frontier(tree, km.flags, rx, ry)
-    frontier = [i for i in tree.alive_ids() if rrt.is_frontier(tree, km.flags, i)]
-    visible = [
-        i for i in frontier
-        if not rrt.segment_blocked(km.flags, rx, ry, tree.xy[i, 0], tree.xy[i, 1])
-        and (pix(tree.xy[i, 0]), pix(tree.xy[i, 1])) != (pix(rx), pix(ry))
-    ]
+    frontier, visible = visible_frontier(tree, km.flags, rx, ry)
     assert best == (max(visible) if visible else rrt.NONE)
     # the stack still holds every frontier node after its lazy compaction
     stack = set(tree.frontier_stack[: tree.meta[rrt.M_STACK]].tolist())
@@ -172,12 +167,7 @@ def test_frontier_stack_compaction_after_the_map_grows():
         stale_seen += sum(not rrt.is_frontier(tree, km.flags, j) for j in stack)
         rx, ry = world.start
         best = rrt.newest_visible_frontier(tree, km.flags, rx, ry)
-        frontier = [j for j in tree.alive_ids() if rrt.is_frontier(tree, km.flags, j)]
-        visible = [
-            j for j in frontier
-            if not rrt.segment_blocked(km.flags, rx, ry, tree.xy[j, 0], tree.xy[j, 1])
-            and (pix(tree.xy[j, 0]), pix(tree.xy[j, 1])) != (pix(rx), pix(ry))
-        ]
+        frontier, visible = visible_frontier(tree, km.flags, rx, ry)
         assert best == (max(visible) if visible else rrt.NONE)
         after = tree.frontier_stack[: tree.meta[rrt.M_STACK]]
         assert set(frontier) <= set(after.tolist())  # still a superset of the frontier
