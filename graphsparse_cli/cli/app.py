@@ -12,6 +12,7 @@ import typer
 
 from graphsparse_cli.cli import eval as eval_cmd
 from graphsparse_cli.cli import render as render_cmd
+from graphsparse_cli.cli import sweep as sweep_cmd
 from graphsparse_cli.cli.common import Abort, ClickException
 
 app = typer.Typer(
@@ -23,6 +24,7 @@ app = typer.Typer(
 )
 app.command("eval")(eval_cmd.eval_command)
 app.command("render")(render_cmd.render_command)
+app.command("sweep")(sweep_cmd.sweep_command)
 
 
 def main(argv: list[str] | None = None) -> None:

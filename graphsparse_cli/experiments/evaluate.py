@@ -14,7 +14,7 @@ import signal
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Iterator
+from typing import Callable, Iterator, Protocol
 
 from tqdm import tqdm
 
@@ -61,18 +61,35 @@ def _init_worker() -> None:
     warm_up()
 
 
-def _results(units: list[Unit], workers: int) -> Iterator[EpisodeResult]:
-    if workers <= 1 or len(units) <= 1:
-        warm_up()
-        yield from map(run_unit, units)
-        return
-    pool = mp.get_context("spawn").Pool(workers, initializer=_init_worker)
-    try:
-        yield from pool.imap_unordered(run_unit, units, chunksize=1)
-        pool.close()
-    finally:
-        pool.terminate()
-        pool.join()
+class Executor(Protocol):
+    """Runs units somewhere and yields their results as they finish (any order).
+
+    The seam for other engines: a distributed executor only has to implement ``run``; the
+    callers write results and handle interruption. ``run`` must stop its workers when the
+    caller stops iterating (``close`` of the generator or KeyboardInterrupt).
+    """
+
+    def run(self, units: list[Unit]) -> Iterator[EpisodeResult]: ...
+
+
+@dataclass(frozen=True)
+class LocalPool:
+    """The default executor: ``workers`` local processes (spawned), or this process if 1."""
+
+    workers: int = 1
+
+    def run(self, units: list[Unit]) -> Iterator[EpisodeResult]:
+        if self.workers <= 1 or len(units) <= 1:
+            warm_up()
+            yield from map(run_unit, units)
+            return
+        pool = mp.get_context("spawn").Pool(self.workers, initializer=_init_worker)
+        try:
+            yield from pool.imap_unordered(run_unit, units, chunksize=1)
+            pool.close()
+        finally:
+            pool.terminate()
+            pool.join()
 
 
 def available_cores() -> int:
@@ -92,19 +109,20 @@ def run_units(
     out_dir: Path,
     run_id: str,
     timestamp: str,
-    workers: int = 1,
+    executor: Executor,
     progress: bool = True,
     on_result: Callable[[dict], None] | None = None,
 ) -> EvalOutcome:
-    """Run ``units``, writing each finished episode to ``out_dir``; Ctrl-C / SIGTERM stop it
-    with every finished episode saved (``outcome.interrupted``)."""
+    """Run ``units`` on ``executor``, writing each finished episode to ``out_dir``; Ctrl-C /
+    SIGTERM stop it with every finished episode saved (``outcome.interrupted``)."""
     outcome = EvalOutcome(run_id=run_id)
     writer = ResultsWriter(out_dir, run_id)
     t0 = time.perf_counter()
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     bar = tqdm(total=len(units), desc="episodes", unit="ep", disable=not progress, dynamic_ncols=True)
+    results = executor.run(units)
     try:
-        for result in _results(units, workers):
+        for result in results:
             row = {"run_id": run_id, "timestamp": timestamp, **result.row}
             writer.add(row, trace_rows(row, result))
             outcome.rows.append(row)
@@ -114,6 +132,9 @@ def run_units(
     except KeyboardInterrupt:
         outcome.interrupted = True
     finally:
+        close = getattr(results, "close", None)
+        if close is not None:  # stops the workers, wherever the interrupt landed
+            close()
         bar.close()
         signal.signal(signal.SIGTERM, previous)
         writer.flush()
@@ -159,4 +180,4 @@ def evaluate(
     units = plan_units(config, pruners, episodes, seed, checkpoint)
     for u in units[: len(pruners)]:  # fail fast on a bad pruner name in this process
         make_pruner(u.pruner, u.checkpoint)
-    return run_units(units, out_dir, run_id, timestamp, workers, progress)
+    return run_units(units, out_dir, run_id, timestamp, LocalPool(workers), progress)

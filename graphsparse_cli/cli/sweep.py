@@ -1,0 +1,54 @@
+"""``gsparse sweep``: run a named or TOML grid of paired episodes, resumable."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from graphsparse_cli.cli.common import output_dir, usage_error
+from graphsparse_cli.experiments.evaluate import LocalPool, available_cores
+from graphsparse_cli.experiments.sweep import GRIDS, GridError, load_grid, plan, run_sweep
+
+
+def sweep_command(
+    grid: Annotated[str, typer.Option(help=f"Grid: {', '.join(GRIDS)}, or a TOML file.")] = "table1",
+    workers: Annotated[int, typer.Option(help="Worker processes [default: all cores].", show_default=False)] = 0,
+    episodes_scale: Annotated[float, typer.Option(help="Multiply every cell's episode count (quick runs: 0.1).")] = 1.0,
+    time_limit: Annotated[
+        Optional[float], typer.Option(help="Wall-clock limit per episode in s, as the authors' runs (off by default).")
+    ] = None,
+    out: Annotated[Path, typer.Option(help="Parquet dataset folder; a rerun skips what is there.")] = Path("results")
+    / "sweep",
+    progress: Annotated[bool, typer.Option(help="Show the progress bar.")] = True,
+) -> int:
+    """Run a grid of paired episodes; episodes already in --out are skipped (resume)."""
+    if workers < 0:
+        raise usage_error(f"--workers must be >= 0 (0 = all cores), got {workers}")
+    if not (math.isfinite(episodes_scale) and episodes_scale > 0):
+        raise usage_error(f"--episodes-scale must be a number > 0, got {episodes_scale}")
+    try:
+        spec = load_grid(grid)
+        units, missing = plan(spec, episodes_scale, time_limit)
+    except (GridError, ValueError) as err:
+        raise usage_error(str(err)) from None
+    out = output_dir(out)
+    n_workers = min(workers or available_cores(), len(units))
+    if missing:
+        typer.echo(f"pruners not available in this installation, left out: {', '.join(missing)}")
+    outcome = run_sweep(spec, out, LocalPool(n_workers), episodes_scale, time_limit, progress)
+    typer.echo(
+        f"grid {spec.name}: {outcome.planned} episodes planned, {outcome.skipped} already in {out}/"
+    )
+    run = outcome.run
+    if run is None:
+        typer.echo("nothing left to run")
+        return 0
+    saved = f"{len(run.rows)} new episodes in {out}/ (run {run.run_id})"
+    if run.interrupted:
+        typer.echo(f"interrupted after {run.wall_s:.1f} s: {saved}; rerun the same command to finish", err=True)
+        return 130
+    typer.echo(f"{run.wall_s:.1f} s; wrote {saved}")
+    return 0

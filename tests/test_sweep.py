@@ -1,0 +1,80 @@
+from __future__ import annotations
+
+from pathlib import Path
+
+import polars as pl
+import pytest
+
+from graphsparse_cli.experiments.evaluate import LocalPool
+from graphsparse_cli.experiments.sweep import Cell, Grid, GridError, load_grid, plan, run_sweep
+
+GRID = Grid("tiny", (Cell("sparse", 8, 3), Cell("dense", 12, 2)), ("none", "random"), seed=40)
+VOLATILE = ["run_id", "timestamp", "wall_s", "sim_s", "pruner_s"]
+
+
+class InterruptAfter:
+    """An executor that is 'killed' (Ctrl-C) after ``n`` finished episodes."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+
+    def run(self, units):
+        for k, result in enumerate(LocalPool(1).run(units)):
+            if k == self.n:
+                raise KeyboardInterrupt
+            yield result
+
+
+def _rows(folder: Path) -> pl.DataFrame:
+    return pl.read_parquet(sorted(folder.glob("episodes-*.parquet"))).drop(VOLATILE)
+
+
+def test_every_pruner_of_a_config_sees_the_same_seeds():
+    units, missing = plan(GRID)
+    assert missing == []
+    for cell in GRID.cells:
+        seeds = {
+            p: sorted(u.seed for u in units if u.pruner == p and u.config.episode.max_moves == cell.moves)
+            for p in GRID.pruners
+        }
+        assert seeds["none"] == seeds["random"] == [40 + i for i in range(cell.episodes)]
+
+
+def test_a_killed_sweep_resumes_to_exactly_the_uninterrupted_rows(tmp_path):
+    whole = tmp_path / "whole"
+    run_sweep(GRID, whole, LocalPool(1), progress=False)
+    resumed = tmp_path / "resumed"
+    first = run_sweep(GRID, resumed, InterruptAfter(4), progress=False)
+    assert first.run.interrupted and len(first.run.rows) == 4
+    assert _rows(resumed).height == 4  # the finished episodes are on disk
+    second = run_sweep(GRID, resumed, LocalPool(1), progress=False)
+    assert second.skipped == 4 and len(second.run.rows) == 10 - 4
+    keys = ["config_hash", "pruner", "seed"]
+    a, b = _rows(whole).sort(keys), _rows(resumed).sort(keys)
+    assert a.height == b.height == 10 and b.select(keys).is_duplicated().sum() == 0
+    assert a.equals(b)
+    third = run_sweep(GRID, resumed, LocalPool(1), progress=False)
+    assert third.run is None and third.skipped == 10
+    files = sorted(p.name for p in resumed.iterdir())
+    assert len(set(files)) == len(files) and len(files) == 4  # two runs, one part each, two kinds
+
+
+def test_scale_and_missing_pruners():
+    grid = Grid("g", (Cell("dense", 10, 100),), ("none", "learned"))
+    units, missing = plan(grid, scale=0.05)
+    assert missing == ["learned"] and len(units) == 5
+    with pytest.raises(GridError):
+        plan(grid, scale=0)
+
+
+def test_toml_grid(tmp_path):
+    path = tmp_path / "mine.toml"
+    path.write_text('pruners = ["none"]\nseed = 7\n[[config]]\ndensity = "moderate"\nmoves = 9\nepisodes = 2\n')
+    grid = load_grid(str(path))
+    assert grid == Grid("mine", (Cell("moderate", 9, 2),), ("none",), 7)
+    bad = tmp_path / "bad.toml"
+    bad.write_text("pruners = ['none']\n")
+    with pytest.raises(GridError, match="config"):
+        load_grid(str(bad))
+    with pytest.raises(GridError, match="accepted: table1, speedup"):
+        load_grid("no-such-grid")
