@@ -12,12 +12,13 @@ import typer
 
 from graphsparse_cli.cli import eval as eval_cmd
 from graphsparse_cli.cli import render as render_cmd
+from graphsparse_cli.cli import report as report_cmd
 from graphsparse_cli.cli import sweep as sweep_cmd
 from graphsparse_cli.cli.common import Abort, ClickException
 
 app = typer.Typer(
     name="gsparse",
-    help="Learned sparsification of RRT exploration graphs: simulate, evaluate, render.",
+    help="Learned sparsification of RRT exploration graphs: evaluate, render, sweep, report.",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
@@ -25,6 +26,7 @@ app = typer.Typer(
 app.command("eval")(eval_cmd.eval_command)
 app.command("render")(render_cmd.render_command)
 app.command("sweep")(sweep_cmd.sweep_command)
+app.command("report")(report_cmd.report_command)
 
 
 def main(argv: list[str] | None = None) -> None:

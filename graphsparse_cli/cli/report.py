@@ -1,0 +1,37 @@
+"""``gsparse report``: Table I, Fig. 3, Fig. 4 and the graph-size figure of a results folder."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from graphsparse_cli.cli.common import usage_error
+from graphsparse_cli.experiments.report import build_report
+from graphsparse_cli.experiments.results import ResultsError
+
+DEFAULT_RESULTS = Path("results") / "sweep"
+DEFAULT_OUT = Path("results") / "report"
+
+
+def report_command(
+    results: Annotated[
+        Path, typer.Option(help="Parquet dataset folder (episodes-*.parquet and traces-*.parquet).")
+    ] = DEFAULT_RESULTS,
+    out: Annotated[Path, typer.Option(help="Folder for the report; existing files are never overwritten.")] = DEFAULT_OUT,
+) -> int:
+    """Write Table I (md, csv), Fig. 3, Fig. 4, the graph-size figure and report.md; print Table I."""
+    try:
+        outcome = build_report(results, out)
+    except ResultsError as err:
+        raise usage_error(str(err)) from None
+    except FileExistsError as err:
+        raise usage_error(f"{err.filename} exists; the report never overwrites, choose another --out or remove it") from None
+    typer.echo(f"Final explored area (%), {outcome.n_episodes} episodes from {results}/")
+    typer.echo(outcome.table_text)
+    for name, why in outcome.skipped.items():
+        typer.echo(f"not written: {name} ({why})")
+    for path in outcome.files:
+        typer.echo(f"wrote {path}")
+    return 0

@@ -1,0 +1,743 @@
+"""The report of a results folder: Table I, Fig. 3, Fig. 4, graph size, and ``report.md``.
+
+Reads the Parquet dataset written by ``gsparse eval`` / ``gsparse sweep`` (schema in
+:mod:`graphsparse_cli.experiments.results`) with polars and writes, into an output folder that it
+never overwrites:
+
+- ``table1.md``, ``table1.csv``: final explored area, mean +- std per pruner x config, with n,
+  beside the paper's Table I (:data:`PAPER_TABLE1`);
+- ``fig3_pp_difference.png``: each pruner minus ``none`` in pp per config, +-1 SE of the paired
+  difference (the paper's Fig. 3);
+- ``fig4_speedup.png``: wall-clock speedup mean ``wall_s`` of none / of learned, densities x
+  horizons (the paper's Fig. 4); not written when the dataset has no learned rows;
+- ``graph_size.png``: mean alive nodes against moves made, one panel per config;
+- ``report.md``: the machine, versions, checkpoints, n, the wall-clock limit, missing pruners and
+  the graph-size reduction, tying the files together.
+
+A config is one value of :data:`~graphsparse_cli.experiments.summary.CONFIG_KEYS` (density,
+lambda_M, lambda_R, lambda_f, time limit), as :func:`~graphsparse_cli.experiments.summary.summarize`
+groups them; the paper's numbers are looked up by (density, lambda_M).
+"""
+
+from __future__ import annotations
+
+import errno
+import math
+import os
+import platform
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+import graphsparse_cli
+from graphsparse_cli.experiments import figures
+from graphsparse_cli.experiments.render import write_png
+from graphsparse_cli.experiments.results import ResultsError, prepare_output_dir, write_bytes_new
+from graphsparse_cli.experiments.summary import CONFIG_KEYS, summarize
+
+#: The paper's Table I: final explored area (%), (mean, std), by pruner and (density, lambda_M).
+PAPER_TABLE1: dict[str, dict[tuple[str, int], tuple[float, float]]] = {
+    "none": {
+        ("sparse", 100): (68.94, 14.38),
+        ("moderate", 100): (50.84, 13.36),
+        ("dense", 100): (13.49, 4.63),
+        ("dense", 1000): (29.78, 9.22),
+        ("dense", 2000): (31.99, 12.39),
+    },
+    "random": {
+        ("sparse", 100): (60.52, 14.10),
+        ("moderate", 100): (44.45, 11.36),
+        ("dense", 100): (11.15, 3.61),
+        ("dense", 1000): (22.99, 6.87),
+        ("dense", 2000): (29.82, 9.95),
+    },
+    "learned": {
+        ("sparse", 100): (64.64, 14.79),
+        ("moderate", 100): (48.48, 12.76),
+        ("dense", 100): (11.95, 3.87),
+        ("dense", 1000): (31.13, 8.65),
+        ("dense", 2000): (34.15, 11.32),
+    },
+}
+#: Episodes per cell in the paper, by lambda_M.
+PAPER_N = {100: 500, 1000: 100, 2000: 100}
+
+BASELINE = "none"
+PRUNER_ORDER = ("none", "random", "learned")
+DENSITY_ORDER = ("sparse", "moderate", "dense")
+PRUNER_COLORS: dict[str, figures.Color] = {"none": (70, 70, 70), "random": (14, 127, 255), "learned": (180, 119, 31)}
+MIN_EPISODES = 2  # a std (and an SE) needs two episodes
+
+EPISODE_REQUIRED = [
+    "run_id", "pruner", "checkpoint", *CONFIG_KEYS, "episode", "seed", "version",
+    "coverage_pct", "nodes_mean", "nodes_end", "nodes_pruned", "moves", "wall_s",
+]  # fmt: skip
+TRACE_REQUIRED = ["run_id", "pruner", "density", "max_moves", "episode", "seed", "moves", "nodes"]
+#: Columns that attribute a trace row to its episode row (and so to its config).
+TRACE_JOIN = ["run_id", "pruner", "density", "max_moves", "episode", "seed"]
+
+TABLE_MD = "table1.md"
+TABLE_CSV = "table1.csv"
+FIG3 = "fig3_pp_difference.png"
+FIG4 = "fig4_speedup.png"
+GRAPH_SIZE = "graph_size.png"
+REPORT_MD = "report.md"
+TARGETS = (TABLE_MD, TABLE_CSV, FIG3, FIG4, GRAPH_SIZE, REPORT_MD)
+
+
+@dataclass(frozen=True)
+class ReportOutcome:
+    """What :func:`build_report` wrote.
+
+    Attributes
+    ----------
+    out_dir : Path
+        The output folder.
+    files : tuple of Path
+        Files written, in order.
+    skipped : dict of str to str
+        File name -> why it was not written (e.g. ``fig4_speedup.png`` without learned rows).
+    table_text : str
+        Table I as aligned plain text, for the terminal.
+    n_episodes : int
+        Episode rows read.
+    configs : tuple of str
+        Config labels, in table order.
+    missing_pruners : dict of str to tuple of str
+        Config label -> pruners of :data:`PRUNER_ORDER` with no rows there (configs missing none are left out).
+    """
+
+    out_dir: Path
+    files: tuple[Path, ...]
+    skipped: dict[str, str]
+    table_text: str
+    n_episodes: int
+    configs: tuple[str, ...]
+    missing_pruners: dict[str, tuple[str, ...]] = field(default_factory=dict)
+
+    @property
+    def speedup_written(self) -> bool:
+        """Whether ``fig4_speedup.png`` was written."""
+        return FIG4 not in self.skipped
+
+
+# ------------------------------------------------------------------------------------ reading
+
+
+def read_kind(results_dir: Path, prefix: str, required: list[str]) -> pl.DataFrame:
+    """All ``<prefix>-*.parquet`` files of ``results_dir`` as one frame.
+
+    Raises
+    ------
+    ResultsError
+        When there are no such files, they cannot be read, hold no rows, or lack a column of ``required``.
+    """
+    pattern = f"{prefix}-*.parquet"
+    files = sorted(results_dir.glob(pattern))
+    if not files:
+        raise ResultsError(f"no {pattern} files in {results_dir}; run gsparse sweep or gsparse eval with --out {results_dir}")
+    for path in files:  # schemas first (metadata only), to name the file that lacks a column
+        try:
+            names = pq.read_schema(path).names
+        except (pa.ArrowException, OSError) as err:
+            raise ResultsError(f"cannot read {path}: {first_line(err)}") from None
+        missing = [c for c in required if c not in names]
+        if missing:
+            raise ResultsError(f"{path} lacks column(s) {', '.join(missing)}")
+    try:
+        frame = pl.read_parquet(results_dir / pattern)
+    except (pl.exceptions.PolarsError, OSError) as err:
+        raise ResultsError(f"cannot read {results_dir / pattern}: {first_line(err)}") from None
+    if frame.height == 0:
+        raise ResultsError(f"{results_dir / pattern} hold no rows")
+    return frame
+
+
+def first_line(err: BaseException) -> str:
+    """The first line of an exception's message, or its type's name."""
+    text = str(err).strip()
+    return text.splitlines()[0] if text else type(err).__name__
+
+
+def load_dataset(results_dir: Path) -> tuple[pl.DataFrame, pl.DataFrame]:
+    """(episodes, traces) of a results folder; :class:`ResultsError` naming what is missing."""
+    results_dir = Path(results_dir)
+    if not results_dir.exists():
+        raise ResultsError(f"results folder {results_dir} does not exist; run gsparse sweep --out {results_dir} first")
+    if not results_dir.is_dir():
+        raise ResultsError(f"results folder {results_dir} is not a folder")
+    episodes = read_kind(results_dir, "episodes", EPISODE_REQUIRED)
+    traces = read_kind(results_dir, "traces", TRACE_REQUIRED)
+    return episodes, traces
+
+
+# ------------------------------------------------------------------------------------ configs
+
+
+def ordered_pruners(seen: list[str]) -> list[str]:
+    """:data:`PRUNER_ORDER` followed by any other pruner in ``seen``, sorted."""
+    return list(PRUNER_ORDER) + sorted(set(seen) - set(PRUNER_ORDER))
+
+
+def config_frame(episodes: pl.DataFrame) -> pl.DataFrame:
+    """One row per config (the :data:`CONFIG_KEYS` values), sorted, with a ``config`` label column.
+
+    The label is ``"<density> <lambda_M>"``, followed by ``R<lambda_R>``, ``f<lambda_f>`` or
+    ``<limit>s``: lambda_R when some config's differs from its lambda_M, the others when they
+    vary between the dataset's configs.
+    """
+    configs = episodes.select(CONFIG_KEYS).unique()
+    rank = {d: i for i, d in enumerate(DENSITY_ORDER)}
+    configs = configs.with_columns(
+        pl.col("density").replace_strict(rank, default=len(rank), return_dtype=pl.Int64).alias("_rank")
+    ).sort(["_rank", "density", "max_moves", "max_growth_attempts", "prune_frac", "time_limit_s"], nulls_last=False)
+    varies = {k: configs[k].n_unique() > 1 for k in ("prune_frac", "time_limit_s")}
+    varies["max_growth_attempts"] = bool((configs["max_growth_attempts"] != configs["max_moves"]).any())
+    labels = [config_label(row, varies) for row in configs.iter_rows(named=True)]
+    return configs.drop("_rank").with_columns(pl.Series("config", labels, dtype=pl.String))
+
+
+def config_label(row: dict, varies: dict[str, bool]) -> str:
+    """Short label of one config row; see :func:`config_frame`."""
+    parts = [f"{row['density']} {row['max_moves']}"]
+    if varies.get("max_growth_attempts"):
+        parts.append(f"R{row['max_growth_attempts']}")
+    if varies.get("prune_frac"):
+        parts.append(f"f{row['prune_frac']:g}")
+    if varies.get("time_limit_s"):
+        limit = row["time_limit_s"]
+        parts.append("no limit" if limit is None else f"{limit:g}s")
+    return " ".join(parts)
+
+
+def figure_label(label: str) -> str:
+    """A config label over two lines for figure axes: ``"dense\\n100 moves ..."``."""
+    density, rest = label.split(" ", 1)
+    moves, _, extra = rest.partition(" ")
+    return f"{density}\n{moves} moves" + (f" {extra}" if extra else "")
+
+
+# ------------------------------------------------------------------------------------ Table I
+
+
+def paper_frame() -> pl.DataFrame:
+    """:data:`PAPER_TABLE1` as rows of (pruner, density, max_moves, paper_mean, paper_std, paper_n)."""
+    rows = [
+        {"pruner": p, "density": d, "max_moves": m, "paper_mean": mean, "paper_std": std, "paper_n": PAPER_N[m]}
+        for p, cells in PAPER_TABLE1.items()
+        for (d, m), (mean, std) in cells.items()
+    ]
+    return pl.DataFrame(rows, schema={"pruner": pl.String, "density": pl.String, "max_moves": pl.Int64,
+                                      "paper_mean": pl.Float64, "paper_std": pl.Float64, "paper_n": pl.Int64})  # fmt: skip
+
+
+def table1_frame(summary: pl.DataFrame, configs: pl.DataFrame, pruners: list[str]) -> pl.DataFrame:
+    """Table I in long form: one row per config x pruner that has episodes, plus the empty
+    cells the paper has a number for (so that a missing pruner shows where it is missing).
+
+    Columns: the config keys, ``config``, ``pruner``, ``n``, ``coverage_mean``, ``coverage_std``,
+    ``paper_mean``, ``paper_std``, ``paper_n``, ``vs_paper_pp`` (ours minus the paper's mean),
+    ``diff_pp`` / ``diff_se`` / ``n_paired`` (paired difference to none) and ``note``.
+    """
+    grid = configs.join(pl.DataFrame({"pruner": pruners}), how="cross")
+    stats = summary.select(CONFIG_KEYS + ["pruner", "n", "coverage_mean", "coverage_std", "diff_pp", "diff_se", "n_paired"])
+    table = grid.join(stats, on=CONFIG_KEYS + ["pruner"], how="left", nulls_equal=True)
+    table = table.join(paper_frame(), on=["pruner", "density", "max_moves"], how="left")
+    order = {p: i for i, p in enumerate(pruners)}
+    table = table.with_columns(
+        pl.col("n").fill_null(0).cast(pl.Int64),
+        pl.when(pl.col("pruner") == BASELINE).then(None).otherwise(pl.col("n_paired")).alias("n_paired"),
+        (pl.col("coverage_mean") - pl.col("paper_mean")).alias("vs_paper_pp"),
+        pl.col("pruner").replace_strict(order, return_dtype=pl.Int64).alias("_p"),
+        pl.int_range(pl.len()).alias("_i"),
+    )
+    table = table.with_columns(
+        pl.when(pl.col("n") == 0)
+        .then(pl.lit("no episodes"))
+        .when(pl.col("n") < MIN_EPISODES)
+        .then(pl.format("too few episodes (n={})", pl.col("n")))
+        .otherwise(pl.lit(""))
+        .alias("note")
+    )
+    table = table.filter((pl.col("n") > 0) | pl.col("paper_mean").is_not_null())
+    # Config order as in `configs`, then pruner order.
+    config_order = table.select("config").unique(maintain_order=True).with_row_index("_c")
+    table = table.join(config_order, on="config").sort(["_c", "_p"]).drop("_c", "_p", "_i")
+    columns = CONFIG_KEYS + ["config", "pruner", "n", "coverage_mean", "coverage_std", "paper_mean", "paper_std",
+                             "paper_n", "vs_paper_pp", "diff_pp", "diff_se", "n_paired", "note"]  # fmt: skip
+    return table.select(columns)
+
+
+def mean_std(mean: float | None, std: float | None) -> str:
+    """``"12.34 +- 5.67"``, ``"12.34"`` without a std, ``"-"`` without a mean."""
+    if mean is None or (isinstance(mean, float) and math.isnan(mean)):
+        return "-"
+    if std is None or (isinstance(std, float) and math.isnan(std)):
+        return f"{mean:.2f}"
+    return f"{mean:.2f} +- {std:.2f}"
+
+
+def signed(value: float | None, se: float | None = None) -> str:
+    """``"+1.23"`` or ``"+1.23 +- 0.45"``; ``"-"`` without a value."""
+    if value is None or math.isnan(value):
+        return "-"
+    if se is None or math.isnan(se):
+        return f"{value:+.2f}"
+    return f"{value:+.2f} +- {se:.2f}"
+
+
+def table1_cells(table: pl.DataFrame) -> tuple[list[str], list[list[str]]]:
+    """(header, rows of text cells) shared by the Markdown and the plain-text Table I."""
+    header = ["config", "pruner", "n", "reproduced (%)", "paper (%)", "paper n", "reproduced - paper (pp)", "note"]
+    rows = []
+    for r in table.iter_rows(named=True):
+        rows.append([
+            r["config"], r["pruner"], str(r["n"]), mean_std(r["coverage_mean"], r["coverage_std"]),
+            mean_std(r["paper_mean"], r["paper_std"]), "-" if r["paper_n"] is None else str(r["paper_n"]),
+            signed(r["vs_paper_pp"]), r["note"],
+        ])  # fmt: skip
+    return header, rows
+
+
+def table1_markdown(table: pl.DataFrame) -> str:
+    """Table I as a Markdown table."""
+    header, rows = table1_cells(table)
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(cells) + " |" for cells in rows]
+    return "\n".join(lines)
+
+
+def table1_text(table: pl.DataFrame) -> str:
+    """Table I as aligned plain text (for the terminal)."""
+    header, rows = table1_cells(table)
+    widths = [max(len(c) for c in column) for column in zip(header, *rows)]
+    fmt = ["<", "<", ">", ">", ">", ">", ">", "<"]
+    lines = ["  ".join(f"{c:{a}{w}}" for c, a, w in zip(header, fmt, widths)).rstrip()]
+    lines.append("-" * len(lines[0]))
+    lines += ["  ".join(f"{c:{a}{w}}" for c, a, w in zip(cells, fmt, widths)).rstrip() for cells in rows]
+    return "\n".join(lines)
+
+
+# ------------------------------------------------------------------------------------ Fig. 3
+
+
+def figure3(table: pl.DataFrame) -> np.ndarray | None:
+    """Fig. 3: each pruner's paired difference to none per config, +-1 SE; None if there is none."""
+    diffs = table.filter((pl.col("pruner") != BASELINE) & pl.col("diff_pp").is_not_null())
+    if diffs.height == 0:
+        return None
+    series = diffs["pruner"].unique(maintain_order=True).to_list()
+    configs = diffs["config"].unique(maintain_order=True).to_list()
+    values = np.full((len(configs), len(series)), np.nan)
+    errors = np.full_like(values, np.nan)
+    for r in diffs.iter_rows(named=True):
+        gi, si = configs.index(r["config"]), series.index(r["pruner"])
+        values[gi, si] = r["diff_pp"]
+        errors[gi, si] = np.nan if r["diff_se"] is None else r["diff_se"]
+    absent = [p for p in PRUNER_ORDER if p != BASELINE and p not in series]
+    title = "Final explored area: difference from none (pp)"
+    subtitle = "paired by world seed; error bars +-1 SE of the mean paired difference"
+    if absent:
+        subtitle += f"; no {', '.join(absent)} rows"
+    return figures.bar_chart(
+        [figure_label(c) for c in configs], series, values, errors,
+        title=title, subtitle=subtitle, y_label="difference from none (pp)",
+        colors=[PRUNER_COLORS.get(p, figures.PALETTE[i % 5]) for i, p in enumerate(series)],
+        size=(max(900, min(1200, 160 + 110 * len(configs))), 620),
+    )  # fmt: skip
+
+
+# ------------------------------------------------------------------------------------ Fig. 4
+
+
+@dataclass(frozen=True)
+class SpeedupGrid:
+    """Wall-clock speedup none / learned over densities (rows) x horizons (columns)."""
+
+    densities: list[str]
+    horizons: list[int]
+    speedup: np.ndarray  # (R, C) float, nan where none or learned is missing
+    n_none: np.ndarray  # (R, C) int, episodes behind each mean
+    n_learned: np.ndarray  # (R, C) int
+
+
+def speedup_grid(episodes: pl.DataFrame, pruner: str = "learned") -> SpeedupGrid | None:
+    """Speedup = mean ``wall_s`` of none / mean ``wall_s`` of ``pruner`` per (density, lambda_M).
+
+    Returns None when no (density, lambda_M) has rows of both.
+    """
+    means = (
+        episodes.filter(pl.col("pruner").is_in([BASELINE, pruner]))
+        .group_by("density", "max_moves", "pruner")
+        .agg(pl.col("wall_s").mean().alias("wall"), pl.len().alias("n"))
+    )
+    cells = {(r["density"], r["max_moves"], r["pruner"]): (r["wall"], r["n"]) for r in means.iter_rows(named=True)}
+    if not any((d, m, BASELINE) in cells for d, m, p in cells if p == pruner):
+        return None
+    seen = set(episodes["density"].unique().to_list())
+    densities = [d for d in DENSITY_ORDER if d in seen] + sorted(seen - set(DENSITY_ORDER))
+    horizons = sorted(episodes["max_moves"].unique().to_list())
+    shape = (len(densities), len(horizons))
+    speedup, n_none, n_learned = np.full(shape, np.nan), np.zeros(shape, int), np.zeros(shape, int)
+    for i, d in enumerate(densities):
+        for j, m in enumerate(horizons):
+            base, ours = cells.get((d, m, BASELINE)), cells.get((d, m, pruner))
+            n_none[i, j] = base[1] if base else 0
+            n_learned[i, j] = ours[1] if ours else 0
+            if base and ours and ours[0] > 0:
+                speedup[i, j] = base[0] / ours[0]
+    return SpeedupGrid(densities, horizons, speedup, n_none, n_learned)
+
+
+def figure4(grid: SpeedupGrid) -> np.ndarray:
+    """Fig. 4: heat map of the speedup with the value and the episode counts in every cell."""
+    notes = np.array([[f"n={a}/{b}" for a, b in zip(ra, rb)] for ra, rb in zip(grid.n_none, grid.n_learned)])
+    return figures.heat_map(
+        grid.speedup, grid.densities, [str(m) for m in grid.horizons],
+        title="Wall-clock speedup of learned pruning over none",
+        subtitle="mean wall_s of none / mean wall_s of learned per episode; n = episodes of none / learned",
+        include=(1.0,),
+        x_label="horizon lambda_M = lambda_R (moves)", y_label="density", scale_label="speedup (x)",
+        cell_fmt="{:.2f}x", notes=notes, size=(max(900, min(1200, 360 + 150 * len(grid.horizons))), 560),
+    )  # fmt: skip
+
+
+# ------------------------------------------------------------------------------------ graph size
+
+
+def graph_size_curves(traces: pl.DataFrame, episodes: pl.DataFrame, bins: int = 50) -> pl.DataFrame:
+    """Mean alive nodes against moves made, per config and pruner.
+
+    Trace rows are attributed to their episode (and so their config) by :data:`TRACE_JOIN`.
+    Moves are binned to width ``w = ceil(lambda_M / bins)``, a bin named by its upper edge; an
+    episode's value in a bin is the mean of its timesteps there. An episode that ended before
+    lambda_M (coverage, growth attempts, time limit) keeps its last value in the later bins, so
+    every point of a curve averages the same episodes and no step appears where some end.
+
+    Returns
+    -------
+    pl.DataFrame
+        Columns: the config keys, ``pruner``, ``move_bin``, ``nodes`` (mean), ``n`` (episodes
+        averaged), sorted by config, pruner and bin.
+    """
+    episode_keys = CONFIG_KEYS + ["pruner", "run_id", "episode", "seed"]
+    keyed = traces.select(TRACE_JOIN + ["moves", "nodes"]).join(
+        episodes.select(TRACE_JOIN + [k for k in CONFIG_KEYS if k not in TRACE_JOIN]), on=TRACE_JOIN, how="inner"
+    )
+    width = pl.max_horizontal(pl.lit(1), (pl.col("max_moves") / bins).ceil().cast(pl.Int64))
+    keyed = keyed.with_columns(((pl.col("moves") / width).ceil().cast(pl.Int64) * width).alias("move_bin"))
+    per_episode = keyed.group_by(episode_keys + ["move_bin"]).agg(pl.col("nodes").mean())
+    last_bin = ((pl.col("max_moves") / width).ceil().cast(pl.Int64) * width).alias("_last")
+    grid = (
+        per_episode.select(episode_keys)
+        .unique()
+        .with_columns(width.alias("_w"), last_bin)
+        .with_columns(pl.int_ranges(0, pl.col("_last") + 1, pl.col("_w")).alias("move_bin"))
+        .explode("move_bin")
+        .drop("_w", "_last")
+    )
+    filled = (
+        grid.join(per_episode, on=episode_keys + ["move_bin"], how="left", nulls_equal=True)
+        .sort(episode_keys + ["move_bin"], nulls_last=False)
+        .with_columns(pl.col("nodes").forward_fill().over(episode_keys))
+    )
+    return (
+        filled.group_by(CONFIG_KEYS + ["pruner", "move_bin"])
+        .agg(pl.col("nodes").mean(), pl.col("nodes").count().alias("n"))
+        .filter(pl.col("n") > 0)
+        .sort(CONFIG_KEYS + ["pruner", "move_bin"], nulls_last=False)
+    )
+
+
+def graph_size_figure(curves: pl.DataFrame, configs: pl.DataFrame, pruners: list[str]) -> np.ndarray:
+    """A grid of small line plots, one per config, one line per pruner, with a shared legend."""
+    present = [p for p in pruners if p in set(curves["pruner"].to_list())]
+    panels = []
+    for i_cfg, cfg in enumerate(configs.iter_rows(named=True)):
+        key = configs.slice(i_cfg, 1).select(CONFIG_KEYS)
+        mine = curves.join(key, on=CONFIG_KEYS, how="semi", nulls_equal=True)
+        series = []
+        for i, p in enumerate(present):
+            rows = mine.filter(pl.col("pruner") == p)
+            if rows.height:
+                color = PRUNER_COLORS.get(p, figures.PALETTE[i % len(figures.PALETTE)])
+                series.append(figures.Series(p, rows["move_bin"].to_numpy(), rows["nodes"].to_numpy(), color))
+        title = cfg["config"] + ("" if series else " (no trace rows)")
+        panels.append(
+            figures.line_plot(
+                series, title=title, x_label="moves made", y_label="alive nodes", size=(380, 300),
+                legend=False, font=0.8, x_range=(0.0, float(cfg["max_moves"])),
+            )
+        )  # fmt: skip
+    legend = [(p, PRUNER_COLORS.get(p, figures.PALETTE[i % len(figures.PALETTE)])) for i, p in enumerate(present)]
+    title = "Graph size over the episode: mean alive nodes vs moves made"
+    return figures.panel_grid(panels, cols=3, title=title, legend=legend)
+
+
+def graph_size_reduction(table_rows: pl.DataFrame) -> pl.DataFrame:
+    """Per config x pruner: ``nodes_mean``, ``nodes_end`` and ``reduction_pct`` = 1 - nodes_mean / that of none, in %.
+
+    ``table_rows`` is the output of :func:`summarize` with a ``config`` column joined on.
+    """
+    base = table_rows.filter(pl.col("pruner") == BASELINE).select(
+        CONFIG_KEYS + [pl.col("nodes_mean").alias("_base_nodes")]
+    )
+    out = table_rows.join(base, on=CONFIG_KEYS, how="left", nulls_equal=True)
+    return out.with_columns((100 * (1 - pl.col("nodes_mean") / pl.col("_base_nodes"))).alias("reduction_pct")).select(
+        "config", "pruner", "n", "nodes_mean", "nodes_end", "reduction_pct"
+    )
+
+
+# ------------------------------------------------------------------------------------ report.md
+
+
+def machine_info() -> dict[str, str]:
+    """This machine: host name, processor, logical cores, OS and Python."""
+    return {
+        "host": platform.node() or "unknown",
+        "processor": platform.processor() or platform.machine() or "unknown",
+        "machine": platform.machine() or "unknown",
+        "cores": str(os.cpu_count() or "unknown"),
+        "os": platform.platform(),
+        "python": platform.python_version(),
+    }
+
+
+def md_table(header: list[str], rows: list[list[str]]) -> str:
+    """A Markdown table of text cells."""
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
+
+
+def checkpoints_text(episodes: pl.DataFrame) -> str:
+    """Checkpoints seen in the ``checkpoint`` column, per pruner, or ``none``."""
+    rows = episodes.filter(pl.col("checkpoint").is_not_null()).group_by("pruner", "checkpoint").len().sort("pruner", "checkpoint")
+    if rows.height == 0:
+        return "none (no row names a checkpoint)"
+    return "; ".join(f"{r['pruner']}: `{r['checkpoint']}` ({r['len']} episodes)" for r in rows.iter_rows(named=True))
+
+
+def time_limit_text(episodes: pl.DataFrame) -> str:
+    """Whether a wall-clock limit was on (``time_limit_s`` non-null), and which."""
+    limits = episodes["time_limit_s"]
+    on = limits.drop_nulls()
+    if on.len() == 0:
+        return "off (time_limit_s is null in every row)"
+    values = ", ".join(f"{v:g} s" for v in sorted(on.unique().to_list()))
+    hit = episodes.filter(pl.col("end_reason") == "time_limit").height if "end_reason" in episodes.columns else 0
+    scope = "every row" if on.len() == limits.len() else f"{on.len()} of {limits.len()} rows"
+    return f"on in {scope}: {values} per episode; {hit} episodes ended on it"
+
+
+def missing_pruners(table: pl.DataFrame) -> dict[str, tuple[str, ...]]:
+    """Config label -> pruners of :data:`PRUNER_ORDER` without rows there."""
+    absent = table.filter((pl.col("n") == 0) & pl.col("pruner").is_in(PRUNER_ORDER))
+    out: dict[str, tuple[str, ...]] = {}
+    for r in absent.iter_rows(named=True):
+        out[r["config"]] = out.get(r["config"], ()) + (r["pruner"],)
+    return out
+
+
+def duplicates_text(episodes: pl.DataFrame) -> str | None:
+    """A warning when a (config, pruner, seed) has more than one row, else None."""
+    dup = episodes.group_by(CONFIG_KEYS + ["pruner", "seed"]).len().filter(pl.col("len") > 1)
+    if dup.height == 0:
+        return None
+    return (
+        f"{dup.height} (config, pruner, seed) keys have more than one row ({int(dup['len'].sum())} rows); "
+        "means count every row and the paired difference pairs every copy"
+    )
+
+
+def report_markdown(
+    results_dir: Path,
+    episodes: pl.DataFrame,
+    table: pl.DataFrame,
+    reduction: pl.DataFrame,
+    grid: SpeedupGrid | None,
+    written: list[str],
+    skipped: dict[str, str],
+) -> str:
+    """The text of ``report.md``."""
+    m = machine_info()
+    versions = ", ".join(sorted(episodes["version"].drop_nulls().unique().to_list())) or "unknown"
+    n_cells = table.filter(pl.col("n") > 0)["n"]
+    missing = missing_pruners(table)
+    lines = [
+        "# graphsparse report",
+        "",
+        f"Generated {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC by graphsparse-cli {graphsparse_cli.__version__} "
+        f"from `{results_dir}`: {episodes.height} episode rows from {episodes['run_id'].n_unique()} runs.",
+        "",
+        "## Setup",
+        "",
+        f"- Machine (where the report was built): host `{m['host']}`, processor `{m['processor']}` ({m['machine']}), "
+        f"{m['cores']} logical cores, {m['os']}, Python {m['python']}.",
+        f"- Package version: report by graphsparse-cli {graphsparse_cli.__version__}; rows written by {versions}.",
+        f"- Checkpoints: {checkpoints_text(episodes)}.",
+        f"- Wall-clock limit: {time_limit_text(episodes)}.",
+        f"- Episodes per cell: n = {n_cells.min()} to {n_cells.max()} (each cell below gives its n); "
+        f"the paper used n = 500 at 100 moves and n = 100 at 1000 and 2000 moves.",
+    ]
+    if missing:
+        lines.append("- Missing pruners: " + "; ".join(f"{c}: {', '.join(p)}" for c, p in missing.items()) + ".")
+    else:
+        lines.append("- Missing pruners: none; every config has rows of " + ", ".join(PRUNER_ORDER) + ".")
+    few = table.filter((pl.col("n") > 0) & (pl.col("n") < MIN_EPISODES))
+    if few.height:
+        lines.append(f"- Too few episodes (n < {MIN_EPISODES}, no std or SE): "
+                     + ", ".join(f"{r['config']} {r['pruner']}" for r in few.iter_rows(named=True)) + ".")  # fmt: skip
+    dup = duplicates_text(episodes)
+    if dup:
+        lines.append(f"- Warning: {dup}.")
+    lines += ["", "Configurations:", ""]
+    cfg_rows = []
+    for cfg in table.unique(subset=["config"], maintain_order=True).iter_rows(named=True):
+        mine = table.filter(pl.col("config") == cfg["config"])
+        counts = ", ".join(f"{r['pruner']} {r['n']}" for r in mine.iter_rows(named=True))
+        limit = "off" if cfg["time_limit_s"] is None else f"{cfg['time_limit_s']:g}"
+        cfg_rows.append([cfg["config"], cfg["density"], str(cfg["max_moves"]), str(cfg["max_growth_attempts"]),
+                         f"{cfg['prune_frac']:g}", limit, counts])  # fmt: skip
+    lines.append(md_table(["config", "density", "lambda_M", "lambda_R", "lambda_f", "time limit (s)", "episodes"], cfg_rows))
+    lines += [
+        "",
+        "## Table I: final explored area",
+        "",
+        f"Mean +- std over episodes, beside the paper's Table I (`{TABLE_MD}`, `{TABLE_CSV}`).",
+        "",
+        table1_markdown(table),
+        "",
+        "## Fig. 3: difference from none",
+        "",
+    ]
+    diffs = table.filter((pl.col("pruner") != BASELINE) & (pl.col("n") > 0))
+    if FIG3 in skipped:
+        lines.append(f"`{FIG3}` not written: {skipped[FIG3]}.")
+    else:
+        lines += [f"![Fig. 3]({FIG3})", "", "Paired by world seed; +- is 1 SE of the mean paired difference.", ""]
+        lines.append(md_table(["config", "pruner", "difference (pp)", "pairs"],
+                              [[r["config"], r["pruner"], signed(r["diff_pp"], r["diff_se"]), str(r["n_paired"] or 0)]
+                               for r in diffs.iter_rows(named=True)]))  # fmt: skip
+    lines += ["", "## Fig. 4: wall-clock speedup", ""]
+    if FIG4 in skipped or grid is None:
+        lines.append(f"`{FIG4}` not written: {skipped.get(FIG4, 'no speedup to show')}.")
+    else:
+        lines += [f"![Fig. 4]({FIG4})", "", "Mean wall_s of none / mean wall_s of learned (n none / n learned):", ""]
+        rows = [[d] + [("-" if math.isnan(grid.speedup[i, j]) else f"{grid.speedup[i, j]:.2f}x")
+                       + f" ({grid.n_none[i, j]}/{grid.n_learned[i, j]})" for j in range(len(grid.horizons))]
+                for i, d in enumerate(grid.densities)]  # fmt: skip
+        lines.append(md_table(["density"] + [f"{h} moves" for h in grid.horizons], rows))
+    lines += ["", "## Graph size", ""]
+    if GRAPH_SIZE in skipped:
+        lines.append(f"`{GRAPH_SIZE}` not written: {skipped[GRAPH_SIZE]}.")
+    else:
+        lines += [f"![graph size]({GRAPH_SIZE})", "",
+                  "Mean alive nodes over episodes against moves made; an episode that ended early (most end on "
+                  "the growth-attempt budget before lambda_M moves) counts with its final graph size after it ended.",
+                  ""]  # fmt: skip
+    lines += ["Reduction = 1 - nodes_mean(pruner) / nodes_mean(none), nodes_mean being alive nodes averaged over "
+              "an episode's timesteps, then over episodes.", ""]  # fmt: skip
+    lines.append(md_table(["config", "pruner", "n", "alive nodes (mean)", "alive nodes (end)", "reduction vs none"],
+                          [[r["config"], r["pruner"], str(r["n"]), f"{r['nodes_mean']:.0f}", f"{r['nodes_end']:.0f}",
+                            "-" if r["reduction_pct"] is None or r["pruner"] == BASELINE else f"{r['reduction_pct']:.1f} %"]
+                           for r in reduction.iter_rows(named=True)]))  # fmt: skip
+    lines += ["", "## Files", ""] + [f"- `{name}`" for name in written]
+    lines += [f"- `{name}`: not written ({why})" for name, why in skipped.items()]
+    return "\n".join(lines) + "\n"
+
+
+# ------------------------------------------------------------------------------------ build
+
+
+def check_targets(out_dir: Path) -> dict[str, Path]:
+    """Paths of every file the report may write; FileExistsError naming the first that exists."""
+    targets = {name: Path(out_dir) / name for name in TARGETS}
+    for path in targets.values():
+        if path.exists():
+            message = f"{path} exists; the report never overwrites, choose another out folder"
+            raise FileExistsError(errno.EEXIST, message, str(path))
+    return targets
+
+
+def build_report(results_dir: Path, out_dir: Path) -> ReportOutcome:
+    """Read the dataset in ``results_dir`` and write the report files into ``out_dir``.
+
+    Everything is computed before anything is written, and nothing is written if any target
+    file exists already.
+
+    Parameters
+    ----------
+    results_dir : Path
+        Folder of ``episodes-*.parquet`` and ``traces-*.parquet`` files.
+    out_dir : Path
+        Folder for the report (created if missing).
+
+    Returns
+    -------
+    ReportOutcome
+
+    Raises
+    ------
+    ResultsError
+        The dataset is missing, empty or lacks required columns, or ``out_dir`` is unusable.
+    FileExistsError
+        A target file exists in ``out_dir`` (``filename`` names it); nothing was written.
+    """
+    results_dir, out_dir = Path(results_dir), Path(out_dir)
+    targets = check_targets(out_dir)
+    episodes, traces = load_dataset(results_dir)
+    pruners = ordered_pruners(episodes["pruner"].unique().to_list())
+    configs = config_frame(episodes)
+    summary = summarize(episodes, baseline=BASELINE)
+    table = table1_frame(summary, configs, pruners)
+    reduction = graph_size_reduction(summary.join(configs, on=CONFIG_KEYS, nulls_equal=True).join(
+        table.select("config", "pruner").with_row_index("_o"), on=["config", "pruner"]).sort("_o"))  # fmt: skip
+
+    images: dict[str, np.ndarray] = {}
+    skipped: dict[str, str] = {}
+    fig3 = figure3(table)
+    if fig3 is None:
+        skipped[FIG3] = "no config has rows of both none and another pruner"
+    else:
+        images[FIG3] = fig3
+    grid = speedup_grid(episodes)
+    if grid is not None:
+        images[FIG4] = figure4(grid)
+    elif "learned" not in pruners or table.filter((pl.col("pruner") == "learned") & (pl.col("n") > 0)).height == 0:
+        skipped[FIG4] = "the dataset has no learned rows"
+    else:
+        skipped[FIG4] = "no (density, moves) has rows of both none and learned"
+    curves = graph_size_curves(traces, episodes)
+    if curves.height == 0:
+        skipped[GRAPH_SIZE] = "no trace row matches an episode row"
+    else:
+        images[GRAPH_SIZE] = graph_size_figure(curves, configs, pruners)
+
+    written = [TABLE_MD, TABLE_CSV, *[n for n in (FIG3, FIG4, GRAPH_SIZE) if n in images], REPORT_MD]
+    texts = {
+        TABLE_MD: "# Table I: final explored area (%, mean +- std)\n\n" + table1_markdown(table) + "\n",
+        TABLE_CSV: table.write_csv(),
+        REPORT_MD: report_markdown(results_dir, episodes, table, reduction, grid, written, skipped),
+    }
+    prepare_output_dir(out_dir)
+    files = []
+    for name in written:
+        if name in images:
+            write_png(images[name], targets[name])
+        else:
+            write_bytes_new(texts[name].encode(), targets[name])
+        files.append(targets[name])
+    return ReportOutcome(
+        out_dir=out_dir,
+        files=tuple(files),
+        skipped=skipped,
+        table_text=table1_text(table),
+        n_episodes=episodes.height,
+        configs=tuple(configs["config"].to_list()),
+        missing_pruners=missing_pruners(table),
+    )

@@ -1,0 +1,261 @@
+"""``gsparse report`` on a tiny synthetic dataset whose numbers are known."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+import polars as pl
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from graphsparse_cli.cli.common import UsageError
+from graphsparse_cli.cli.report import report_command
+from graphsparse_cli.experiments import report as rep
+from graphsparse_cli.experiments.report import build_report
+from graphsparse_cli.experiments.results import EPISODE_SCHEMA, TRACE_SCHEMA, ResultsError
+
+# (density, max_moves) -> base coverage (%) and wall time of none (s)
+CONFIGS = {("sparse", 100): (70.0, 2.0), ("dense", 100): (15.0, 3.0), ("dense", 1000): (30.0, 12.0)}
+OFFSET = {"none": 0.0, "random": -8.0, "learned": -3.0}  # coverage offset, pp
+WALL_FACTOR = {"none": 1.0, "random": 0.7, "learned": 0.5}  # learned: speedup 2
+NODES = {"none": 1000.0, "random": 50.0, "learned": 40.0}  # nodes_mean per episode
+SEEDS = [0, 1, 2, 3]
+
+
+def episode_row(density: str, moves: int, pruner: str, seed: int) -> dict:
+    base, wall = CONFIGS[(density, moves)]
+    # Coverage depends on the seed (the world) and the pruner; the per-seed term cancels in pairs
+    # except for the pruner-dependent 0.5 * seed * (pruner != none), so the SE is not zero.
+    coverage = base + 3.0 * seed + OFFSET[pruner] + (0.5 * seed if pruner != "none" else 0.0)
+    return {
+        "run_id": f"run-{density}-{moves}", "timestamp": "2026-01-01T00:00:00+00:00", "version": "0.1.0",
+        "pruner": pruner, "checkpoint": "ckpt/learned.pt" if pruner == "learned" else None,
+        "density": density, "max_moves": moves, "max_growth_attempts": moves, "prune_frac": 0.96,
+        "time_limit_s": None, "config_hash": f"h{density}{moves}", "episode": seed, "seed": seed,
+        "coverage_pct": coverage, "moves": moves, "growth_attempts": moves, "timesteps": 10,
+        "end_reason": "moves", "nodes_end": int(2 * NODES[pruner]), "nodes_peak": int(2 * NODES[pruner]),
+        "nodes_mean": NODES[pruner] + seed, "nodes_grown": 5000, "nodes_pruned": 0, "nodes_invalidated": 0,
+        "growth_failures": 0, "collisions": 0, "distance_px": 100.0, "wall_s": wall * WALL_FACTOR[pruner] + 0.01 * seed,
+        "sim_s": wall, "pruner_s": 0.0,
+    }  # fmt: skip
+
+
+def trace_rows(row: dict, steps: int = 10) -> list[dict]:
+    """Timesteps with moves rising to max_moves and nodes = slope * moves."""
+    slope = NODES[row["pruner"]] / row["max_moves"]
+    out = []
+    for t in range(steps + 1):
+        moves = round(row["max_moves"] * t / steps)
+        out.append({
+            "run_id": row["run_id"], "pruner": row["pruner"], "density": row["density"], "max_moves": row["max_moves"],
+            "episode": row["episode"], "seed": row["seed"], "timestep": t, "moves": moves, "growth_attempts": moves,
+            "coverage_pct": row["coverage_pct"] * t / steps, "nodes": int(slope * moves), "pruned": 0,
+        })  # fmt: skip
+    return out
+
+
+def write_dataset(folder: Path, rows: list[dict]) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    traces = [t for r in rows for t in trace_rows(r)]
+    pq.write_table(pa.Table.from_pylist(rows, schema=EPISODE_SCHEMA), folder / "episodes-test-part0000.parquet")
+    pq.write_table(pa.Table.from_pylist(traces, schema=TRACE_SCHEMA), folder / "traces-test-part0000.parquet")
+    return folder
+
+
+def synthetic_rows(pruners=("none", "random", "learned")) -> list[dict]:
+    rows = []
+    for (density, moves) in CONFIGS:
+        for pruner in pruners:
+            # learned at dense 1000 has a single episode: a cell with too few episodes.
+            seeds = SEEDS[:1] if (pruner, density, moves) == ("learned", "dense", 1000) else SEEDS
+            rows += [episode_row(density, moves, pruner, s) for s in seeds]
+    return rows
+
+
+@pytest.fixture
+def dataset(tmp_path) -> Path:
+    return write_dataset(tmp_path / "results", synthetic_rows())
+
+
+def test_report_writes_every_file(dataset, tmp_path):
+    out = tmp_path / "report"
+    outcome = build_report(dataset, out)
+    names = {p.name for p in outcome.files}
+    assert names == set(rep.TARGETS)
+    assert all(p.is_file() and p.stat().st_size > 0 for p in outcome.files)
+    assert outcome.skipped == {} and outcome.speedup_written
+    assert outcome.configs == ("sparse 100", "dense 100", "dense 1000")
+    assert outcome.missing_pruners == {}
+    text = (out / "report.md").read_text()
+    assert "`ckpt/learned.pt`" in text and "Wall-clock limit: off" in text
+    assert "![Fig. 4](fig4_speedup.png)" in text
+
+
+def test_table1_csv_equals_polars(dataset, tmp_path):
+    out = tmp_path / "report"
+    build_report(dataset, out)
+    table = pl.read_csv(out / "table1.csv")
+    direct = (
+        pl.read_parquet(dataset / "episodes-*.parquet")
+        .group_by("density", "max_moves", "pruner")
+        .agg(pl.len().alias("n_d"), pl.col("coverage_pct").mean().alias("mean_d"), pl.col("coverage_pct").std().alias("std_d"))
+    )
+    joined = table.join(direct, on=["density", "max_moves", "pruner"], how="inner")
+    assert joined.height == 9 == table.height
+    assert (joined["n"] == joined["n_d"]).all()
+    assert np.allclose(joined["coverage_mean"].to_numpy(), joined["mean_d"].to_numpy())
+    std = joined.filter(pl.col("n_d") >= 2)
+    assert np.allclose(std["coverage_std"].to_numpy(), std["std_d"].to_numpy())
+    # Known numbers: none at sparse 100 covers 70 + 3 * mean(seed) = 74.5; the paper's cell beside it.
+    cell = table.filter((pl.col("density") == "sparse") & (pl.col("pruner") == "none")).row(0, named=True)
+    assert cell["coverage_mean"] == pytest.approx(74.5)
+    assert (cell["paper_mean"], cell["paper_std"], cell["paper_n"]) == (68.94, 14.38, 500)
+    assert cell["vs_paper_pp"] == pytest.approx(74.5 - 68.94)
+    # random - none per seed = -8 + 0.5 * seed: mean -7.25, SE std([0, .5, 1, 1.5]) / 2.
+    diff = table.filter((pl.col("density") == "dense") & (pl.col("max_moves") == 100) & (pl.col("pruner") == "random"))
+    assert diff["diff_pp"][0] == pytest.approx(-7.25)
+    assert diff["diff_se"][0] == pytest.approx(np.std([0, 0.5, 1, 1.5], ddof=1) / 2)
+    few = table.filter((pl.col("pruner") == "learned") & (pl.col("max_moves") == 1000)).row(0, named=True)
+    assert few["n"] == 1 and few["coverage_std"] is None and "too few episodes" in few["note"]
+    md = (out / "table1.md").read_text()
+    assert "| dense 1000 | learned | 1 | 27.00 | 31.13 +- 8.65 | 100 | -4.13 | too few episodes (n=1) |" in md
+
+
+def test_pngs_decode_to_expected_sizes(dataset, tmp_path):
+    out = tmp_path / "report"
+    build_report(dataset, out)
+    fig3 = cv2.imread(str(out / rep.FIG3))
+    fig4 = cv2.imread(str(out / rep.FIG4))
+    size = cv2.imread(str(out / rep.GRAPH_SIZE))
+    assert fig3.shape == (620, 900, 3) and fig3.dtype == np.uint8
+    assert fig4.shape == (560, 900, 3)
+    assert size.shape[1] == 3 * 380 + 4 * 10 and size.shape[0] > 300
+    for img in (fig3, fig4, size):
+        assert (img < 250).any(axis=2).mean() > 0.01  # something is drawn
+    # The learned bars are drawn in the learned colour.
+    assert (np.abs(fig3.astype(int) - rep.PRUNER_COLORS["learned"]).sum(axis=2) == 0).sum() > 100
+
+
+def test_speedup_values(dataset):
+    grid = rep.speedup_grid(pl.read_parquet(dataset / "episodes-*.parquet"))
+    assert grid.densities == ["sparse", "dense"] and grid.horizons == [100, 1000]
+    # wall: none = w + 0.01 s, learned = w / 2 + 0.01 s, means over the seeds present.
+    expect_sparse_100 = (2.0 + 0.015) / (1.0 + 0.015)
+    assert grid.speedup[0, 0] == pytest.approx(expect_sparse_100)
+    assert math.isnan(grid.speedup[0, 1])  # no sparse 1000
+    assert grid.speedup[1, 1] == pytest.approx((12.0 + 0.015) / 6.0)  # learned: seed 0 only
+    assert grid.n_none[1, 1] == 4 and grid.n_learned[1, 1] == 1
+
+
+def test_graph_size_curves_carry_ended_episodes(tmp_path):
+    rows = [episode_row("dense", 100, "none", s) for s in (0, 1)]
+    traces = [t for t in trace_rows(rows[0])] + [t for t in trace_rows(rows[1]) if t["moves"] <= 50]
+    curves = rep.graph_size_curves(pl.DataFrame(traces, schema=pl.Schema(TRACE_SCHEMA)), pl.DataFrame(rows))
+    by_bin = dict(zip(curves["move_bin"].to_list(), curves["nodes"].to_list()))
+    assert by_bin[50] == pytest.approx(500)  # both at 10 nodes per move
+    assert by_bin[100] == pytest.approx((1000 + 500) / 2)  # episode 1 ended at 50 moves, 500 nodes
+    assert set(curves["n"].to_list()) == {2}
+
+
+def test_graph_size_reduction_in_report(dataset, tmp_path):
+    out = tmp_path / "report"
+    build_report(dataset, out)
+    text = (out / "report.md").read_text()
+    # nodes_mean: none 1000 + mean(seed) = 1001.5, random 51.5 -> 1 - 51.5 / 1001.5.
+    assert f"| dense 100 | random | 4 | 52 | 100 | {100 * (1 - 51.5 / 1001.5):.1f} % |" in text
+
+
+def test_no_learned_rows_means_no_fig4(tmp_path):
+    results = write_dataset(tmp_path / "results", synthetic_rows(pruners=("none", "random")))
+    out = tmp_path / "report"
+    outcome = build_report(results, out)
+    assert not (out / rep.FIG4).exists()
+    assert not outcome.speedup_written and "no learned rows" in outcome.skipped[rep.FIG4]
+    text = (out / "report.md").read_text()
+    assert "`fig4_speedup.png` not written: the dataset has no learned rows" in text
+    assert "sparse 100: learned" in text and outcome.missing_pruners["dense 1000"] == ("learned",)
+    assert "Checkpoints: none" in text
+    assert {p.name for p in outcome.files} == set(rep.TARGETS) - {rep.FIG4}
+
+
+def test_missing_dataset_is_an_error(tmp_path):
+    out = tmp_path / "report"
+    with pytest.raises(ResultsError, match="does not exist"):
+        build_report(tmp_path / "nowhere", out)
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(ResultsError, match=r"no episodes-\*\.parquet"):
+        build_report(empty, out)
+    assert not out.exists()
+
+
+def test_missing_traces_or_columns_or_rows_is_an_error(tmp_path):
+    rows = synthetic_rows()
+    only_episodes = tmp_path / "a"
+    only_episodes.mkdir()
+    pq.write_table(pa.Table.from_pylist(rows, schema=EPISODE_SCHEMA), only_episodes / "episodes-x.parquet")
+    with pytest.raises(ResultsError, match=r"no traces-\*\.parquet"):
+        build_report(only_episodes, tmp_path / "out")
+    no_wall = write_dataset(tmp_path / "b", rows)
+    table = pq.read_table(no_wall / "episodes-test-part0000.parquet").drop_columns(["wall_s"])
+    pq.write_table(table, no_wall / "episodes-test-part0000.parquet")
+    with pytest.raises(ResultsError, match="lacks column.*wall_s"):
+        build_report(no_wall, tmp_path / "out")
+    no_rows = write_dataset(tmp_path / "c", rows)
+    pq.write_table(EPISODE_SCHEMA.empty_table(), no_rows / "episodes-test-part0000.parquet")
+    with pytest.raises(ResultsError, match="no rows"):
+        build_report(no_rows, tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
+def test_existing_target_is_refused_before_writing(dataset, tmp_path):
+    out = tmp_path / "report"
+    out.mkdir()
+    (out / rep.GRAPH_SIZE).write_bytes(b"keep")
+    with pytest.raises(FileExistsError, match="graph_size.png exists") as info:
+        build_report(dataset, out)
+    assert info.value.filename == str(out / rep.GRAPH_SIZE)
+    assert sorted(p.name for p in out.iterdir()) == [rep.GRAPH_SIZE]
+    assert (out / rep.GRAPH_SIZE).read_bytes() == b"keep"
+
+
+def test_second_report_into_same_folder_is_refused(dataset, tmp_path):
+    out = tmp_path / "report"
+    build_report(dataset, out)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    with pytest.raises(FileExistsError):
+        build_report(dataset, out)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_cli_prints_table(dataset, tmp_path, capsys):
+    assert report_command(results=dataset, out=tmp_path / "report") == 0
+    printed = capsys.readouterr().out
+    assert "dense 1000" in printed and "68.94 +- 14.38" in printed and "too few episodes (n=1)" in printed
+    assert f"wrote {tmp_path / 'report' / rep.REPORT_MD}" in printed
+
+
+@pytest.mark.parametrize("make, says", [
+    (lambda tmp: tmp / "nowhere", "does not exist"),
+    (lambda tmp: (tmp / "empty").mkdir() or tmp / "empty", "no episodes-*.parquet"),
+])  # fmt: skip
+def test_cli_missing_dataset_is_a_usage_error(tmp_path, make, says):
+    with pytest.raises(UsageError) as info:
+        report_command(results=make(tmp_path), out=tmp_path / "report")
+    assert info.value.exit_code == 2 and says in info.value.format_message()
+    assert "\n" not in info.value.format_message()
+    assert not (tmp_path / "report").exists()
+
+
+def test_cli_existing_target_is_a_usage_error(dataset, tmp_path):
+    out = tmp_path / "report"
+    out.mkdir()
+    (out / rep.REPORT_MD).write_text("old")
+    with pytest.raises(UsageError, match="report.md exists") as info:
+        report_command(results=dataset, out=out)
+    assert info.value.exit_code == 2
+    assert (out / rep.REPORT_MD).read_text() == "old"
