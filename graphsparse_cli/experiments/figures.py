@@ -181,13 +181,20 @@ def draw_x_axis(img: np.ndarray, frame: Frame, ticks: np.ndarray, label: str, fo
     put_text(img, label, (frame.left + frame.right) // 2, label_y, LABEL_SCALE * font, align="center", valign="top")
 
 
-def draw_title(img: np.ndarray, title: str, y: int = 14, font: float = 1.0) -> int:
-    """Centre ``title`` at the top of ``img`` (mutated), shrunk to fit; returns the row below it."""
-    scale = fit_scale([title], img.shape[1] - 20, TITLE_SCALE * font, thickness=2)
+def draw_title(img: np.ndarray, title: str, y: int = 14, font: float = 1.0, subtitle: str = "") -> int:
+    """Centre ``title`` (and a smaller ``subtitle`` under it) at the top of ``img`` (mutated),
+    shrunk to fit; returns the row below them."""
+    width = img.shape[1]
+    scale = fit_scale([title], width - 20, TITLE_SCALE * font, thickness=2)
     thickness = 2 if scale >= 0.6 else 1
     h = text_size(title, scale, thickness)[1]
-    put_text(img, title, img.shape[1] // 2, y, scale, BLACK, thickness, align="center", valign="top")
-    return y + h + 8
+    put_text(img, title, width // 2, y, scale, BLACK, thickness, align="center", valign="top")
+    top = y + h + 8
+    if subtitle:
+        sub_scale = fit_scale([subtitle], width - 20, LABEL_SCALE)
+        put_text(img, subtitle, width // 2, top, sub_scale, DARK, align="center", valign="top")
+        top += text_size(subtitle, sub_scale)[1] + 12
+    return top
 
 
 def legend_width(labels: Sequence[str], font: float = 1.0) -> int:
@@ -272,11 +279,7 @@ def bar_chart(
     errors = np.asarray(errors, dtype=float).reshape(len(groups), len(series))
     width, height = size
     img = canvas(width, height)
-    top = draw_title(img, title)
-    if subtitle:
-        sub_scale = fit_scale([subtitle], width - 20, LABEL_SCALE)
-        put_text(img, subtitle, width // 2, top, sub_scale, DARK, align="center", valign="top")
-        top += text_size(subtitle, sub_scale)[1] + 12
+    top = draw_title(img, title, subtitle=subtitle)
     top = draw_legend(img, [(s, colors[i % len(colors)]) for i, s in enumerate(series)], width // 2, top + 4)
     err = np.where(np.isfinite(errors), errors, 0.0)
     y_lo, y_hi = padded_range(np.concatenate([(values - err).ravel(), (values + err).ravel()]), include=[0.0], pad=0.12)
@@ -364,11 +367,7 @@ def heat_map(
     values = np.asarray(values, dtype=float).reshape(len(row_labels), len(col_labels))
     width, height = size
     img = canvas(width, height)
-    top = draw_title(img, title)
-    if subtitle:
-        sub_scale = fit_scale([subtitle], width - 20, LABEL_SCALE)
-        put_text(img, subtitle, width // 2, top, sub_scale, DARK, align="center", valign="top")
-        top += text_size(subtitle, sub_scale)[1] + 12
+    top = draw_title(img, title, subtitle=subtitle)
     top += 28  # room for the colour scale's title
     rows, cols = values.shape
     label_w = max((text_size(s, LABEL_SCALE)[0] for s in row_labels), default=0)
