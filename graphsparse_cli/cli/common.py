@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import typer
 from typer import Abort
 
 try:  # typer >= 0.2x vendors its own click
@@ -67,3 +68,12 @@ def output_dir(path: Path) -> Path:
     except ResultsError as err:
         raise usage_error(str(err)) from None
     return path
+
+
+def run_exit_code(wall_s: float, interrupted: bool, saved: str, rerun_hint: str) -> int:
+    """Say what a run saved (on stderr when interrupted) and give its exit code (130 / 0)."""
+    if interrupted:
+        typer.echo(f"interrupted after {wall_s:.1f} s: {saved}; {rerun_hint}", err=True)
+        return 130
+    typer.echo(f"{wall_s:.1f} s; wrote {saved}")
+    return 0

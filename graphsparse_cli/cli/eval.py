@@ -8,7 +8,14 @@ from typing import Annotated, Optional
 import polars as pl
 import typer
 
-from graphsparse_cli.cli.common import build_config, output_dir, parse_pruners, require_positive, require_seeds
+from graphsparse_cli.cli.common import (
+    build_config,
+    output_dir,
+    parse_pruners,
+    require_positive,
+    require_seeds,
+    run_exit_code,
+)  # fmt: skip
 from graphsparse_cli.config import Density
 from graphsparse_cli.experiments.evaluate import available_cores, evaluate
 from graphsparse_cli.experiments.summary import format_table, summarize
@@ -58,8 +65,4 @@ def eval_command(
         summary = summary.sort(pl.col("pruner").replace_strict(order, return_dtype=pl.Int64))
         typer.echo(format_table(summary))
     saved = f"{len(outcome.rows)} episodes in {out}/ (run {outcome.run_id})"
-    if outcome.interrupted:
-        typer.echo(f"interrupted after {outcome.wall_s:.1f} s: {saved}; rerun to start a new run", err=True)
-        return 130
-    typer.echo(f"{outcome.wall_s:.1f} s; wrote {saved}")
-    return 0
+    return run_exit_code(outcome.wall_s, outcome.interrupted, saved, "rerun to start a new run")

@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from graphsparse_cli.cli.common import output_dir, usage_error
+from graphsparse_cli.cli.common import output_dir, run_exit_code, usage_error
 from graphsparse_cli.experiments.evaluate import LocalPool, available_cores
 from graphsparse_cli.experiments.sweep import GRIDS, GridError, load_grid, plan, run_sweep
 
@@ -47,8 +47,4 @@ def sweep_command(
         typer.echo("nothing left to run")
         return 0
     saved = f"{len(run.rows)} new episodes in {out}/ (run {run.run_id})"
-    if run.interrupted:
-        typer.echo(f"interrupted after {run.wall_s:.1f} s: {saved}; rerun the same command to finish", err=True)
-        return 130
-    typer.echo(f"{run.wall_s:.1f} s; wrote {saved}")
-    return 0
+    return run_exit_code(run.wall_s, run.interrupted, saved, "rerun the same command to finish")
