@@ -51,7 +51,8 @@ def trace_rows(row: dict, steps: int = 10) -> list[dict]:
     for t in range(steps + 1):
         moves = round(row["max_moves"] * t / steps)
         out.append({
-            "run_id": row["run_id"], "pruner": row["pruner"], "density": row["density"], "max_moves": row["max_moves"],
+            "run_id": row["run_id"], "config_hash": row["config_hash"], "pruner": row["pruner"],
+            "density": row["density"], "max_moves": row["max_moves"],
             "episode": row["episode"], "seed": row["seed"], "timestep": t, "moves": moves, "growth_attempts": moves,
             "coverage_pct": row["coverage_pct"] * t / steps, "nodes": int(slope * moves), "pruned": 0,
         })  # fmt: skip
@@ -259,3 +260,25 @@ def test_cli_existing_target_is_a_usage_error(dataset, tmp_path):
         report_command(results=dataset, out=out)
     assert info.value.exit_code == 2
     assert (out / rep.REPORT_MD).read_text() == "old"
+
+
+def test_repeated_runs_count_each_world_once(tmp_path):
+    rows = [r for r in synthetic_rows(("none", "random")) if (r["density"], r["max_moves"]) == ("dense", 100)]
+    again = [{**r, "run_id": "run-later", "coverage_pct": r["coverage_pct"] + 50.0} for r in rows]
+    folder = write_dataset(tmp_path / "res", rows + again)
+    build_report(folder, tmp_path / "out")
+    table = pl.read_csv(tmp_path / "out" / "table1.csv").filter(pl.col("pruner") == "random")
+    assert table["n"].to_list() == [len(SEEDS)]  # the later run's copies were dropped
+    diffs = [b["coverage_pct"] - a["coverage_pct"] for a, b in zip(rows[: len(SEEDS)], rows[len(SEEDS):])]
+    mean = sum(diffs) / len(diffs)
+    se = math.sqrt(sum((d - mean) ** 2 for d in diffs) / (len(diffs) - 1) / len(diffs))
+    assert math.isclose(table["diff_pp"][0], mean) and math.isclose(table["diff_se"][0], se)
+    assert "repeated episode rows" in (tmp_path / "out" / "report.md").read_text()
+
+
+def test_paper_numbers_only_for_the_papers_setup(tmp_path):
+    rows = [r for r in synthetic_rows(("none",)) if (r["density"], r["max_moves"]) == ("dense", 100)]
+    other = [{**r, "max_growth_attempts": 500, "config_hash": "other", "run_id": "run-other"} for r in rows]
+    build_report(write_dataset(tmp_path / "res", rows + other), tmp_path / "out")
+    table = pl.read_csv(tmp_path / "out" / "table1.csv").filter(pl.col("pruner") == "none").sort("max_growth_attempts")
+    assert table["paper_mean"].to_list() == [13.49, None]

@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import fcntl
 from pathlib import Path
 
 import polars as pl
@@ -7,6 +8,7 @@ import pytest
 
 from graphsparse_cli.experiments.evaluate import LocalPool
 from graphsparse_cli.experiments.sweep import Cell, Grid, GridError, load_grid, plan, run_sweep
+from graphsparse_cli.prune.base import PRUNERS
 
 GRID = Grid("tiny", (Cell("sparse", 8, 3), Cell("dense", 12, 2)), ("none", "random"), seed=40)
 VOLATILE = ["run_id", "timestamp", "wall_s", "sim_s", "pruner_s"]
@@ -55,11 +57,12 @@ def test_a_killed_sweep_resumes_to_exactly_the_uninterrupted_rows(tmp_path):
     assert a.equals(b)
     third = run_sweep(GRID, resumed, LocalPool(1), progress=False)
     assert third.run is None and third.skipped == 10
-    files = sorted(p.name for p in resumed.iterdir())
+    files = sorted(p.name for p in resumed.glob("*.parquet"))
     assert len(set(files)) == len(files) and len(files) == 4  # two runs, one part each, two kinds
 
 
-def test_scale_and_missing_pruners():
+def test_scale_and_missing_pruners(monkeypatch):
+    monkeypatch.delitem(PRUNERS, "learned", raising=False)  # as before the learned pruner lands
     grid = Grid("g", (Cell("dense", 10, 100),), ("none", "learned"))
     units, missing = plan(grid, scale=0.05)
     assert missing == ["learned"] and len(units) == 5
@@ -78,3 +81,43 @@ def test_toml_grid(tmp_path):
         load_grid(str(bad))
     with pytest.raises(GridError, match="accepted: table1, speedup"):
         load_grid("no-such-grid")
+
+
+@pytest.mark.parametrize(
+    "text, says",
+    [
+        ('pruners = "none"\n[[config]]\ndensity = "dense"\nmoves = 9\nepisodes = 2\n', "pruners"),
+        ('pruners = ["rnadom"]\n[[config]]\ndensity = "dense"\nmoves = 9\nepisodes = 2\n', "pruners"),
+        ('pruners = ["none"]\n[[config]]\ndensity = "dense"\nmoves = 8.7\nepisodes = 2\n', "moves must be an integer"),
+        ('pruners = ["none"]\n[[config]]\ndensity = "dense"\nmoves = 9\nepisodes = 2\ngrowth_budget = "x"\n', "growth_budget"),
+        ('pruners = ["none"]\n[[config]]\ndensity = "dense"\nmoves = 9\nepisodes = 2\ngrowth_budjet = 3\n', "keys must be"),
+        ('pruners = ["none"]\nsede = 3\n[[config]]\ndensity = "dense"\nmoves = 9\nepisodes = 2\n', "unknown keys"),
+        ('pruners = ["none"]\n[[config]]\ndensity = "dense"\nmoves = 9\nepisodes = 2', None),
+    ],
+)
+def test_toml_values_are_checked(tmp_path, text, says):
+    path = tmp_path / "g.toml"
+    path.write_text(text)
+    if says is None:
+        assert load_grid(str(path)).cells == (Cell("dense", 9, 2),)
+    else:
+        with pytest.raises(GridError, match=says):
+            load_grid(str(path))
+
+
+def test_bad_seeds_and_configs_fail_before_running():
+    with pytest.raises(GridError, match="seed"):
+        plan(Grid("g", (Cell("dense", 9, 2),), ("none",), seed=-1))
+    with pytest.raises(GridError, match="seed"):
+        plan(Grid("g", (Cell("dense", 9, 2),), ("none",), seed=2**63 - 1))
+    with pytest.raises(GridError, match="density"):
+        plan(Grid("g", (Cell("foggy", 9, 2),), ("none",)))
+
+
+def test_a_second_sweep_into_a_busy_folder_is_refused(tmp_path):
+    tmp_path.mkdir(exist_ok=True)
+    with open(tmp_path / ".sweep.lock", "w") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        with pytest.raises(GridError, match="another sweep"):
+            run_sweep(GRID, tmp_path, LocalPool(1), progress=False)
+    assert not list(tmp_path.glob("*.parquet"))

@@ -35,10 +35,13 @@ def sweep_command(
     except (GridError, ValueError) as err:
         raise usage_error(str(err)) from None
     out = output_dir(out)
-    n_workers = min(workers or available_cores(), len(units))
+    n_workers = max(1, min(workers or available_cores(), len(units)))
     if missing:
         typer.echo(f"pruners not available in this installation, left out: {', '.join(missing)}")
-    outcome = run_sweep(spec, out, LocalPool(n_workers), episodes_scale, time_limit, progress)
+    try:
+        outcome = run_sweep(spec, out, LocalPool(n_workers), episodes_scale, time_limit, progress)
+    except GridError as err:
+        raise usage_error(str(err)) from None
     typer.echo(
         f"grid {spec.name}: {outcome.planned} episodes planned, {outcome.skipped} already in {out}/"
     )

@@ -145,7 +145,7 @@ def run_units(
 
 def trace_rows(row: dict, result: EpisodeResult) -> list[dict]:
     t = result.trace
-    fixed = {k: row[k] for k in ("run_id", "pruner", "density", "max_moves", "episode", "seed")}
+    fixed = {k: row[k] for k in ("run_id", "config_hash", "pruner", "density", "max_moves", "episode", "seed")}
     return [
         {**fixed, "timestep": i, "moves": m, "growth_attempts": a, "coverage_pct": c, "nodes": n, "pruned": p}
         for i, (m, a, c, n, p) in enumerate(

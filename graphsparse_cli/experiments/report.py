@@ -64,6 +64,8 @@ PAPER_TABLE1: dict[str, dict[tuple[str, int], tuple[float, float]]] = {
         ("dense", 2000): (34.15, 11.32),
     },
 }
+#: The paper's setup: lambda_R = lambda_M and this lambda_f (Table I is compared only there).
+PAPER_PRUNE_FRAC = 0.96
 #: Episodes per cell in the paper, by lambda_M.
 PAPER_N = {100: 500, 1000: 100, 2000: 100}
 
@@ -74,12 +76,14 @@ PRUNER_COLORS: dict[str, figures.Color] = {"none": (70, 70, 70), "random": (14, 
 MIN_EPISODES = 2  # a std (and an SE) needs two episodes
 
 EPISODE_REQUIRED = [
-    "run_id", "pruner", "checkpoint", *CONFIG_KEYS, "episode", "seed", "version",
+    "run_id", "config_hash", "pruner", "checkpoint", *CONFIG_KEYS, "episode", "seed", "version",
     "coverage_pct", "nodes_mean", "nodes_end", "nodes_pruned", "moves", "wall_s",
 ]  # fmt: skip
-TRACE_REQUIRED = ["run_id", "pruner", "density", "max_moves", "episode", "seed", "moves", "nodes"]
+TRACE_REQUIRED = ["run_id", "config_hash", "pruner", "density", "max_moves", "episode", "seed", "moves", "nodes"]
 #: Columns that attribute a trace row to its episode row (and so to its config).
-TRACE_JOIN = ["run_id", "pruner", "density", "max_moves", "episode", "seed"]
+TRACE_JOIN = ["run_id", "config_hash", "pruner", "density", "max_moves", "episode", "seed"]
+#: One episode per key: rows repeated by reruns into the same folder are dropped (earliest kept).
+EPISODE_KEY = [*CONFIG_KEYS, "pruner", "checkpoint", "seed"]
 
 TABLE_MD = "table1.md"
 TABLE_CSV = "table1.csv"
@@ -247,7 +251,10 @@ def table1_frame(summary: pl.DataFrame, configs: pl.DataFrame, pruners: list[str
     grid = configs.join(pl.DataFrame({"pruner": pruners}), how="cross")
     stats = summary.select(CONFIG_KEYS + ["pruner", "n", "coverage_mean", "coverage_std", "diff_pp", "diff_se", "n_paired"])
     table = grid.join(stats, on=CONFIG_KEYS + ["pruner"], how="left", nulls_equal=True)
-    table = table.join(paper_frame(), on=["pruner", "density", "max_moves"], how="left")
+    paper = paper_frame().with_columns(
+        pl.col("max_moves").alias("max_growth_attempts"), pl.lit(PAPER_PRUNE_FRAC).alias("prune_frac")
+    )
+    table = table.join(paper, on=["pruner", "density", "max_moves", "max_growth_attempts", "prune_frac"], how="left")
     order = {p: i for i, p in enumerate(pruners)}
     table = table.with_columns(
         pl.col("n").fill_null(0).cast(pl.Int64),
@@ -369,10 +376,15 @@ class SpeedupGrid:
 def speedup_grid(episodes: pl.DataFrame, pruner: str = "learned") -> SpeedupGrid | None:
     """Speedup = mean ``wall_s`` of none / mean ``wall_s`` of ``pruner`` per (density, lambda_M).
 
-    Returns None when no (density, lambda_M) has rows of both.
+    A (density, lambda_M) cell holding several configs is left empty. Returns None when no
+    cell has rows of both.
     """
+    rows = episodes.filter(pl.col("pruner").is_in([BASELINE, pruner]))
+    # A cell is one config: where several configs (other lambda_R, lambda_f or time limit)
+    # share a density and horizon, their wall times are not comparable and the cell stays empty.
+    single = rows.group_by("density", "max_moves").agg(pl.struct(CONFIG_KEYS).n_unique().alias("k")).filter(pl.col("k") == 1)
     means = (
-        episodes.filter(pl.col("pruner").is_in([BASELINE, pruner]))
+        rows.join(single.select("density", "max_moves"), on=["density", "max_moves"])
         .group_by("density", "max_moves", "pruner")
         .agg(pl.col("wall_s").mean().alias("wall"), pl.len().alias("n"))
     )
@@ -543,15 +555,12 @@ def missing_pruners(table: pl.DataFrame) -> dict[str, tuple[str, ...]]:
     return out
 
 
-def duplicates_text(episodes: pl.DataFrame) -> str | None:
-    """A warning when a (config, pruner, seed) has more than one row, else None."""
-    dup = episodes.group_by(CONFIG_KEYS + ["pruner", "seed"]).len().filter(pl.col("len") > 1)
-    if dup.height == 0:
-        return None
-    return (
-        f"{dup.height} (config, pruner, seed) keys have more than one row ({int(dup['len'].sum())} rows); "
-        "means count every row and the paired difference pairs every copy"
-    )
+def drop_repeats(episodes: pl.DataFrame) -> tuple[pl.DataFrame, int]:
+    """One row per (config, pruner, checkpoint, seed), the earliest run's; and how many were
+    dropped. Repeats come from reruns of ``gsparse eval`` into one folder; counting them would
+    weigh some worlds twice and pair every copy in the paired difference."""
+    unique = episodes.sort("run_id", maintain_order=True).unique(subset=EPISODE_KEY, keep="first", maintain_order=True)
+    return unique, episodes.height - unique.height
 
 
 def report_markdown(
@@ -562,8 +571,9 @@ def report_markdown(
     grid: SpeedupGrid | None,
     written: list[str],
     skipped: dict[str, str],
+    dropped: int = 0,
 ) -> str:
-    """The text of ``report.md``."""
+    """The text of ``report.md``; ``dropped`` repeated rows are mentioned."""
     m = machine_info()
     versions = ", ".join(sorted(episodes["version"].drop_nulls().unique().to_list())) or "unknown"
     n_cells = table.filter(pl.col("n") > 0)["n"]
@@ -592,9 +602,9 @@ def report_markdown(
     if few.height:
         lines.append(f"- Too few episodes (n < {MIN_EPISODES}, no std or SE): "
                      + ", ".join(f"{r['config']} {r['pruner']}" for r in few.iter_rows(named=True)) + ".")  # fmt: skip
-    dup = duplicates_text(episodes)
-    if dup:
-        lines.append(f"- Warning: {dup}.")
+    if dropped:
+        lines.append(f"- {dropped} repeated episode rows (same config, pruner, checkpoint and seed) were dropped, "
+                     "keeping the earliest run's.")  # fmt: skip
     lines += ["", "Configurations:", ""]
     cfg_rows = []
     for cfg in table.unique(subset=["config"], maintain_order=True).iter_rows(named=True):
@@ -691,6 +701,7 @@ def build_report(results_dir: Path, out_dir: Path) -> ReportOutcome:
     results_dir, out_dir = Path(results_dir), Path(out_dir)
     targets = check_targets(out_dir)
     episodes, traces = load_dataset(results_dir)
+    episodes, dropped = drop_repeats(episodes)
     pruners = ordered_pruners(episodes["pruner"].unique().to_list())
     configs = config_frame(episodes)
     summary = summarize(episodes, baseline=BASELINE)
@@ -722,7 +733,7 @@ def build_report(results_dir: Path, out_dir: Path) -> ReportOutcome:
     texts = {
         TABLE_MD: "# Table I: final explored area (%, mean +- std)\n\n" + table1_markdown(table) + "\n",
         TABLE_CSV: table.write_csv(),
-        REPORT_MD: report_markdown(results_dir, episodes, table, reduction, grid, written, skipped),
+        REPORT_MD: report_markdown(results_dir, episodes, table, reduction, grid, written, skipped, dropped),
     }
     prepare_output_dir(out_dir)
     files = []

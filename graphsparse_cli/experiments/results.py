@@ -62,6 +62,7 @@ EPISODE_COLUMNS: list[tuple[str, pa.DataType, str]] = [
 
 TRACE_COLUMNS: list[tuple[str, pa.DataType, str]] = [
     ("run_id", pa.string(), "run id, as in the episode rows"),
+    ("config_hash", pa.string(), "hash of the simulation config, as in the episode rows"),
     ("pruner", pa.string(), "pruner"),
     ("density", pa.string(), "density"),
     ("max_moves", pa.int64(), "lambda_M"),

@@ -6,10 +6,11 @@ A grid is a list of configurations (density, moves, episodes) and a list of prun
 finished episode is written to the dataset folder as it arrives, under this run's own file
 names, so two sweeps never write the same file.
 
-Resuming: before it starts, a sweep reads the ``(config_hash, pruner, seed)`` of every episode
-row already in the folder and skips those units; a sweep killed part-way and started again
+Resuming: before it starts, a sweep reads the ``(config_hash, pruner, checkpoint, seed)`` of
+every episode row already in the folder and skips those units; a sweep killed part-way and started again
 finishes exactly the rest. The config hash covers every simulation setting (budgets, prune
-fraction, time limit), so changing any of them starts new cells instead of mixing them.
+fraction, time limit), so changing any of them starts new cells instead of mixing them. A lock
+file keeps a second sweep out of a folder while one is writing to it.
 
 Grids (SPEC 7):
 
@@ -29,9 +30,12 @@ Grids (SPEC 7):
 
 from __future__ import annotations
 
+import fcntl
 import tomllib
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Iterator
 
 import polars as pl
 
@@ -83,8 +87,23 @@ GRIDS: dict[str, Grid] = {
 }
 
 
+#: Pruners a grid may name; those not installed yet (``learned`` before its issue) are left out.
+KNOWN_PRUNERS = ("none", "random", "learned")
+_CELL_KEYS = {"density": str, "moves": int, "episodes": int, "growth_budget": int}
+MAX_SEED = 2**63 - 1
+
+
+def _typed(value: object, kind: type, where: str) -> object:
+    if kind is int and (isinstance(value, bool) or not isinstance(value, int)):
+        raise GridError(f"{where} must be an integer, got {value!r}")
+    if kind is str and not isinstance(value, str):
+        raise GridError(f"{where} must be a string, got {value!r}")
+    return value
+
+
 def load_grid(spec: str) -> Grid:
-    """A named grid, or one read from a TOML file (see the module docstring)."""
+    """A named grid, or one read from a TOML file (see the module docstring); every key and
+    value is checked, so a typo fails here instead of running something else."""
     if spec in GRIDS:
         return GRIDS[spec]
     path = Path(spec)
@@ -92,20 +111,26 @@ def load_grid(spec: str) -> Grid:
         raise GridError(f"unknown grid {spec!r}; accepted: {', '.join(GRIDS)} or a TOML file")
     try:
         data = tomllib.loads(path.read_text())
-        pruners = tuple(data["pruners"])
-        cells = tuple(
-            Cell(str(c["density"]), int(c["moves"]), int(c["episodes"]), c.get("growth_budget"))
-            for c in data["config"]
-        )
-        seed = int(data.get("seed", 0))
-    except (tomllib.TOMLDecodeError, KeyError, TypeError, ValueError) as err:
-        raise GridError(
-            f"grid file {path}: {err}; expected pruners = [...] and [[config]] tables with "
-            "density, moves, episodes"
-        ) from None
-    if not cells or not pruners:
-        raise GridError(f"grid file {path}: needs at least one [[config]] and one pruner")
-    return Grid(path.stem, cells, pruners, seed)
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        raise GridError(f"grid file {path} is not valid TOML: {err}") from None
+    unknown = set(data) - {"pruners", "seed", "config"}
+    if unknown:
+        raise GridError(f"grid file {path}: unknown keys {sorted(unknown)}; accepted: pruners, seed, config")
+    pruners = data.get("pruners")
+    if not isinstance(pruners, list) or not pruners or any(p not in KNOWN_PRUNERS for p in pruners):
+        raise GridError(f"grid file {path}: pruners must be a non-empty list of {', '.join(KNOWN_PRUNERS)}")
+    seed = _typed(data.get("seed", 0), int, f"grid file {path}: seed")
+    configs = data.get("config")
+    if not isinstance(configs, list) or not configs:
+        raise GridError(f"grid file {path}: needs at least one [[config]] table with density, moves, episodes")
+    cells = []
+    for k, table in enumerate(configs):
+        where = f"grid file {path}: config {k + 1}"
+        if not isinstance(table, dict) or set(table) - set(_CELL_KEYS) or not {"density", "moves", "episodes"} <= set(table):
+            raise GridError(f"{where}: keys must be density, moves, episodes and optionally growth_budget")
+        values = {key: _typed(v, _CELL_KEYS[key], f"{where}: {key}") for key, v in table.items()}
+        cells.append(Cell(**values))
+    return Grid(path.stem, tuple(cells), tuple(dict.fromkeys(pruners)), int(seed))
 
 
 def scaled(episodes: int, scale: float) -> int:
@@ -118,31 +143,56 @@ def plan(grid: Grid, scale: float = 1.0, time_limit_s: float | None = None) -> t
     because they are not available in this installation."""
     if not scale > 0:
         raise GridError(f"--episodes-scale must be > 0, got {scale}")
+    most = max(scaled(c.episodes, scale) for c in grid.cells)
+    if grid.seed < 0 or grid.seed + most - 1 > MAX_SEED:
+        raise GridError(f"seed must be an integer in [0, {MAX_SEED - most + 1}] for {most} episodes, got {grid.seed}")
     missing = [p for p in grid.pruners if p not in PRUNERS]
     pruners = [p for p in grid.pruners if p in PRUNERS]
     units = []
     for cell in grid.cells:
         if cell.episodes <= 0:
             raise GridError(f"episodes must be positive, got {cell.episodes} for {cell}")
-        config = make_sim_config(cell.density, cell.moves, cell.growth_budget, time_limit_s=time_limit_s)
+        try:
+            config = make_sim_config(cell.density, cell.moves, cell.growth_budget, time_limit_s=time_limit_s)
+        except ValueError as err:
+            raise GridError(f"{err} (in {cell})") from None
         for i in range(scaled(cell.episodes, scale)):
             units += [Unit(config, p, None, i, grid.seed + i) for p in pruners]
     return units, missing
 
 
-def done_keys(out_dir: Path) -> set[tuple[str, str, int]]:
-    """(config hash, pruner, seed) of every episode row already in ``out_dir``."""
-    files = sorted(Path(out_dir).glob("episodes-*.parquet"))
-    if not files:
-        return set()
-    rows = pl.read_parquet(files, columns=["config_hash", "pruner", "seed"])
-    return set(rows.iter_rows())
+def done_keys(out_dir: Path) -> set[tuple[str, str, str | None, int]]:
+    """(config hash, pruner, checkpoint, seed) of every episode row already in ``out_dir``."""
+    keys: set[tuple[str, str, str | None, int]] = set()
+    for path in sorted(Path(out_dir).glob("episodes-*.parquet")):
+        try:
+            rows = pl.read_parquet(path, columns=["config_hash", "pruner", "checkpoint", "seed"])
+        except Exception as err:  # polars raises several kinds for a damaged or foreign file
+            raise GridError(f"cannot read {path} ({type(err).__name__}); move it out of the folder") from None
+        keys.update(rows.iter_rows())
+    return keys
 
 
-def unit_key(unit: Unit, digests: dict[SimConfig, str]) -> tuple[str, str, int]:
+def unit_key(unit: Unit, digests: dict[SimConfig, str]) -> tuple[str, str, str | None, int]:
     if unit.config not in digests:
         digests[unit.config] = unit.config.digest()
-    return digests[unit.config], unit.pruner, unit.seed
+    return digests[unit.config], unit.pruner, unit.checkpoint, unit.seed
+
+
+@contextmanager
+def folder_lock(out_dir: Path) -> Iterator[None]:
+    """Hold ``out_dir/.sweep.lock`` for the whole sweep: a second sweep into the same folder
+    would read the same 'done' set and run every unit twice."""
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
+    with open(Path(out_dir) / ".sweep.lock", "w") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise GridError(f"another sweep is writing to {out_dir}; wait for it or use another --out") from None
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
 
 
 @dataclass
@@ -164,11 +214,12 @@ def run_sweep(
 ) -> SweepOutcome:
     """Run the units of ``grid`` not yet in ``out_dir``; see the module docstring."""
     units, missing = plan(grid, scale, time_limit_s)
-    done = done_keys(out_dir)
-    digests: dict[SimConfig, str] = {}
-    todo = [u for u in units if unit_key(u, digests) not in done]
-    outcome = SweepOutcome(grid, len(units), len(units) - len(todo), missing, None)
-    if todo:
-        run_id, timestamp = new_run_id(f"sweep-{grid.name}")
-        outcome.run = run_units(todo, out_dir, run_id, timestamp, executor, progress)
+    with folder_lock(out_dir):
+        done = done_keys(out_dir)
+        digests: dict[SimConfig, str] = {}
+        todo = [u for u in units if unit_key(u, digests) not in done]
+        outcome = SweepOutcome(grid, len(units), len(units) - len(todo), missing, None)
+        if todo:
+            run_id, timestamp = new_run_id(f"sweep-{grid.name}")
+            outcome.run = run_units(todo, out_dir, run_id, timestamp, executor, progress)
     return outcome
