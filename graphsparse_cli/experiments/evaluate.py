@@ -39,7 +39,6 @@ class Unit:
 class EvalOutcome:
     run_id: str
     rows: list[dict] = field(default_factory=list)
-    files: list[Path] = field(default_factory=list)
     interrupted: bool = False
     wall_s: float = 0.0
 
@@ -138,7 +137,6 @@ def run_units(
         bar.close()
         signal.signal(signal.SIGTERM, previous)
         writer.flush()
-        outcome.files = writer.files
         outcome.wall_s = time.perf_counter() - t0
     return outcome
 

@@ -155,8 +155,6 @@ class ResultsWriter:
         self._traces: list[dict] = []
         self._part = 0
         self._last_flush = time.monotonic()
-        self.files: list[Path] = []
-        self.rows_written = 0
 
     def add(self, row: dict, trace_rows: list[dict]) -> None:
         self._rows.append(row)
@@ -185,8 +183,6 @@ class ResultsWriter:
             for prefix, table in (("traces", traces), ("episodes", episodes)):
                 path = self.out_dir / f"{prefix}-{name}"
                 write_table_new(table, path)
-                self.files.append(path)
-            self.rows_written += len(self._rows)
             self._rows.clear()
             self._traces.clear()
         finally:

@@ -23,20 +23,20 @@ ROBOT = (255, 0, 0)
 ROBOT_RADIUS = 2
 
 
-@njit(cache=True)
-def _put(out, x, y, r, g, b):
+@njit(cache=True, inline="always")
+def _put(out, x, y, color):
     h, w = out.shape[0], out.shape[1]
     if 0 <= x < w and 0 <= y < h:
-        out[y, x, 0] = r
-        out[y, x, 1] = g
-        out[y, x, 2] = b
+        out[y, x, 0] = color[0]
+        out[y, x, 1] = color[1]
+        out[y, x, 2] = color[2]
 
 
 @njit(cache=True)
 def _line(out, cells, x0, y0, x1, y1):
     """Draw a line in the graph colour; ``cells`` is scratch for its pixels."""
     for k in range(line_cells(x0, y0, x1, y1, cells)):
-        _put(out, cells[k, 0], cells[k, 1], 0, 0, 255)
+        _put(out, cells[k, 0], cells[k, 1], GRAPH)
 
 
 @njit(cache=True)
@@ -49,13 +49,13 @@ def _draw(km, tree, rx, ry, heading, out):
         for x in range(w):
             f = flags[y, x]
             if f & OBSTACLE_KNOWN:
-                out[y, x, 0], out[y, x, 1], out[y, x, 2] = 255, 0, 255
+                _put(out, x, y, KNOWN_OBSTACLE)
             elif km.fov_buf[y, x]:
-                out[y, x, 0], out[y, x, 1], out[y, x, 2] = 255, 255, 0
+                _put(out, x, y, FOV)
             elif f & FREE_SEEN:
-                out[y, x, 0], out[y, x, 1], out[y, x, 2] = 128, 128, 128
+                _put(out, x, y, FREE)
             else:
-                out[y, x, 0], out[y, x, 1], out[y, x, 2] = 0, 0, 0
+                _put(out, x, y, UNKNOWN)
     # The graph: alive nodes through the cell buckets (no scan of dead ids).
     cells = np.empty((h + w + 1, 2), dtype=np.int32)
     for c in range(tree.cell_count.shape[0]):
@@ -67,13 +67,13 @@ def _draw(km, tree, rx, ry, heading, out):
             if p != rrt.NONE:
                 _line(out, cells, xi, yi, pixel_of(tree.xy[p, 0]), pixel_of(tree.xy[p, 1]))
             else:
-                _put(out, xi, yi, 0, 0, 255)
+                _put(out, xi, yi, GRAPH)
     px = pixel_of(rx)
     py = pixel_of(ry)
     for oy in range(-ROBOT_RADIUS, ROBOT_RADIUS + 1):
         for ox in range(-ROBOT_RADIUS, ROBOT_RADIUS + 1):
             if ox * ox + oy * oy <= ROBOT_RADIUS * ROBOT_RADIUS:
-                _put(out, px + ox, py + oy, 255, 0, 0)
+                _put(out, px + ox, py + oy, ROBOT)
 
 
 def render_frame(
