@@ -14,15 +14,17 @@ from graphsparse_cli.cli import eval as eval_cmd
 from graphsparse_cli.cli import render as render_cmd
 from graphsparse_cli.cli import report as report_cmd
 from graphsparse_cli.cli import sweep as sweep_cmd
+from graphsparse_cli.cli import train as train_cmd
 from graphsparse_cli.cli.common import Abort, ClickException
 
 app = typer.Typer(
     name="gsparse",
-    help="Learned sparsification of RRT exploration graphs: evaluate, render, sweep, report.",
+    help="Learned sparsification of RRT exploration graphs: train, evaluate, sweep, report, render.",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
 )
+app.command("train")(train_cmd.train_command)
 app.command("eval")(eval_cmd.eval_command)
 app.command("render")(render_cmd.render_command)
 app.command("sweep")(sweep_cmd.sweep_command)

@@ -34,6 +34,24 @@ def parse_pruners(text: str) -> list[str]:
     return list(dict.fromkeys(names))
 
 
+def resolve_checkpoint(pruners: list[str], checkpoint: Path | None) -> str | None:
+    """The checkpoint label for the learned pruner (None when it is not asked for), checked by
+    loading it: a missing, corrupt or mismatched checkpoint is a usage error."""
+    if "learned" not in pruners:
+        if checkpoint is not None:
+            raise usage_error("--checkpoint applies to the learned pruner; add learned to --pruner")
+        return None
+    from graphsparse_cli.agent.checkpoint import CheckpointError, load_agent
+    from graphsparse_cli.prune.shipped import checkpoint_label, checkpoint_path
+
+    label = checkpoint_label(checkpoint)
+    try:
+        load_agent(checkpoint_path(label))
+    except CheckpointError as err:
+        raise usage_error(str(err)) from None
+    return label
+
+
 def build_config(
     density: str,
     moves: int,

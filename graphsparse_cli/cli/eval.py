@@ -14,6 +14,7 @@ from graphsparse_cli.cli.common import (
     parse_pruners,
     require_positive,
     require_seeds,
+    resolve_checkpoint,
     run_exit_code,
 )  # fmt: skip
 from graphsparse_cli.config import Density
@@ -30,7 +31,11 @@ def eval_command(
         Optional[int], typer.Option(help="Growth-attempt budget lambda_R [default: = --moves].")
     ] = None,
     episodes: Annotated[int, typer.Option(help="Episodes per pruner (episode i on world seed + i).")] = 200,
-    pruner: Annotated[str, typer.Option(help="Comma list of pruners: none, random.")] = "none,random",
+    pruner: Annotated[str, typer.Option(help="Comma list of pruners: none, random, learned.")] = "none,random",
+    checkpoint: Annotated[
+        Optional[Path],
+        typer.Option(help="Learned pruner weights [default: the checkpoint shipped in the package].", show_default=False),
+    ] = None,
     seed: Annotated[int, typer.Option(help="Base world seed.")] = 0,
     workers: Annotated[
         int, typer.Option(help="Worker processes [default: all cores].", show_default=False)
@@ -49,16 +54,18 @@ def eval_command(
         raise typer.BadParameter(f"must be >= 0 (0 = all cores), got {workers}", param_hint="--workers")
     names = parse_pruners(pruner)
     config = build_config(density.value, moves, growth_budget, prune_frac, time_limit)
+    label = resolve_checkpoint(names, checkpoint)
     out = output_dir(out)
     n_workers = min(workers or available_cores(), episodes * len(names))
     e = config.episode
     limit = f", time limit {e.time_limit_s:g} s" if e.time_limit_s else ""
+    learned = f"; learned pruner: {label}" if label else ""
     typer.echo(
         f"{config.world.density.value} worlds, lambda_M {e.max_moves}, lambda_R {e.max_growth_attempts}, "
         f"lambda_f {e.prune_frac:g}{limit}; {episodes} episodes x {len(names)} pruners, "
-        f"seeds {seed}..{seed + episodes - 1}, {n_workers} workers"
+        f"seeds {seed}..{seed + episodes - 1}, {n_workers} workers{learned}"
     )
-    outcome = evaluate(config, names, episodes, seed, out, n_workers, progress=progress)
+    outcome = evaluate(config, names, episodes, seed, out, n_workers, checkpoint=label, progress=progress)
     if outcome.rows:
         summary = summarize(pl.DataFrame(outcome.rows))
         order = {name: i for i, name in enumerate(names)}

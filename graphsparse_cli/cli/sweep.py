@@ -8,9 +8,10 @@ from typing import Annotated, Optional
 
 import typer
 
-from graphsparse_cli.cli.common import output_dir, run_exit_code, usage_error
+from graphsparse_cli.cli.common import output_dir, resolve_checkpoint, run_exit_code, usage_error
 from graphsparse_cli.experiments.evaluate import LocalPool, available_cores
 from graphsparse_cli.experiments.sweep import GRIDS, GridError, load_grid, plan, run_sweep
+from graphsparse_cli.prune.shipped import SHIPPED_CHECKPOINT
 
 
 def sweep_command(
@@ -22,6 +23,10 @@ def sweep_command(
     ] = None,
     out: Annotated[Path, typer.Option(help="Parquet dataset folder; a rerun skips what is there.")] = Path("results")
     / "sweep",
+    checkpoint: Annotated[
+        Optional[Path],
+        typer.Option(help="Learned pruner weights [default: the checkpoint shipped in the package].", show_default=False),
+    ] = None,
     progress: Annotated[bool, typer.Option(help="Show the progress bar.")] = True,
 ) -> int:
     """Run a grid of paired episodes; episodes already in --out are skipped (resume)."""
@@ -31,15 +36,23 @@ def sweep_command(
         raise usage_error(f"--episodes-scale must be a number > 0, got {episodes_scale}")
     try:
         spec = load_grid(grid)
-        units, missing = plan(spec, episodes_scale, time_limit)
+    except GridError as err:
+        raise usage_error(str(err)) from None
+    label = None
+    if "learned" in spec.pruners and (checkpoint is not None or SHIPPED_CHECKPOINT.is_file()):
+        label = resolve_checkpoint(["learned"], checkpoint)
+    elif checkpoint is not None:
+        raise usage_error(f"--checkpoint applies to the learned pruner, which grid {spec.name} does not run")
+    try:
+        units, missing = plan(spec, episodes_scale, time_limit, label)
     except (GridError, ValueError) as err:
         raise usage_error(str(err)) from None
     out = output_dir(out)
     n_workers = max(1, min(workers or available_cores(), len(units)))
     if missing:
-        typer.echo(f"pruners not available in this installation, left out: {', '.join(missing)}")
+        typer.echo(f"pruners not available in this installation (no checkpoint), left out: {', '.join(missing)}")
     try:
-        outcome = run_sweep(spec, out, LocalPool(n_workers), episodes_scale, time_limit, progress)
+        outcome = run_sweep(spec, out, LocalPool(n_workers), episodes_scale, time_limit, progress, label)
     except GridError as err:
         raise usage_error(str(err)) from None
     typer.echo(

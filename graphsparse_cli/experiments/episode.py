@@ -118,16 +118,18 @@ class Episode:
         t0 = time.perf_counter()
         budget = 0
         pruned = 0
-        if pruner.prunes and self.tree.n_alive > self.size_after_prune:
-            ids, xy = self.prunable_nodes()
-            budget = self.prune_budget(len(ids))
+        if pruner.prunes:
+            size = self.config.world.size
+            if self.tree.n_alive > self.size_after_prune:
+                ids, xy = self.prunable_nodes()
+                budget = self.prune_budget(len(ids))
+            else:
+                ids, xy = np.empty(0, dtype=np.int64), np.empty((0, 2))
+            view = PruneView(ids, xy, (size, size), budget, self.frame)
+            pruner.observe(view)
             if budget > 0:
-                size = self.config.world.size
-                view = PruneView(ids, xy, (size, size), budget, self.frame)
                 scores = pruner.retention_scores(view)
-                chosen = select_prune(
-                    ids, xy, scores, budget, self.config.episode.patch_size, size
-                )
+                chosen = select_prune(ids, xy, scores, budget, self.config.episode.patch_size, size)
                 _delete_many(self.tree, chosen.astype(np.int32))
                 pruned = len(chosen)
         self.size_after_prune = self.tree.n_alive

@@ -138,16 +138,19 @@ def scaled(episodes: int, scale: float) -> int:
     return max(1, round(episodes * scale))
 
 
-def plan(grid: Grid, scale: float = 1.0, time_limit_s: float | None = None) -> tuple[list[Unit], list[str]]:
+def plan(
+    grid: Grid, scale: float = 1.0, time_limit_s: float | None = None, checkpoint: str | None = None
+) -> tuple[list[Unit], list[str]]:
     """All units of the grid (config-major, then episode, then pruner) and the pruners left out
-    because they are not available in this installation."""
+    because they are not available in this installation. ``checkpoint`` is the learned
+    pruner's checkpoint label (None: learned is left out)."""
     if not scale > 0:
         raise GridError(f"--episodes-scale must be > 0, got {scale}")
     most = max(scaled(c.episodes, scale) for c in grid.cells)
     if grid.seed < 0 or grid.seed + most - 1 > MAX_SEED:
         raise GridError(f"seed must be an integer in [0, {MAX_SEED - most + 1}] for {most} episodes, got {grid.seed}")
-    missing = [p for p in grid.pruners if p not in PRUNERS]
-    pruners = [p for p in grid.pruners if p in PRUNERS]
+    missing = [p for p in grid.pruners if p not in PRUNERS or (p == "learned" and checkpoint is None)]
+    pruners = [p for p in grid.pruners if p not in missing]
     units = []
     for cell in grid.cells:
         if cell.episodes <= 0:
@@ -157,7 +160,7 @@ def plan(grid: Grid, scale: float = 1.0, time_limit_s: float | None = None) -> t
         except ValueError as err:
             raise GridError(f"{err} (in {cell})") from None
         for i in range(scaled(cell.episodes, scale)):
-            units += [Unit(config, p, None, i, grid.seed + i) for p in pruners]
+            units += [Unit(config, p, checkpoint if p == "learned" else None, i, grid.seed + i) for p in pruners]
     return units, missing
 
 
@@ -211,9 +214,10 @@ def run_sweep(
     scale: float = 1.0,
     time_limit_s: float | None = None,
     progress: bool = True,
+    checkpoint: str | None = None,
 ) -> SweepOutcome:
     """Run the units of ``grid`` not yet in ``out_dir``; see the module docstring."""
-    units, missing = plan(grid, scale, time_limit_s)
+    units, missing = plan(grid, scale, time_limit_s, checkpoint)
     with folder_lock(out_dir):
         done = done_keys(out_dir)
         digests: dict[SimConfig, str] = {}

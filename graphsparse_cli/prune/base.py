@@ -55,6 +55,10 @@ class Pruner(ABC):
     def reset(self, seed: int) -> None:
         """Start of an episode on world seed ``seed``."""
 
+    def observe(self, view: PruneView) -> None:
+        """Every timestep, before any scoring (also when the budget is 0): a pruner with memory
+        (the learned one) takes its decision here, so it sees every timestep as in training."""
+
     @abstractmethod
     def retention_scores(self, view: PruneView) -> np.ndarray:
         """float64[n]: one finite score per node of ``view.node_ids``."""
@@ -85,17 +89,27 @@ class RandomPruner(Pruner):
         return self._rng.random(len(view.node_ids))
 
 
-PRUNERS: dict[str, Callable[[], Pruner]] = {"none": NonePruner, "random": RandomPruner}
+def _learned(checkpoint: str | None) -> Pruner:
+    # Imported on first use: torch is only loaded by runs that need the learned pruner.
+    from graphsparse_cli.prune.learned import LearnedPruner
+
+    return LearnedPruner(checkpoint)
+
+
+#: name -> factory taking the checkpoint (only ``learned`` reads it).
+PRUNERS: dict[str, Callable[[str | None], Pruner]] = {
+    "none": lambda checkpoint=None: NonePruner(),
+    "random": lambda checkpoint=None: RandomPruner(),
+    "learned": _learned,
+}
 
 
 def make_pruner(name: str, checkpoint: str | None = None) -> Pruner:
-    """The pruner called ``name``; ``learned`` is registered by the agent package when present."""
+    """The pruner called ``name``; ``checkpoint`` selects the learned pruner's weights
+    (None or ``shipped:<file>`` = the checkpoint shipped in the package)."""
     if name not in PRUNERS:
         raise ValueError(f"unknown pruner {name!r}; accepted: {', '.join(PRUNERS)}")
-    pruner = PRUNERS[name]()
-    if checkpoint is not None:
-        pruner.checkpoint = checkpoint
-    return pruner
+    return PRUNERS[name](checkpoint)
 
 
 def prune_budget(size_now: int, size_after_last_prune: int, prune_frac: float, prunable: int) -> int:

@@ -1,0 +1,95 @@
+"""Checkpoint files: one ``torch.save`` dict, written atomically, read with ``weights_only``.
+
+Layout (``FORMAT`` 1)::
+
+    format   "graphsparse-checkpoint"     version  1
+    kind     "model" (weights only: what eval needs) or "train" (everything --resume needs)
+    config   JSON text of the resolved training config (its "agent" section builds the network)
+    model    the agent's state_dict
+    meta     JSON text: update, timesteps, validation coverage, ... (and RNG states for "train")
+    + for "train": optimizer, torch_rng, env states, GTrXL memory, current frames
+
+Everything that is not a tensor travels as JSON text, so loading never unpickles code.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import torch
+
+from graphsparse_cli.agent.config import AgentConfig
+from graphsparse_cli.agent.policy import Agent
+
+FORMAT = "graphsparse-checkpoint"
+VERSION = 1
+
+
+class CheckpointError(Exception):
+    """A checkpoint that is missing, unreadable, of another format or of another architecture."""
+
+
+def save_atomic(obj: dict, path: Path) -> None:
+    """Write ``obj`` to ``path`` through a temporary file in the same folder and a rename."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        torch.save(obj, tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def model_checkpoint(agent: Agent, config_json: str, meta: dict) -> dict:
+    return {"format": FORMAT, "version": VERSION, "kind": "model", "config": config_json,
+            "model": agent.state_dict(), "meta": json.dumps(meta)}  # fmt: skip
+
+
+def read_checkpoint(path: Path, map_location: str | torch.device = "cpu") -> dict:
+    """The checkpoint dict, validated; raises CheckpointError with a one-line reason."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {path} does not exist")
+    try:
+        ckpt = torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as err:  # noqa: BLE001 - torch raises many types for a bad file
+        raise CheckpointError(
+            f"checkpoint {path} is not readable ({type(err).__name__}); expected a file written by gsparse train"
+        ) from None
+    if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
+        raise CheckpointError(f"{path} is not a graphsparse checkpoint; expected a file written by gsparse train")
+    if ckpt.get("version") != VERSION:
+        raise CheckpointError(f"checkpoint {path} has format version {ckpt.get('version')}; this gsparse reads version {VERSION}")
+    try:
+        ckpt["config"] = json.loads(ckpt["config"])
+        ckpt["meta"] = json.loads(ckpt["meta"])
+        AgentConfig(**ckpt["config"]["agent"])
+    except (KeyError, TypeError, ValueError) as err:
+        raise CheckpointError(f"checkpoint {path} has a broken config ({err})") from None
+    return ckpt
+
+
+def agent_config_of(ckpt: dict) -> AgentConfig:
+    return AgentConfig(**ckpt["config"]["agent"])
+
+
+def load_weights(agent: Agent, ckpt: dict, path: Path) -> None:
+    """Load the checkpoint's weights into ``agent``; a shape or key mismatch is a CheckpointError."""
+    try:
+        agent.load_state_dict(ckpt["model"])
+    except (RuntimeError, KeyError) as err:
+        first = str(err).strip().splitlines()
+        reason = first[1].strip() if len(first) > 1 else (first[0] if first else "")
+        raise CheckpointError(f"checkpoint {path} does not match the agent architecture: {reason}") from None
+
+
+def load_agent(path: Path, device: str | torch.device = "cpu") -> tuple[Agent, dict]:
+    """(agent in eval mode, checkpoint dict) from any checkpoint kind."""
+    ckpt = read_checkpoint(path, device)
+    agent = Agent(agent_config_of(ckpt)).to(device)
+    load_weights(agent, ckpt, path)
+    agent.eval()
+    return agent, ckpt

@@ -1,0 +1,81 @@
+"""The agent's architecture as a frozen, validated dataclass (SPEC 6, paper Table II)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """Architecture of the pruning agent; the defaults are the paper's (Table II).
+
+    image_size, patch_size : the state is ``3 x image_size x image_size``, cut into
+        ``(image_size / patch_size)^2`` tokens (250 / 25 -> 100).
+    d_model, layers, heads, head_dim, ff_dim : the GTrXL encoder.
+    mem_len : hidden states (tokens) remembered per layer across the timesteps of an episode;
+        with 100 tokens per timestep, 100 is exactly the previous timestep.
+    d_comp : per-token compression; ``tokens * d_comp`` features feed the heads (100 x 64 = 6400).
+    hidden : hidden widths of the actor and critic MLPs (tanh) after the 6400 features.
+    components : K, GMM components; weight_threshold : lambda_w.
+    sigma_min, sigma_max : range of an active component's std (map units, map = [0, 1]^2).
+    init_log_std : initial state-independent log-std of the Gaussian policy over GMM parameters.
+    """
+
+    image_size: int = 250
+    patch_size: int = 25
+    d_model: int = 1024
+    layers: int = 3
+    heads: int = 8
+    head_dim: int = 512
+    ff_dim: int = 512
+    mem_len: int = 100
+    d_comp: int = 64
+    hidden: tuple[int, ...] = (1600, 512, 512, 512, 512)
+    components: int = 32
+    weight_threshold: float = 0.5
+    sigma_min: float = 0.01
+    sigma_max: float = 0.5
+    init_log_std: float = -0.5
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
+        positive = ("image_size", "patch_size", "d_model", "layers", "heads", "head_dim", "ff_dim", "d_comp", "components")
+        for name in positive:
+            if int(getattr(self, name)) <= 0:
+                raise ValueError(f"agent.{name} must be a positive integer, got {getattr(self, name)}")
+        if self.image_size % self.patch_size:
+            raise ValueError(f"agent.patch_size {self.patch_size} must divide agent.image_size {self.image_size}")
+        if self.mem_len < 0:
+            raise ValueError(f"agent.mem_len must be >= 0, got {self.mem_len}")
+        if not self.hidden or min(self.hidden) <= 0:
+            raise ValueError(f"agent.hidden must be a non-empty list of positive widths, got {list(self.hidden)}")
+        if not 0.0 < self.weight_threshold < 1.0:
+            raise ValueError(f"agent.weight_threshold must be in (0, 1), got {self.weight_threshold}")
+        if not 0.0 < self.sigma_min < self.sigma_max:
+            raise ValueError(f"need 0 < agent.sigma_min < agent.sigma_max, got {self.sigma_min}, {self.sigma_max}")
+
+    @property
+    def patches_per_side(self) -> int:
+        return self.image_size // self.patch_size
+
+    @property
+    def tokens(self) -> int:
+        return self.patches_per_side**2
+
+    @property
+    def patch_dim(self) -> int:
+        return 3 * self.patch_size**2
+
+    @property
+    def features(self) -> int:
+        return self.tokens * self.d_comp
+
+    @property
+    def action_dim(self) -> int:
+        """Per component: mean (2), std (2), mixing weight (1)."""
+        return 5 * self.components
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["hidden"] = list(self.hidden)
+        return d

@@ -1,0 +1,85 @@
+"""The action as a Gaussian mixture over the map (paper Methodology, "Action"; SPEC 6).
+
+The policy's action is a raw vector ``a`` of ``5 K`` reals, laid out per component as
+``[mu_x, mu_y, sigma_x, sigma_y, w]``. It becomes a GMM over the normalised map ``[0, 1]^2`` by
+
+- mean ``mu = sigmoid(a_mu)``;
+- std ``sigma = sigma_min + (sigma_max - sigma_min) * sigmoid(a_sigma)`` per axis (diagonal);
+- mixing weight ``w = sigmoid(a_w)``. Components with ``w < lambda_w`` are *deactivated*:
+  std ``DEACTIVATED_SIGMA`` (a variance of 100 map areas: flat over the map) and mixing
+  coefficient ``DEACTIVATED_PI``; the active ones share ``1 - K_off * DEACTIVATED_PI`` in
+  proportion to their ``w``. With every component off the density is a near-flat sum of wide
+  bumps, so its order still depends (weakly) on where those were put.
+
+A node's retention score is the mixture density at its normalised coordinates ``(x, y) / size``.
+Scores are computed in float64 NumPy: the deactivated floor is ~1e-9 below active mass, well
+inside float64's resolution.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+DEACTIVATED_SIGMA = 10.0
+DEACTIVATED_PI = 1e-9
+#: Offset of a packed component: mean x, mean y, std x, std y, weight.
+MU, SIGMA, WEIGHT = slice(0, 2), slice(2, 4), 4
+
+
+def _sigmoid(x: np.ndarray) -> np.ndarray:
+    return 0.5 * (1.0 + np.tanh(0.5 * x))
+
+
+def decode(action: np.ndarray, threshold: float, sigma_min: float, sigma_max: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """float[5K] raw action -> (pi float64[K], mu float64[K, 2], sigma float64[K, 2]).
+
+    Raises ValueError on a non-finite action, so a broken policy stops instead of pruning at
+    random."""
+    a = np.asarray(action, dtype=np.float64)
+    if a.ndim != 1 or a.shape[0] % 5:
+        raise ValueError(f"a GMM action has 5 values per component, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError("the actor produced non-finite GMM parameters (NaN or inf); the checkpoint or its inputs are broken")
+    p = a.reshape(-1, 5)
+    mu = _sigmoid(p[:, MU])
+    sigma = sigma_min + (sigma_max - sigma_min) * _sigmoid(p[:, SIGMA])
+    w = _sigmoid(p[:, WEIGHT])
+    active = w >= threshold
+    pi = np.full(len(w), DEACTIVATED_PI)
+    if active.any():
+        pi[active] = (1.0 - DEACTIVATED_PI * (~active).sum()) * w[active] / w[active].sum()
+    sigma[~active] = DEACTIVATED_SIGMA
+    return pi, mu, sigma
+
+
+def density(points: np.ndarray, pi: np.ndarray, mu: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+    """float64[n]: mixture density at ``points`` float[n, 2] (normalised coordinates)."""
+    d = (points[:, None, :] - mu[None, :, :]) / sigma[None, :, :]  # [n, K, 2]
+    norm = pi / (2.0 * np.pi * sigma[:, 0] * sigma[:, 1])  # [K]
+    return np.exp(-0.5 * (d * d).sum(axis=2)) @ norm
+
+
+def retention_scores(
+    action: np.ndarray, node_xy: np.ndarray, map_size: float, threshold: float, sigma_min: float, sigma_max: float
+) -> np.ndarray:
+    """Retention score of each node (px coordinates float[n, 2]) under the GMM of ``action``."""
+    pi, mu, sigma = decode(action, threshold, sigma_min, sigma_max)
+    return density(np.asarray(node_xy, dtype=np.float64) / map_size, pi, mu, sigma)
+
+
+def initial_action_bias(components: int, threshold: float) -> np.ndarray:
+    """float32[5K]: the raw action the untrained actor centres on (our rule).
+
+    Means on a jittered-free lattice covering the map (cell centres of the smallest square grid
+    with >= K cells), stds at ~0.1, weights just above lambda_w: every component starts active,
+    and the policy's noise switches some off from the first rollout."""
+    side = int(np.ceil(np.sqrt(components)))
+    cells = (np.arange(side) + 0.5) / side
+    gx, gy = np.meshgrid(cells, cells)
+    mu = np.stack([gx.ravel(), gy.ravel()], axis=1)[:components]
+    bias = np.zeros((components, 5), dtype=np.float64)
+    bias[:, MU] = np.log(mu / (1.0 - mu))
+    bias[:, SIGMA] = -1.5  # sigmoid(-1.5) = 0.18 of the std range
+    w = min(threshold + 0.1, 0.99)
+    bias[:, WEIGHT] = np.log(w / (1.0 - w))
+    return bias.ravel().astype(np.float32)

@@ -1,0 +1,109 @@
+"""The agent: tokenizer -> GTrXL -> per-token compression -> actor (GMM parameters) and critic.
+
+Split as ``encode`` (frames and memory -> features, new memory states) and the heads, so the
+memory module sits between the image and the MLPs. The policy is a diagonal Gaussian over the
+raw GMM action vector (:mod:`graphsparse_cli.agent.gmm`) with state-independent learned
+log-stds; log-prob and entropy are of that Gaussian (SPEC 6).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+import torch
+from torch import nn
+
+from graphsparse_cli.agent.config import AgentConfig
+from graphsparse_cli.agent.gmm import initial_action_bias
+from graphsparse_cli.agent.gtrxl import GTrXL
+from graphsparse_cli.agent.tokenizer import PatchTokenizer
+
+
+def layer_init(layer: nn.Linear, std: float = math.sqrt(2.0), bias: float = 0.0) -> nn.Linear:
+    nn.init.orthogonal_(layer.weight, std)
+    nn.init.constant_(layer.bias, bias)
+    return layer
+
+
+def mlp(inputs: int, hidden: tuple[int, ...], outputs: int, out_std: float) -> nn.Sequential:
+    """Linear + tanh for every hidden width, then a linear output layer."""
+    layers: list[nn.Module] = []
+    width = inputs
+    for h in hidden:
+        layers += [layer_init(nn.Linear(width, h)), nn.Tanh()]
+        width = h
+    layers.append(layer_init(nn.Linear(width, outputs), std=out_std))
+    return nn.Sequential(*layers)
+
+
+class Step(NamedTuple):
+    action: torch.Tensor  # [B, 5K] raw GMM parameters
+    log_prob: torch.Tensor  # [B]
+    entropy: torch.Tensor  # [B]
+    value: torch.Tensor  # [B]
+    entered: torch.Tensor  # [B, L, T, d] layer inputs, detached: the memory to append
+
+
+def gaussian_log_prob(action: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
+    """Sum over dimensions of log N(action; mean, exp(log_std)^2): [B]."""
+    z = (action - mean) * torch.exp(-log_std)
+    return (-0.5 * z * z - log_std - 0.5 * math.log(2.0 * math.pi)).sum(-1)
+
+
+def gaussian_entropy(log_std: torch.Tensor, batch: int) -> torch.Tensor:
+    """Entropy of the diagonal Gaussian, [B] (state-independent, so the same for every row)."""
+    return (log_std + 0.5 * (1.0 + math.log(2.0 * math.pi))).sum().expand(batch)
+
+
+class Agent(nn.Module):
+    def __init__(self, cfg: AgentConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.tokenizer = PatchTokenizer(cfg)
+        self.encoder = GTrXL(cfg)
+        self.compress = nn.Linear(cfg.d_model, cfg.d_comp)
+        self.actor = mlp(cfg.features, cfg.hidden, cfg.action_dim, out_std=0.01)
+        with torch.no_grad():
+            self.actor[-1].bias.copy_(torch.from_numpy(initial_action_bias(cfg.components, cfg.weight_threshold)))
+        self.critic = mlp(cfg.features, cfg.hidden, 1, out_std=1.0)
+        self.log_std = nn.Parameter(torch.full((cfg.action_dim,), cfg.init_log_std))
+
+    def encode(self, frames: torch.Tensor, memory: torch.Tensor, valid: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """uint8[B, H, W, 3], [B, L, M, d], bool[B, M] -> (features [B, T * d_comp], entered [B, L, T, d])."""
+        h, entered = self.encoder(self.tokenizer(frames), memory, valid)
+        return self.compress(h).flatten(1), entered
+
+    def get_value(self, frames: torch.Tensor, memory: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+        return self.critic(self.encode(frames, memory, valid)[0]).squeeze(-1)
+
+    def get_action_and_value(
+        self,
+        frames: torch.Tensor,
+        memory: torch.Tensor,
+        valid: torch.Tensor,
+        action: torch.Tensor | None = None,
+        deterministic: bool = False,
+    ) -> Step:
+        """Sample (or, given ``action``, re-score) an action; ``deterministic`` takes the mean."""
+        features, entered = self.encode(frames, memory, valid)
+        mean = self.actor(features)
+        if action is None:
+            action = mean if deterministic else mean + torch.randn_like(mean) * torch.exp(self.log_std)
+        log_prob = gaussian_log_prob(action, mean, self.log_std)
+        entropy = gaussian_entropy(self.log_std, mean.shape[0])
+        value = self.critic(features).squeeze(-1)
+        return Step(action, log_prob, entropy, value, entered)
+
+
+def parameter_count(model: nn.Module) -> int:
+    return sum(p.numel() for p in model.parameters())
+
+
+def check_finite(action: torch.Tensor) -> np.ndarray:
+    """The action as float64 NumPy; raises ValueError if the actor produced NaN or inf."""
+    a = action.detach().cpu().double().numpy()
+    if not np.all(np.isfinite(a)):
+        raise ValueError("the actor produced non-finite GMM parameters (NaN or inf); the checkpoint or its inputs are broken")
+    return a

@@ -1,0 +1,59 @@
+"""The learned pruner (SPEC 6): the trained agent's GMM, scored at each node.
+
+At every pruning decision the agent reads the rendered state, its GTrXL memory of this episode's
+earlier timesteps (emptied by :meth:`reset`), and outputs GMM parameters; the retention score of
+a node is the mixture density at its normalised coordinates. Evaluation uses the policy's mean
+action (no sampling noise), so an episode is a deterministic function of the world seed and
+the checkpoint.
+
+With no checkpoint given, the one shipped in the package is used (:mod:`.shipped`).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from graphsparse_cli.agent.checkpoint import load_agent
+from graphsparse_cli.agent.gmm import retention_scores
+from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
+from graphsparse_cli.agent.policy import check_finite
+from graphsparse_cli.prune.base import Pruner, PruneView
+from graphsparse_cli.prune.shipped import checkpoint_label, checkpoint_path
+
+
+class LearnedPruner(Pruner):
+    name = "learned"
+
+    def __init__(self, checkpoint: str | Path | None = None, device: str = "cpu") -> None:
+        self.agent, ckpt = load_agent(checkpoint_path(checkpoint), device)
+        self.cfg = self.agent.cfg
+        self.device = torch.device(device)
+        self.checkpoint = checkpoint_label(checkpoint)
+        self.trained = ckpt["meta"]
+        if mp.parent_process() is not None:
+            torch.set_num_threads(1)  # one per worker process: the pool already uses every core
+        self.reset(0)
+
+    def reset(self, seed: int) -> None:
+        self.memory, self.valid = empty_memory(1, self.cfg, self.device)
+        self.action = np.zeros(self.cfg.action_dim)
+
+    @torch.no_grad()
+    def gmm_action(self, frame: np.ndarray) -> np.ndarray:
+        """The raw GMM parameter vector float64[5K] for one rendered state; updates the memory."""
+        fr = torch.from_numpy(np.ascontiguousarray(frame)).unsqueeze(0).to(self.device)
+        step = self.agent.get_action_and_value(fr, self.memory, self.valid, deterministic=True)
+        self.memory, self.valid = roll_memory(self.memory, self.valid, step.entered)
+        return check_finite(step.action)[0]
+
+    def observe(self, view: PruneView) -> None:
+        self.action = self.gmm_action(view.frame())
+
+    def retention_scores(self, view: PruneView) -> np.ndarray:
+        c = self.cfg
+        action = self.action
+        return retention_scores(action, view.node_xy, view.map_size[0], c.weight_threshold, c.sigma_min, c.sigma_max)

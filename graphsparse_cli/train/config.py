@@ -1,0 +1,243 @@
+"""Training configuration: PPO hyperparameters, the run, and the presets (SPEC 6, Table II).
+
+Presets
+-------
+``paper``  Table II exactly: the 117 M-parameter agent, 10^6 timesteps, updates every 2048
+           timesteps. A GPU job.
+``cpu``    Scaled down so that a useful run fits in about two hours on a 2-core laptop: a
+           0.9 M-parameter agent (d_model 64, 2 layers, 4 heads of 16, FF 128, memory 100,
+           d_comp 8, MLP [256, 256]), the same K = 32 components and lambda_w, updates every
+           1024 timesteps in 8 minibatches of 128, 3 x 10^5 timesteps (about two hours at the
+           ~40 timesteps/s measured on 2 cores); every other PPO setting is Table II's.
+``tiny``   Seconds, for tests: a 16-wide one-layer agent on 10-move episodes.
+
+Every field can be overridden from a TOML file (sections ``[agent]``, ``[ppo]``, ``[run]``) and
+then from ``--set section.field=value``; the resolved config is saved with the run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import tomllib
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+from graphsparse_cli.agent.config import AgentConfig
+from graphsparse_cli.config import Density
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """PPO + GAE; defaults are Table II and the authors' extras (SPEC 6)."""
+
+    learning_rate: float = 1e-4
+    anneal_lr: bool = True
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_coef: float = 0.1
+    clip_vloss: bool = True
+    vf_coef: float = 0.5
+    ent_coef: float = 5e-4
+    max_grad_norm: float = 0.5
+    adam_eps: float = 1e-5
+    update_timesteps: int = 2048
+    epochs: int = 4
+    minibatches: int = 16
+    target_kl: float | None = 0.08
+    norm_adv: bool = True
+    warmup_episodes: int = 15
+    warmup_value_epochs: int = 4
+
+    def __post_init__(self) -> None:
+        for name in ("update_timesteps", "epochs", "minibatches"):
+            if int(getattr(self, name)) <= 0:
+                raise ValueError(f"ppo.{name} must be a positive integer, got {getattr(self, name)}")
+        if self.learning_rate <= 0:
+            raise ValueError(f"ppo.learning_rate must be > 0, got {self.learning_rate}")
+        for name in ("gamma", "gae_lambda"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"ppo.{name} must be in [0, 1], got {getattr(self, name)}")
+        if self.update_timesteps % self.minibatches:
+            raise ValueError(f"ppo.minibatches {self.minibatches} must divide ppo.update_timesteps {self.update_timesteps}")
+        if self.warmup_episodes < 0 or self.warmup_value_epochs < 0:
+            raise ValueError("ppo.warmup_episodes and ppo.warmup_value_epochs must be >= 0")
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """The training run: data, budget, reward and bookkeeping.
+
+    Training worlds are drawn at random (from ``seed``) in ``[TRAIN_SEED_BASE, 2^62)``; the
+    held-out evaluation worlds that pick the best checkpoint are ``VALIDATION_SEED_BASE + i``.
+    Both lie far above the seeds ``gsparse eval`` and ``gsparse sweep`` use by default
+    (0 .. n - 1), so the reported numbers are on worlds training never saw nor selected on.
+    """
+
+    timesteps: int = 1_000_000
+    density: Density = Density.dense
+    moves: int = 100
+    envs: int = 8
+    seed: int = 1
+    gain_coef: float = 1.0
+    lambda_a: float = 0.05
+    lambda_b: float = 240.0
+    eval_every: int = 10
+    eval_episodes: int = 32
+    checkpoint_every: int = 1
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "density", Density(self.density))
+        for name in ("timesteps", "moves", "envs", "eval_every", "eval_episodes", "checkpoint_every"):
+            if int(getattr(self, name)) <= 0:
+                raise ValueError(f"run.{name} must be a positive integer, got {getattr(self, name)}")
+        if self.seed < 0:
+            raise ValueError(f"run.seed must be >= 0, got {self.seed}")
+
+
+TRAIN_SEED_BASE = 1 << 40
+VALIDATION_SEED_BASE = 1 << 36
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    preset: str
+    agent: AgentConfig = field(default_factory=AgentConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    run: RunConfig = field(default_factory=RunConfig)
+
+    def to_dict(self) -> dict:
+        run = asdict(self.run)
+        run["density"] = self.run.density.value
+        return {"preset": self.preset, "agent": self.agent.to_dict(), "ppo": asdict(self.ppo), "run": run}
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2, sort_keys=True)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "TrainConfig":
+        return cls(d["preset"], AgentConfig(**d["agent"]), PPOConfig(**d["ppo"]), RunConfig(**d["run"]))
+
+
+PRESETS: dict[str, TrainConfig] = {
+    "paper": TrainConfig("paper"),
+    "cpu": TrainConfig(
+        "cpu",
+        AgentConfig(d_model=64, layers=2, heads=4, head_dim=16, ff_dim=128, mem_len=100, d_comp=8, hidden=(256, 256)),
+        PPOConfig(update_timesteps=1024, minibatches=8),
+        RunConfig(timesteps=300_000, envs=2, eval_every=10, eval_episodes=24),
+    ),
+    "tiny": TrainConfig(
+        "tiny",
+        AgentConfig(d_model=16, layers=1, heads=2, head_dim=8, ff_dim=32, mem_len=100, d_comp=2, hidden=(32,), components=4),
+        PPOConfig(learning_rate=1e-3, update_timesteps=32, epochs=2, minibatches=4, warmup_episodes=1, warmup_value_epochs=1),
+        RunConfig(timesteps=64, moves=10, envs=2, eval_every=1, eval_episodes=2),
+    ),
+}
+
+SECTIONS = ("agent", "ppo", "run")
+
+
+class ConfigError(ValueError):
+    pass
+
+
+def _section(cfg: TrainConfig, name: str):
+    return getattr(cfg, name)
+
+
+def _coerce(current: object, text: object, key: str, optional: bool = False) -> object:
+    """A TOML value or a ``--set`` string, converted to the type of the field's current value;
+    ``optional`` fields also take ``none`` (e.g. ``ppo.target_kl=none``: no early stop)."""
+    if optional and str(text).lower() in ("none", "off"):
+        return None
+    if isinstance(current, bool):
+        if isinstance(text, bool):
+            return text
+        if str(text).lower() in ("true", "1", "yes"):
+            return True
+        if str(text).lower() in ("false", "0", "no"):
+            return False
+        raise ConfigError(f"{key} takes true or false, got {text!r}")
+    if isinstance(current, tuple):
+        items = text if isinstance(text, list) else [t for t in str(text).strip("[]").split(",") if t.strip()]
+        try:
+            return tuple(int(t) for t in items)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{key} takes a comma list of integers, got {text!r}") from None
+    if isinstance(current, Density):
+        try:
+            return Density(str(text))
+        except ValueError:
+            raise ConfigError(f"{key} takes one of {', '.join(d.value for d in Density)}, got {text!r}") from None
+    if current is None or isinstance(current, float):
+        try:
+            return float(text)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{key} takes a number, got {text!r}") from None
+    if isinstance(current, int):
+        try:
+            value = float(text)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{key} takes an integer, got {text!r}") from None
+        if value != int(value):
+            raise ConfigError(f"{key} takes an integer, got {text!r}")
+        return int(value)
+    return text
+
+
+def apply_overrides(cfg: TrainConfig, overrides: dict[str, dict[str, object]]) -> TrainConfig:
+    """``{"ppo": {"learning_rate": 3e-4}, ...}`` applied over ``cfg``, validated."""
+    for section, values in overrides.items():
+        if section not in SECTIONS:
+            raise ConfigError(f"unknown config section {section!r}; accepted: {', '.join(SECTIONS)}")
+        current = _section(cfg, section)
+        fields = {f.name: f for f in dataclasses.fields(current)}
+        names = set(fields)
+        changes = {}
+        for key, value in values.items():
+            if key not in names:
+                raise ConfigError(f"unknown setting {section}.{key}; accepted: {', '.join(sorted(names))}")
+            optional = "None" in str(fields[key].type)
+            changes[key] = _coerce(getattr(current, key), value, f"{section}.{key}", optional)
+        try:
+            cfg = replace(cfg, **{section: replace(current, **changes)})
+        except ValueError as err:
+            raise ConfigError(str(err)) from None
+    return cfg
+
+
+def parse_set(items: list[str]) -> dict[str, dict[str, object]]:
+    """``["ppo.learning_rate=3e-4", ...]`` -> nested overrides."""
+    out: dict[str, dict[str, object]] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        section, dot, name = key.strip().partition(".")
+        if not sep or not dot or not name:
+            raise ConfigError(f"--set takes section.field=value (sections: {', '.join(SECTIONS)}), got {item!r}")
+        out.setdefault(section, {})[name] = value.strip()
+    return out
+
+
+def load_toml(path: Path) -> dict[str, dict[str, object]]:
+    try:
+        data = tomllib.loads(path.read_text())
+    except OSError as err:
+        raise ConfigError(f"cannot read config file {path}: {err.strerror}") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"config file {path} is not valid TOML: {err}") from None
+    for section, values in data.items():
+        if not isinstance(values, dict):
+            raise ConfigError(f"config file {path}: top-level keys must be sections [{'], ['.join(SECTIONS)}], got {section!r}")
+    return data
+
+
+def resolve(preset: str, toml_path: Path | None = None, sets: list[str] | None = None) -> TrainConfig:
+    if preset not in PRESETS:
+        raise ConfigError(f"unknown preset {preset!r}; accepted: {', '.join(PRESETS)}")
+    cfg = PRESETS[preset]
+    if toml_path is not None:
+        cfg = apply_overrides(cfg, load_toml(toml_path))
+    if sets:
+        cfg = apply_overrides(cfg, parse_set(sets))
+    return cfg

@@ -1,0 +1,449 @@
+"""The training loop: warm-up, rollouts, GAE, PPO updates, validation, checkpoints, log.
+
+Readable top to bottom in :func:`train`. One *update* is the unit of work: a rollout of
+``ppo.update_timesteps`` timesteps over ``run.envs`` environments and the PPO epochs on it.
+After every ``run.checkpoint_every`` updates (and the warm-up) the whole state goes to
+``latest.pt`` atomically: weights, optimizer, update count, torch and world-seed RNG states, every
+environment's episode in flight, the GTrXL memory and the running episode returns. A run killed
+at any point loses at most the update in flight; ``resume=True`` continues from ``latest.pt`` and
+produces the same rows as a run that was never stopped.
+
+Warm-up (``ppo.warmup_episodes``, Table II's 15; what it does is our rule): before the first
+update the initial policy plays that many complete episodes. The standard deviation of their
+discounted returns becomes the *reward scale*: every reward the critic and GAE see afterwards is
+divided by it (a constant, saved with the run), so value targets are O(1) instead of O(100) (the
+terminal bonus 240 (e^C - 1)). The critic's output bias starts at their mean scaled return and
+the critic alone is fitted to them (``ppo.warmup_value_epochs`` passes), so the first advantages
+are measured against a critic that already knows the returns instead of a random one. Without
+this a critic trained at lr 1e-4 needs on the order of a hundred updates just to reach the
+returns' mean (measured: explained variance ~0 after 5 updates). Advantages are normalised per
+minibatch anyway, so the constant does not change the policy gradient's direction. The warm-up's
+timesteps do not count toward ``run.timesteps``; the policy is not updated by them.
+
+Validation: every ``run.eval_every`` updates the mean action (no noise) plays
+``run.eval_episodes`` episodes on the held-out worlds ``VALIDATION_SEED_BASE + i``; the best
+mean coverage so far is kept as ``best.pt`` (weights only).
+
+Files in the run folder: ``config.json`` (resolved config), ``latest.pt``, ``best.pt``,
+``train_log.parquet`` (one row per update), ``learning_curve.png``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import cv2
+import numpy as np
+import polars as pl
+import torch
+from tqdm import tqdm
+
+from graphsparse_cli import __version__
+from graphsparse_cli.agent.checkpoint import CheckpointError, load_weights, model_checkpoint, read_checkpoint, save_atomic
+from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
+from graphsparse_cli.agent.policy import Agent, check_finite
+from graphsparse_cli.config import SimConfig, make_sim_config
+from graphsparse_cli.train.buffer import Batch, RolloutBuffer
+from graphsparse_cli.train.config import TRAIN_SEED_BASE, VALIDATION_SEED_BASE, TrainConfig
+from graphsparse_cli.train.env import PruneEnv, Reward, VecEnv
+from graphsparse_cli.train.ppo import fit_value, ppo_update
+
+LATEST = "latest.pt"
+BEST = "best.pt"
+CONFIG = "config.json"
+LOG = "train_log.parquet"
+CURVE = "learning_curve.png"
+RECENT = 20  # episodes behind the "recent coverage" figures
+
+LOG_SCHEMA = {
+    "update": pl.Int64, "timesteps": pl.Int64, "wall_s": pl.Float64, "sps": pl.Float64, "learning_rate": pl.Float64,
+    "policy_loss": pl.Float64, "value_loss": pl.Float64, "entropy": pl.Float64, "approx_kl": pl.Float64,
+    "clip_frac": pl.Float64, "explained_variance": pl.Float64, "epochs_run": pl.Int64,
+    "episodes": pl.Int64, "ep_coverage_pct": pl.Float64, "ep_return": pl.Float64, "val_coverage_pct": pl.Float64,
+}  # fmt: skip
+
+
+def resolve_device(device: str) -> torch.device:
+    if device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if device == "cuda" and not torch.cuda.is_available():
+        raise ValueError("--device cuda was asked for but torch sees no CUDA device; accepted here: auto, cpu")
+    return torch.device(device)
+
+
+def sim_config_of(cfg: TrainConfig) -> SimConfig:
+    return make_sim_config(cfg.run.density.value, cfg.run.moves)
+
+
+def reward_of(cfg: TrainConfig) -> Reward:
+    return Reward(cfg.run.gain_coef, cfg.run.lambda_a, cfg.run.lambda_b)
+
+
+@dataclass
+class TrainState:
+    """Everything besides tensors that a resumed run needs (saved as JSON in ``latest.pt``)."""
+
+    update: int = 0
+    timesteps: int = 0
+    wall_s: float = 0.0
+    warmed: bool = False
+    best_coverage: float = -math.inf
+    reward_scale: float = 1.0  # rewards are divided by it (set by the warm-up)
+    seed_rng: dict = field(default_factory=dict)
+    env_seeds: list[int] = field(default_factory=list)
+    ep_return: list[float] = field(default_factory=list)
+    recent: list[tuple[float, float]] = field(default_factory=list)  # (coverage %, return) of finished episodes
+    log: list[dict] = field(default_factory=list)
+
+
+@dataclass
+class TrainResult:
+    run_dir: Path
+    updates: int
+    timesteps: int
+    wall_s: float
+    best_coverage: float
+    log: pl.DataFrame
+
+
+class WorldSeeds:
+    """Training world seeds: uniform in [TRAIN_SEED_BASE, 2^62), from the run seed."""
+
+    def __init__(self, seed: int) -> None:
+        self.rng = np.random.default_rng([seed, 0x7E57])
+
+    def next(self) -> int:
+        return int(TRAIN_SEED_BASE + self.rng.integers(0, (1 << 62) - TRAIN_SEED_BASE))
+
+
+def validation_seeds(n: int) -> list[int]:
+    return [VALIDATION_SEED_BASE + i for i in range(n)]
+
+
+@torch.no_grad()
+def play_episodes(
+    agent: Agent, sim: SimConfig, reward: Reward, seeds: list[int], device: torch.device, deterministic: bool = True
+) -> tuple[list[float], list[float]]:
+    """Play one episode per seed in lockstep in this process, batching the forward passes;
+    returns (coverage fractions, returns)."""
+    cfg = agent.cfg
+    envs = [PruneEnv(sim, cfg, reward) for _ in seeds]
+    frames = [env.reset(s) for env, s in zip(envs, seeds)]
+    memory, valid = empty_memory(len(seeds), cfg, device)
+    returns = [0.0] * len(seeds)
+    coverage = [0.0] * len(seeds)
+    active = list(range(len(seeds)))
+    while active:
+        idx = torch.tensor(active, device=device)
+        fr = torch.from_numpy(np.stack([frames[i] for i in active])).to(device)
+        step = agent.get_action_and_value(fr, memory[idx], valid[idx], deterministic=deterministic)
+        m, v = roll_memory(memory[idx], valid[idx], step.entered)
+        memory[idx], valid[idx] = m, v
+        actions = check_finite(step.action)
+        still = []
+        for row, i in enumerate(active):
+            frames[i], r, info = envs[i].step(actions[row])
+            returns[i] += r
+            if info.done:
+                coverage[i] = info.coverage
+            else:
+                still.append(i)
+        active = still
+    return coverage, returns
+
+
+def warm_up_critic(agent, optimizer, envs: VecEnv, seeds: WorldSeeds, cfg: TrainConfig, device, bar) -> float:
+    """Play ``warmup_episodes`` episodes with the initial policy, set the reward scale to the
+    std of their discounted returns, start the critic's output at their mean and fit it to them;
+    unfinished episodes are dropped. Returns the reward scale."""
+    ppo, acfg = cfg.ppo, cfg.agent
+    n = envs.n
+    frames = [envs.call_one(i, "reset", seeds.next()) for i in range(n)]
+    memory, valid = empty_memory(n, acfg, device)
+    open_eps: list[list] = [[] for _ in range(n)]
+    done_eps: list[list] = []
+    while len(done_eps) < ppo.warmup_episodes:
+        fr = torch.from_numpy(np.stack(frames)).to(device)
+        with torch.no_grad():
+            step = agent.get_action_and_value(fr, memory, valid)
+        results = envs.step(check_finite(step.action))
+        for i, (f, r, info) in enumerate(results):
+            open_eps[i].append((fr[i].cpu(), memory[i].cpu(), valid[i].cpu(), r))
+        memory, valid = roll_memory(memory, valid, step.entered)
+        for i, (f, r, info) in enumerate(results):
+            if info.done:
+                done_eps.append(open_eps[i])
+                open_eps[i] = []
+                f = envs.call_one(i, "reset", seeds.next())
+                memory[i] = 0
+                valid[i] = False
+            frames[i] = f
+        bar.set_postfix_str(f"warm-up {len(done_eps)}/{ppo.warmup_episodes} episodes")
+    rows = [t for ep in done_eps[: ppo.warmup_episodes] for t in ep]
+    rets: list[float] = []
+    for ep in done_eps[: ppo.warmup_episodes]:
+        g, out = 0.0, []
+        for t in reversed(ep):
+            g = t[3] + ppo.gamma * g
+            out.append(g)
+        rets.extend(reversed(out))
+    returns = torch.tensor(rets, dtype=torch.float32, device=device)
+    scale = float(returns.std()) if len(rets) > 1 and float(returns.std()) > 1e-6 else max(float(returns.abs().mean()), 1.0)
+    returns = returns / scale
+    with torch.no_grad():
+        agent.critic[-1].bias.fill_(float(returns.mean()))
+    batch = Batch(
+        torch.stack([r[0] for r in rows]).to(device), torch.stack([r[1] for r in rows]).to(device),
+        torch.stack([r[2] for r in rows]).to(device), torch.zeros(0), torch.zeros(0), torch.zeros(0), torch.zeros(0),
+        returns,
+    )  # fmt: skip
+    mb = max(ppo.update_timesteps // ppo.minibatches, 1)
+    fit_value(agent, optimizer, batch, ppo.warmup_value_epochs, mb, ppo.max_grad_norm)
+    return scale
+
+
+def _raise_interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def _write_atomic_bytes(data: bytes, path: Path) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+
+
+def write_log(log: list[dict], run_dir: Path) -> pl.DataFrame:
+    df = pl.DataFrame(log, schema=LOG_SCHEMA) if log else pl.DataFrame(schema=LOG_SCHEMA)
+    tmp = run_dir / f".{LOG}.{os.getpid()}.tmp"
+    df.write_parquet(tmp)
+    os.replace(tmp, run_dir / LOG)
+    return df
+
+
+def learning_curve(df: pl.DataFrame, title: str) -> np.ndarray:
+    """BGR image: recent training-episode coverage and validation coverage per timestep."""
+    from graphsparse_cli.experiments.figures import PALETTE, Series, line_plot
+
+    x = df["timesteps"].to_numpy().astype(float)
+    series = [Series(f"training episodes (mean of last {RECENT})", x, df["ep_coverage_pct"].to_numpy().astype(float), PALETTE[0])]
+    val = df.filter(pl.col("val_coverage_pct").is_not_null())
+    if val.height:
+        series.append(Series("held-out validation worlds (mean action)", val["timesteps"].to_numpy().astype(float),
+                             val["val_coverage_pct"].to_numpy().astype(float), PALETTE[1]))  # fmt: skip
+    return line_plot(
+        series,
+        title=title,
+        x_label="training timesteps",
+        y_label="final explored area (%)",
+        x_range=(0.0, max(float(x.max()) if len(x) else 1.0, 1.0)),
+    )
+
+
+def _check_resumable(saved: dict, cfg: TrainConfig, path: Path) -> None:
+    """The saved run's config must equal ``cfg`` but for run.timesteps (which may be raised)."""
+    old = saved["config"]
+    new = cfg.to_dict()
+    if old["agent"] != new["agent"]:
+        diff = [k for k in new["agent"] if old["agent"].get(k) != new["agent"][k]]
+        raise CheckpointError(
+            f"checkpoint {path} was trained with preset {old.get('preset')!r}, whose agent differs in {', '.join(diff)}; "
+            f"resume with --preset {old.get('preset')} and the same agent settings"
+        )
+    for section in ("ppo", "run"):
+        a = dict(old[section])
+        b = dict(new[section])
+        if section == "run":
+            a.pop("timesteps"), b.pop("timesteps")
+        if a != b:
+            diff = [k for k in b if a.get(k) != b[k]]
+            raise CheckpointError(
+                f"checkpoint {path} was trained with other {section} settings ({', '.join(diff)}); "
+                "resume with the settings in the run's config.json"
+            )
+
+
+def check_resume(cfg: TrainConfig, run_dir: Path, device: torch.device | str = "cpu") -> dict:
+    """The run's ``latest.pt``, checked to be a training checkpoint of the same config."""
+    latest = Path(run_dir) / LATEST
+    saved = read_checkpoint(latest, device)
+    if saved.get("kind") != "train":
+        raise CheckpointError(f"{latest} holds weights only; --resume needs the latest.pt a training run writes")
+    _check_resumable(saved, cfg, latest)
+    return saved
+
+
+def train(
+    cfg: TrainConfig,
+    run_dir: Path,
+    *,
+    resume: bool = False,
+    device: str = "auto",
+    progress: bool = True,
+    processes: bool | None = None,
+    interrupt_at: int | None = None,
+    log_fn: Callable[[dict], None] | None = None,
+) -> TrainResult:
+    """Train (or, with ``resume``, continue training) the learned pruner in ``run_dir``.
+
+    processes : run each environment in a worker process [default: when ``run.envs`` > 1].
+    interrupt_at : raise KeyboardInterrupt once this many timesteps are collected (tests use it
+        to kill a run part-way).
+    """
+    dev = resolve_device(device)
+    run, ppo, acfg = cfg.run, cfg.ppo, cfg.agent
+    if ppo.update_timesteps % run.envs:
+        raise ValueError(f"run.envs {run.envs} must divide ppo.update_timesteps {ppo.update_timesteps}")
+    sim, reward = sim_config_of(cfg), reward_of(cfg)
+    if sim.world.size != acfg.image_size:
+        raise ValueError(f"agent.image_size {acfg.image_size} must equal the world size {sim.world.size}")
+    run_dir = Path(run_dir)
+    latest = run_dir / LATEST
+    saved = check_resume(cfg, run_dir, dev) if resume else None
+    if not resume and latest.exists():
+        raise FileExistsError(f"{run_dir} already holds a training run; pass --resume to continue it or choose another --run-dir")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    if not resume:
+        _write_atomic_bytes(cfg.to_json().encode(), run_dir / CONFIG)
+
+    torch.manual_seed(run.seed)
+    agent = Agent(acfg).to(dev)
+    optimizer = torch.optim.Adam(agent.parameters(), lr=ppo.learning_rate, eps=ppo.adam_eps)
+    seeds = WorldSeeds(run.seed)
+    state = TrainState()
+    n = run.envs
+    steps = ppo.update_timesteps // n
+    n_updates = max(1, math.ceil(run.timesteps / ppo.update_timesteps))
+    use_processes = (n > 1) if processes is None else processes
+    envs = VecEnv(n, sim, acfg, reward, use_processes)
+    old_sigterm = signal.signal(signal.SIGTERM, _raise_interrupt)
+    bar = tqdm(total=n_updates * ppo.update_timesteps, disable=not progress, unit="ts", dynamic_ncols=True, smoothing=0.1)
+    try:
+        memory, valid = empty_memory(n, acfg, dev)
+        frames: list[np.ndarray] = []
+        if saved is not None:
+            load_weights(agent, saved, latest)
+            optimizer.load_state_dict(saved["optimizer"])
+            meta = saved["meta"]
+            state = TrainState(**{k: meta[k] for k in TrainState.__dataclass_fields__})
+            state.recent = [tuple(r) for r in state.recent]
+            seeds.rng.bit_generator.state = state.seed_rng
+            torch.set_rng_state(saved["torch_rng"])
+            if dev.type == "cuda" and "cuda_rng" in saved:
+                torch.cuda.set_rng_state(saved["cuda_rng"])
+            if state.warmed:
+                frames = [envs.call_one(i, "set_state", bytes(s.numpy().tobytes())) for i, s in enumerate(saved["envs"])]
+                memory, valid = saved["memory"].to(dev), saved["valid"].to(dev)
+            bar.update(state.timesteps)
+        if not state.warmed:
+            if ppo.warmup_episodes > 0:
+                state.reward_scale = warm_up_critic(agent, optimizer, envs, seeds, cfg, dev, bar)
+            state.env_seeds = [seeds.next() for _ in range(n)]
+            frames = [envs.call_one(i, "reset", s) for i, s in enumerate(state.env_seeds)]
+            memory, valid = empty_memory(n, acfg, dev)
+            state.ep_return = [0.0] * n
+            state.warmed = True
+            _save_latest(agent, optimizer, cfg, state, seeds, envs, memory, valid, dev, latest)
+
+        buffer = RolloutBuffer(steps, n, acfg, dev)
+        recent: deque = deque(state.recent, maxlen=RECENT)
+        while state.update < n_updates:
+            t_start = time.perf_counter()
+            if ppo.anneal_lr:
+                optimizer.param_groups[0]["lr"] = ppo.learning_rate * (1.0 - state.update / n_updates)
+            finished = 0
+            for t in range(steps):
+                fr = torch.from_numpy(np.stack(frames)).to(dev)
+                with torch.no_grad():
+                    step = agent.get_action_and_value(fr, memory, valid)
+                buffer.add(t, fr, memory, valid, step.action, step.log_prob, step.value)
+                memory, valid = roll_memory(memory, valid, step.entered)
+                results = envs.step(check_finite(step.action))
+                for i, (f, r, info) in enumerate(results):
+                    buffer.rewards[t, i] = r / state.reward_scale
+                    buffer.dones[t, i] = float(info.done)
+                    state.ep_return[i] += r
+                    if info.done:
+                        recent.append((100.0 * info.coverage, state.ep_return[i]))
+                        finished += 1
+                        state.ep_return[i] = 0.0
+                        state.env_seeds[i] = seeds.next()
+                        f = envs.call_one(i, "reset", state.env_seeds[i])
+                        memory[i] = 0.0  # a new episode starts with an empty memory
+                        valid[i] = False
+                    frames[i] = f
+                state.timesteps += n
+                bar.update(n)
+                if interrupt_at is not None and state.timesteps >= interrupt_at:
+                    raise KeyboardInterrupt
+            with torch.no_grad():
+                fr = torch.from_numpy(np.stack(frames)).to(dev)
+                last_value = agent.get_value(fr, memory, valid)
+            buffer.compute_returns_and_advantage(last_value, ppo.gamma, ppo.gae_lambda)
+            stats = ppo_update(agent, optimizer, buffer.flat(), ppo)
+            state.update += 1
+            state.recent = list(recent)
+            val = None
+            if state.update % run.eval_every == 0 or state.update == n_updates:
+                cov, _ = play_episodes(agent, sim, reward, validation_seeds(run.eval_episodes), dev)
+                val = 100.0 * float(np.mean(cov))
+                if val > state.best_coverage:
+                    state.best_coverage = val
+                    meta = {"update": state.update, "timesteps": state.timesteps, "val_coverage_pct": val,
+                            "val_episodes": run.eval_episodes, "version": __version__}  # fmt: skip
+                    save_atomic(model_checkpoint(agent, cfg.to_json(), meta), run_dir / BEST)
+            elapsed = time.perf_counter() - t_start
+            state.wall_s += elapsed
+            cov_recent = float(np.mean([c for c, _ in recent])) if recent else float("nan")
+            row = {
+                "update": state.update, "timesteps": state.timesteps, "wall_s": state.wall_s,
+                "sps": ppo.update_timesteps / elapsed, "learning_rate": optimizer.param_groups[0]["lr"],
+                "policy_loss": stats.policy_loss, "value_loss": stats.value_loss, "entropy": stats.entropy,
+                "approx_kl": stats.approx_kl, "clip_frac": stats.clip_frac, "explained_variance": stats.explained_variance,
+                "epochs_run": stats.epochs_run, "episodes": finished, "ep_coverage_pct": cov_recent,
+                "ep_return": float(np.mean([g for _, g in recent])) if recent else float("nan"), "val_coverage_pct": val,
+            }  # fmt: skip
+            state.log.append(row)
+            if log_fn is not None:
+                log_fn(row)
+            bar.set_postfix_str(
+                f"SPS {row['sps']:.0f}, coverage {cov_recent:.1f} %" + (f", val {val:.1f} %" if val is not None else "")
+            )
+            if state.update % run.checkpoint_every == 0 or state.update == n_updates:
+                df = write_log(state.log, run_dir)
+                title = f"gsparse train: {cfg.preset} preset, {run.density.value} {run.moves} moves, seed {run.seed}"
+                ok, png = cv2.imencode(".png", learning_curve(df, title))
+                if ok:
+                    _write_atomic_bytes(png.tobytes(), run_dir / CURVE)
+                _save_latest(agent, optimizer, cfg, state, seeds, envs, memory, valid, dev, latest)
+    finally:
+        bar.close()
+        envs.close()
+        signal.signal(signal.SIGTERM, old_sigterm)
+    log = pl.DataFrame(state.log, schema=LOG_SCHEMA) if state.log else pl.DataFrame(schema=LOG_SCHEMA)
+    return TrainResult(run_dir, state.update, state.timesteps, state.wall_s, state.best_coverage, log)
+
+
+def _save_latest(
+    agent, optimizer, cfg, state: TrainState, seeds: WorldSeeds, envs: VecEnv, memory, valid, dev, path: Path
+) -> None:
+    state.seed_rng = seeds.rng.bit_generator.state
+    meta = dict(state.__dict__)
+    ckpt = model_checkpoint(agent, cfg.to_json(), meta)
+    ckpt.update(
+        kind="train",
+        optimizer=optimizer.state_dict(),
+        torch_rng=torch.get_rng_state(),
+        envs=[torch.frombuffer(bytearray(s), dtype=torch.uint8) for s in envs.get_states()],
+        memory=memory.cpu(),
+        valid=valid.cpu(),
+    )
+    if dev.type == "cuda":
+        ckpt["cuda_rng"] = torch.cuda.get_rng_state()
+    save_atomic(ckpt, path)

@@ -1,0 +1,105 @@
+"""One PPO update (clipped surrogate, optional clipped value loss, entropy bonus), CleanRL-style."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from graphsparse_cli.agent.policy import Agent
+from graphsparse_cli.train.buffer import Batch
+from graphsparse_cli.train.config import PPOConfig
+
+
+@dataclass
+class UpdateStats:
+    policy_loss: float
+    value_loss: float
+    entropy: float
+    approx_kl: float
+    clip_frac: float
+    explained_variance: float
+    epochs_run: int
+
+
+def explained_variance(pred: torch.Tensor, target: torch.Tensor) -> float:
+    var = float(target.var())
+    return float("nan") if var == 0 else 1.0 - float((target - pred).var()) / var
+
+
+def surrogate_loss(
+    agent: Agent, mb: Batch, cfg: PPOConfig
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """(total loss, policy loss, value loss, entropy, approx KL, clip fraction) on a minibatch."""
+    step = agent.get_action_and_value(mb.frames, mb.memory, mb.valid, mb.actions)
+    log_ratio = step.log_prob - mb.log_probs
+    ratio = log_ratio.exp()
+    with torch.no_grad():
+        approx_kl = ((ratio - 1) - log_ratio).mean()
+        clip_frac = ((ratio - 1.0).abs() > cfg.clip_coef).float().mean()
+    adv = mb.advantages
+    if cfg.norm_adv and adv.numel() > 1:
+        adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+    pg_loss = torch.max(-adv * ratio, -adv * torch.clamp(ratio, 1 - cfg.clip_coef, 1 + cfg.clip_coef)).mean()
+    if cfg.clip_vloss:
+        v_clipped = mb.values + torch.clamp(step.value - mb.values, -cfg.clip_coef, cfg.clip_coef)
+        v_loss = 0.5 * torch.max((step.value - mb.returns) ** 2, (v_clipped - mb.returns) ** 2).mean()
+    else:
+        v_loss = 0.5 * ((step.value - mb.returns) ** 2).mean()
+    entropy = step.entropy.mean()
+    loss = pg_loss - cfg.ent_coef * entropy + cfg.vf_coef * v_loss
+    return loss, pg_loss, v_loss, entropy, approx_kl, clip_frac
+
+
+def ppo_update(agent: Agent, optimizer: torch.optim.Optimizer, batch: Batch, cfg: PPOConfig) -> UpdateStats:
+    """``cfg.epochs`` passes over ``batch`` in ``cfg.minibatches`` shuffled minibatches; stops
+    after an epoch whose approximate KL exceeds ``cfg.target_kl``."""
+    size = batch.actions.shape[0]
+    mb_size = max(size // cfg.minibatches, 1)
+    sums = np.zeros(6)
+    count = 0
+    epochs = 0
+    for _ in range(cfg.epochs):
+        epochs += 1
+        order = torch.randperm(size, device=batch.actions.device)
+        kls = []
+        for start in range(0, size, mb_size):
+            idx = order[start : start + mb_size]
+            mb = Batch(*(x[idx] for x in batch))
+            loss, pg, vl, ent, kl, cf = surrogate_loss(agent, mb, cfg)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            nn.utils.clip_grad_norm_(agent.parameters(), cfg.max_grad_norm)
+            optimizer.step()
+            sums += [float(x.detach()) for x in (pg, vl, ent, kl, cf)] + [0.0]
+            kls.append(float(kl))
+            count += 1
+        if cfg.target_kl is not None and np.mean(kls) > cfg.target_kl:
+            break
+    m = sums / max(count, 1)
+    return UpdateStats(m[0], m[1], m[2], m[3], m[4], explained_variance(batch.values, batch.returns), epochs)
+
+
+def fit_value(
+    agent: Agent, optimizer: torch.optim.Optimizer, batch: Batch, epochs: int, minibatch: int, max_grad_norm: float
+) -> float:
+    """Critic-only regression onto ``batch.returns`` (the warm-up); returns the last epoch's mean loss."""
+    size = batch.returns.shape[0]
+    loss_sum = 0.0
+    for _ in range(epochs):
+        order = torch.randperm(size, device=batch.returns.device)
+        loss_sum, n = 0.0, 0
+        for start in range(0, size, minibatch):
+            idx = order[start : start + minibatch]
+            v = agent.get_value(batch.frames[idx], batch.memory[idx], batch.valid[idx])
+            loss = 0.5 * ((v - batch.returns[idx]) ** 2).mean()
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            nn.utils.clip_grad_norm_(agent.parameters(), max_grad_norm)
+            optimizer.step()
+            loss_sum += float(loss.detach())
+            n += 1
+        loss_sum /= max(n, 1)
+    return loss_sum

@@ -1,0 +1,214 @@
+"""The agent: shapes, memory, GMM scoring, the Gaussian policy, checkpoints, the learned pruner."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from graphsparse_cli.agent import gmm
+from graphsparse_cli.agent.checkpoint import CheckpointError, load_agent, model_checkpoint, read_checkpoint, save_atomic
+from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
+from graphsparse_cli.agent.policy import Agent, gaussian_entropy, gaussian_log_prob, parameter_count
+from graphsparse_cli.agent.tokenizer import patchify
+from graphsparse_cli.config import make_sim_config
+from graphsparse_cli.experiments.episode import run_episode
+from graphsparse_cli.prune.learned import LearnedPruner
+from graphsparse_cli.train.config import PRESETS
+
+TINY = PRESETS["tiny"].agent
+
+
+def frames(batch: int, seed: int = 0) -> torch.Tensor:
+    g = torch.Generator().manual_seed(seed)
+    return torch.randint(0, 256, (batch, 250, 250, 3), dtype=torch.uint8, generator=g)
+
+
+def test_shapes_through_every_stage_tiny():
+    torch.manual_seed(0)
+    agent = Agent(TINY)
+    b, c = 3, TINY
+    x = frames(b)
+    patches = patchify(x, c.patch_size)
+    assert patches.shape == (b, 100, 3 * 25 * 25)
+    tokens = agent.tokenizer(x)
+    assert tokens.shape == (b, 100, c.d_model)
+    memory, valid = empty_memory(b, c)
+    assert memory.shape == (b, c.layers, c.mem_len, c.d_model) and valid.shape == (b, c.mem_len) and not valid.any()
+    h, entered = agent.encoder(tokens, memory, valid)
+    assert h.shape == (b, 100, c.d_model) and entered.shape == (b, c.layers, 100, c.d_model)
+    features, _ = agent.encode(x, memory, valid)
+    assert features.shape == (b, 100 * c.d_comp)
+    step = agent.get_action_and_value(x, memory, valid)
+    assert step.action.shape == (b, 5 * c.components)
+    assert step.log_prob.shape == step.entropy.shape == step.value.shape == (b,)
+    memory2, valid2 = roll_memory(memory, valid, step.entered)
+    assert memory2.shape == memory.shape and valid2.all()
+
+
+def test_patch_order_matches_the_pruning_patches():
+    """Token row * 10 + col holds pixels y in [25 row, 25 row + 25), x in [25 col, ...)."""
+    x = torch.zeros(1, 250, 250, 3, dtype=torch.uint8)
+    x[0, 60, 130] = 255  # y = 60 -> row 2, x = 130 -> col 5
+    lit = patchify(x, 25)[0].sum(dim=1).nonzero().ravel().tolist()
+    assert lit == [2 * 10 + 5]
+
+
+def test_parameter_counts_of_the_presets():
+    assert 100e6 < parameter_count(Agent(PRESETS["paper"].agent)) < 130e6  # ~117 M as Table II's architecture
+    assert parameter_count(Agent(PRESETS["cpu"].agent)) < 2e6
+    assert parameter_count(Agent(TINY)) < 1e5
+
+
+def test_memory_carries_no_gradient_and_changes_the_output():
+    torch.manual_seed(1)
+    agent = Agent(TINY)
+    x = frames(2)
+    memory = torch.randn(2, TINY.layers, TINY.mem_len, TINY.d_model, requires_grad=True)
+    valid = torch.ones(2, TINY.mem_len, dtype=torch.bool)
+    step = agent.get_action_and_value(x, memory, valid)
+    (step.value.sum() + step.action.sum()).backward()
+    assert memory.grad is None
+    assert not step.entered.requires_grad
+    # Valid memory is attended to; masked memory is not.
+    empty, none_valid = empty_memory(2, TINY)
+    with torch.no_grad():
+        base = agent.get_value(x, empty, none_valid)
+        masked = agent.get_value(x, memory.detach(), none_valid)
+        seen = agent.get_value(x, memory.detach(), valid)
+    assert torch.allclose(base, masked)
+    assert not torch.allclose(base, seen)
+
+
+def test_roll_memory_keeps_the_last_mem_len_states():
+    mem, valid = empty_memory(1, TINY)
+    a = torch.full((1, TINY.layers, 100, TINY.d_model), 1.0)
+    b = torch.full((1, TINY.layers, 100, TINY.d_model), 2.0)
+    mem, valid = roll_memory(*roll_memory(mem, valid, a), b)
+    assert valid.all() and torch.all(mem == 2.0)  # mem_len 100 = exactly the previous timestep
+
+
+def test_deactivated_components_contribute_almost_nothing():
+    rng = np.random.default_rng(3)
+    active = rng.normal(size=(3, 5))
+    active[:, gmm.WEIGHT] = 2.0  # weight sigmoid(2) = 0.88 > 0.5
+    off = rng.normal(size=(2, 5))
+    off[:, gmm.WEIGHT] = -2.0  # 0.12 < 0.5: deactivated
+    off[:, gmm.MU] = active[:2, gmm.MU] + 0.01  # right on top of active mass
+    xy = rng.uniform(0, 250, size=(500, 2))
+    with_off = gmm.retention_scores(np.concatenate([active, off]).ravel(), xy, 250, 0.5, 0.01, 0.5)
+    without = gmm.retention_scores(active.ravel(), xy, 250, 0.5, 0.01, 0.5)
+    assert np.max(np.abs(with_off - without) / without) < 1e-6
+    # An *active* component there does change the scores.
+    on = off.copy()
+    on[:, gmm.WEIGHT] = 2.0
+    with_on = gmm.retention_scores(np.concatenate([active, on]).ravel(), xy, 250, 0.5, 0.01, 0.5)
+    assert np.max(np.abs(with_on - without) / without) > 0.1
+
+
+def test_gmm_density_against_a_direct_sum():
+    rng = np.random.default_rng(4)
+    raw = rng.normal(size=4 * 5)
+    pi, mu, sigma = gmm.decode(raw, 0.5, 0.01, 0.5)
+    assert math.isclose(pi.sum(), 1.0, rel_tol=1e-9)
+    p = rng.uniform(size=(7, 2))
+    want = [
+        sum(pi[k] * math.exp(-0.5 * (((x - mu[k, 0]) / sigma[k, 0]) ** 2 + ((y - mu[k, 1]) / sigma[k, 1]) ** 2))
+            / (2 * math.pi * sigma[k, 0] * sigma[k, 1]) for k in range(4))
+        for x, y in p
+    ]  # fmt: skip
+    np.testing.assert_allclose(gmm.density(p, pi, mu, sigma), want, rtol=1e-12)
+
+
+def test_non_finite_action_is_an_error():
+    raw = np.zeros(10)
+    raw[3] = np.nan
+    with pytest.raises(ValueError, match="non-finite"):
+        gmm.decode(raw, 0.5, 0.01, 0.5)
+
+
+def test_log_prob_and_entropy_match_torch_normal():
+    torch.manual_seed(5)
+    mean = torch.randn(6, 20)
+    log_std = torch.randn(20) * 0.3
+    action = mean + torch.randn(6, 20)
+    ref = torch.distributions.Normal(mean, log_std.exp())
+    torch.testing.assert_close(gaussian_log_prob(action, mean, log_std), ref.log_prob(action).sum(-1))
+    torch.testing.assert_close(gaussian_entropy(log_std, 6), ref.entropy().sum(-1))
+
+
+def test_sampled_and_rescored_log_probs_agree():
+    torch.manual_seed(6)
+    agent = Agent(TINY)
+    x = frames(4)
+    memory, valid = empty_memory(4, TINY)
+    with torch.no_grad():
+        s = agent.get_action_and_value(x, memory, valid)
+        r = agent.get_action_and_value(x, memory, valid, action=s.action)
+        d = agent.get_action_and_value(x, memory, valid, deterministic=True)
+    torch.testing.assert_close(s.log_prob, r.log_prob)
+    assert torch.all(d.log_prob > s.log_prob)  # the mean is the mode
+
+
+def _save_tiny(path, seed=7):
+    torch.manual_seed(seed)
+    agent = Agent(TINY)
+    save_atomic(model_checkpoint(agent, PRESETS["tiny"].to_json(), {"update": 0}), path)
+    return agent
+
+
+def test_checkpoint_round_trip_gives_identical_actions(tmp_path):
+    agent = _save_tiny(tmp_path / "m.pt")
+    loaded, _ = load_agent(tmp_path / "m.pt")
+    x = frames(2)
+    memory, valid = empty_memory(2, TINY)
+    agent.eval()
+    with torch.no_grad():
+        a = agent.get_action_and_value(x, memory, valid, deterministic=True)
+        b = loaded.get_action_and_value(x, memory, valid, deterministic=True)
+    assert torch.equal(a.action, b.action) and torch.equal(a.value, b.value)
+
+
+def test_bad_checkpoints_are_reported(tmp_path):
+    with pytest.raises(CheckpointError, match="does not exist"):
+        read_checkpoint(tmp_path / "none.pt")
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="not readable"):
+        read_checkpoint(tmp_path / "junk.pt")
+    torch.save({"weights": torch.zeros(2)}, tmp_path / "other.pt")
+    with pytest.raises(CheckpointError, match="not a graphsparse checkpoint"):
+        read_checkpoint(tmp_path / "other.pt")
+    # Weights of the tiny agent under the cpu preset's architecture.
+    agent = Agent(TINY)
+    save_atomic(model_checkpoint(agent, PRESETS["cpu"].to_json(), {}), tmp_path / "mismatch.pt")
+    with pytest.raises(CheckpointError, match="does not match the agent architecture"):
+        load_agent(tmp_path / "mismatch.pt")
+
+
+SIM = make_sim_config("dense", moves=12)
+
+
+def test_learned_pruner_is_deterministic_and_resets_its_memory(tmp_path):
+    _save_tiny(tmp_path / "m.pt")
+    pruner = LearnedPruner(str(tmp_path / "m.pt"))
+    first = run_episode(SIM, pruner, 21).row
+    run_episode(SIM, pruner, 22)  # memory of another episode must not leak into the next
+    again = run_episode(SIM, pruner, 21).row
+    fresh = run_episode(SIM, LearnedPruner(str(tmp_path / "m.pt")), 21).row
+    keys = ("coverage_pct", "nodes_end", "nodes_pruned", "moves")
+    assert [first[k] for k in keys] == [again[k] for k in keys] == [fresh[k] for k in keys]
+    assert first["nodes_pruned"] > 0 and first["checkpoint"] == str(tmp_path / "m.pt")
+    assert pruner.valid.any()  # memory filled during the episode
+    pruner.reset(0)
+    assert not pruner.valid.any()
+
+
+def test_nan_actor_raises_instead_of_pruning(tmp_path):
+    agent = _save_tiny(tmp_path / "m.pt")
+    with torch.no_grad():
+        agent.actor[-1].bias[0] = float("nan")
+    save_atomic(model_checkpoint(agent, PRESETS["tiny"].to_json(), {}), tmp_path / "nan.pt")
+    with pytest.raises(ValueError, match="non-finite GMM parameters"):
+        run_episode(SIM, LearnedPruner(str(tmp_path / "nan.pt")), 21)

@@ -1,0 +1,200 @@
+"""Training: GAE, the PPO update, a synthetic learning task, resume, the MDP, config, CLI."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import polars as pl
+import pytest
+import torch
+
+from graphsparse_cli.agent import gmm
+from graphsparse_cli.agent.checkpoint import load_agent, read_checkpoint
+from graphsparse_cli.agent.gtrxl import empty_memory
+from graphsparse_cli.agent.policy import Agent
+from graphsparse_cli.config import make_sim_config
+from graphsparse_cli.train.buffer import Batch, RolloutBuffer
+from graphsparse_cli.train.config import PRESETS, ConfigError, resolve
+from graphsparse_cli.train.env import PruneEnv, Reward, VecEnv
+from graphsparse_cli.train.gae import compute_gae
+from graphsparse_cli.train.loop import BEST, CONFIG, CURVE, LATEST, LOG, train
+from graphsparse_cli.train.ppo import ppo_update, surrogate_loss
+
+TINY = PRESETS["tiny"]
+
+
+def test_gae_equals_a_hand_computed_case():
+    # One env, 3 steps; the episode ends at step 1, a new one starts at step 2.
+    r = torch.tensor([[1.0], [2.0], [3.0]])
+    v = torch.tensor([[0.5], [1.0], [1.5]])
+    d = torch.tensor([[0.0], [1.0], [0.0]])
+    last = torch.tensor([2.0])
+    g, lam = 0.9, 0.8
+    d2 = 3.0 + g * 2.0 - 1.5  # bootstraps from last_value
+    d1 = 2.0 - 1.0  # terminal: no bootstrap, no carry
+    d0 = 1.0 + g * 1.0 - 0.5
+    a2, a1 = d2, d1
+    a0 = d0 + g * lam * a1
+    adv, ret = compute_gae(r, v, d, last, g, lam)
+    torch.testing.assert_close(adv, torch.tensor([[a0], [a1], [a2]]))
+    torch.testing.assert_close(ret, adv + v)
+
+
+def _fixed_batch(agent: Agent, n: int = 32, seed: int = 0) -> Batch:
+    g = torch.Generator().manual_seed(seed)
+    c = agent.cfg
+    frames = torch.randint(0, 256, (n, 250, 250, 3), dtype=torch.uint8, generator=g)
+    memory, valid = empty_memory(n, c)
+    with torch.no_grad():
+        s = agent.get_action_and_value(frames, memory, valid)
+    adv = torch.randn(n, generator=g)
+    return Batch(frames, memory, valid, s.action, s.log_prob, s.value, adv, s.value + adv)
+
+
+def test_a_ppo_update_lowers_the_surrogate_loss():
+    torch.manual_seed(0)
+    agent = Agent(TINY.agent)
+    batch = _fixed_batch(agent)
+    cfg = TINY.ppo
+    before = float(surrogate_loss(agent, batch, cfg)[0].detach())
+    opt = torch.optim.Adam(agent.parameters(), lr=1e-3, eps=1e-5)
+    stats = ppo_update(agent, opt, batch, cfg)
+    after = float(surrogate_loss(agent, batch, cfg)[0].detach())
+    assert after < before
+    assert stats.epochs_run >= 1 and stats.approx_kl >= 0.0
+
+
+def test_ppo_learns_to_put_gmm_mass_where_the_reward_is():
+    """A one-step task: reward = how much of the GMM's mass sits near a target corner,
+    measured as the retention score there; PPO must raise it within a few updates."""
+    torch.manual_seed(0)
+    cfg = TINY.agent
+    agent = Agent(cfg)
+    ppo = TINY.ppo
+    opt = torch.optim.Adam(agent.parameters(), lr=3e-3, eps=1e-5)
+    target = np.array([[0.85 * 250, 0.15 * 250]])
+    frame = torch.zeros(1, 250, 250, 3, dtype=torch.uint8)
+    n = 64
+
+    def reward(actions: np.ndarray) -> np.ndarray:
+        c = cfg
+        return np.array([np.log(gmm.retention_scores(a, target, 250, c.weight_threshold, c.sigma_min, c.sigma_max)[0] + 1e-6)
+                         for a in actions])  # fmt: skip
+
+    def mean_reward() -> float:
+        with torch.no_grad():
+            s = agent.get_action_and_value(frame, *empty_memory(1, cfg), deterministic=True)
+        return float(reward(s.action.numpy())[0])
+
+    start = mean_reward()
+    buf = RolloutBuffer(n, 1, cfg, torch.device("cpu"))
+    for _ in range(12):
+        frames = frame.expand(n, -1, -1, -1)
+        memory, valid = empty_memory(n, cfg)
+        with torch.no_grad():
+            s = agent.get_action_and_value(frames, memory, valid)
+        buf.add(
+            slice(None),
+            frames[:, None],
+            memory[:, None],
+            valid[:, None],
+            s.action[:, None],
+            s.log_prob[:, None],
+            s.value[:, None],
+        )
+        buf.rewards[:] = torch.tensor(reward(s.action.numpy()), dtype=torch.float32)[:, None]
+        buf.dones[:] = 1.0
+        buf.compute_returns_and_advantage(torch.zeros(1), ppo.gamma, ppo.gae_lambda)
+        ppo_update(agent, opt, buf.flat(), ppo)
+    assert mean_reward() > start + 1.0
+
+
+def test_env_reward_is_the_papers():
+    """R_t = gain - 0.05 N_a each timestep, + 240 (e^C - 1) at the end, against an Episode
+    driven by hand with the same GMM scores."""
+    from graphsparse_cli.experiments.episode import Episode
+    from graphsparse_cli.train.env import GMMScores
+
+    sim = make_sim_config("dense", moves=15)
+    env = PruneEnv(sim, TINY.agent, Reward(1.0, 0.05, 240.0))
+    frame = env.reset(5)
+    assert frame.shape == (250, 250, 3) and frame.dtype == np.uint8
+    ref = Episode(sim, 5)
+    scorer = GMMScores(TINY.agent)
+    action = np.random.default_rng(1).normal(size=TINY.agent.action_dim)
+    scorer.action = action
+    done, steps = False, 0
+    while not done:
+        frame, r, info = env.step(action)
+        ref.prune(scorer)
+        t = ref.advance()
+        want = t.gain - 0.05 * t.mean_attempts + (240.0 * (np.exp(ref.coverage) - 1.0) if ref.done else 0.0)
+        assert r == pytest.approx(want, abs=1e-12)
+        assert np.array_equal(frame, ref.frame())
+        done, steps = info.done, steps + 1
+    assert ref.done and info.end_reason == ref.end_reason and steps > 2
+    with pytest.raises(ValueError, match="non-finite"):
+        env.reset(5)
+        env.step(np.full(TINY.agent.action_dim, np.nan))
+
+
+def test_process_and_inline_envs_agree():
+    sim = make_sim_config("dense", moves=6)
+    actions = np.random.default_rng(0).normal(size=(2, TINY.agent.action_dim))
+    outs = []
+    for processes in (False, True):
+        env = VecEnv(2, sim, TINY.agent, Reward(), processes)
+        try:
+            first = [env.call_one(i, "reset", 100 + i) for i in range(2)]
+            step = env.step(actions)
+            outs.append((first, [(r, i.coverage) for _, r, i in step], [f for f, _, _ in step]))
+        finally:
+            env.close()
+    (fa, ra, sa), (fb, rb, sb) = outs
+    assert all(np.array_equal(a, b) for a, b in zip(fa + sa, fb + sb)) and ra == rb
+
+
+def test_tiny_run_writes_its_files(tmp_path):
+    result = train(TINY, tmp_path / "run", device="cpu", progress=False, processes=False)
+    for name in (LATEST, BEST, CONFIG, LOG, CURVE):
+        assert (tmp_path / "run" / name).is_file()
+    log = pl.read_parquet(tmp_path / "run" / LOG)
+    assert log.height == result.updates == 2
+    assert {"sps", "policy_loss", "value_loss", "entropy", "approx_kl", "clip_frac", "explained_variance",
+            "ep_coverage_pct", "ep_return"} <= set(log.columns)  # fmt: skip
+    assert json.loads((tmp_path / "run" / CONFIG).read_text())["preset"] == "tiny"
+    agent, ckpt = load_agent(tmp_path / "run" / BEST)
+    assert ckpt["kind"] == "model" and ckpt["meta"]["val_episodes"] == TINY.run.eval_episodes
+    with pytest.raises(FileExistsError):
+        train(TINY, tmp_path / "run", device="cpu", progress=False, processes=False)
+
+
+def test_killed_and_resumed_run_matches_an_uninterrupted_one(tmp_path):
+    cfg = resolve("tiny", sets=["run.timesteps=96"])
+    whole = train(cfg, tmp_path / "whole", device="cpu", progress=False, processes=False)
+    with pytest.raises(KeyboardInterrupt):  # killed in the middle of the second update's rollout
+        train(cfg, tmp_path / "cut", device="cpu", progress=False, processes=False, interrupt_at=48)
+    saved = read_checkpoint(tmp_path / "cut" / LATEST)
+    assert saved["meta"]["update"] == 1
+    resumed = train(cfg, tmp_path / "cut", resume=True, device="cpu", progress=False, processes=False)
+    drop = ["wall_s", "sps"]
+    assert resumed.log.drop(drop).equals(whole.log.drop(drop))
+    a = read_checkpoint(tmp_path / "whole" / LATEST)["model"]
+    b = read_checkpoint(tmp_path / "cut" / LATEST)["model"]
+    assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_config_overrides_and_errors(tmp_path):
+    cfg = resolve("cpu", sets=["ppo.learning_rate=3e-4", "agent.hidden=64,32", "run.density=moderate", "ppo.target_kl=none"])
+    assert cfg.ppo.learning_rate == 3e-4 and cfg.agent.hidden == (64, 32) and cfg.run.density.value == "moderate"
+    assert cfg.ppo.target_kl is None
+    toml = tmp_path / "o.toml"
+    toml.write_text("[ppo]\nepochs = 2\n[run]\nmoves = 50\n")
+    cfg = resolve("tiny", toml)
+    assert cfg.ppo.epochs == 2 and cfg.run.moves == 50
+    for bad in (["ppo.nope=1"], ["ppo.epochs=0"], ["ppo.epochs=1.5"], ["x.y=1"], ["epochs=1"], ["run.density=foggy"]):
+        with pytest.raises(ConfigError):
+            resolve("tiny", sets=bad)
+    with pytest.raises(ConfigError, match="accepted: paper, cpu, tiny"):
+        resolve("huge")
