@@ -15,6 +15,7 @@ from graphsparse_cli.agent.policy import Agent, gaussian_entropy, gaussian_log_p
 from graphsparse_cli.agent.tokenizer import patchify
 from graphsparse_cli.config import make_sim_config
 from graphsparse_cli.experiments.episode import run_episode
+from graphsparse_cli.prune.base import make_pruner
 from graphsparse_cli.prune.learned import LearnedPruner
 from graphsparse_cli.train.config import PRESETS
 
@@ -90,6 +91,10 @@ def test_roll_memory_keeps_the_last_mem_len_states():
     assert valid.all() and torch.all(mem == 2.0)  # mem_len 100 = exactly the previous timestep
 
 
+def _density(raw: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    return gmm.density(xy / 250, *gmm.decode(raw.ravel(), 0.5, 0.01, 0.5))
+
+
 def test_deactivated_components_contribute_almost_nothing():
     rng = np.random.default_rng(3)
     active = rng.normal(size=(3, 5))
@@ -98,14 +103,45 @@ def test_deactivated_components_contribute_almost_nothing():
     off[:, gmm.WEIGHT] = -2.0  # 0.12 < 0.5: deactivated
     off[:, gmm.MU] = active[:2, gmm.MU] + 0.01  # right on top of active mass
     xy = rng.uniform(0, 250, size=(500, 2))
-    with_off = gmm.retention_scores(np.concatenate([active, off]).ravel(), xy, 250, 0.5, 0.01, 0.5)
-    without = gmm.retention_scores(active.ravel(), xy, 250, 0.5, 0.01, 0.5)
+    with_off = _density(np.concatenate([active, off]), xy)
+    without = _density(active, xy)
     assert np.max(np.abs(with_off - without) / without) < 1e-6
     # An *active* component there does change the scores.
     on = off.copy()
     on[:, gmm.WEIGHT] = 2.0
-    with_on = gmm.retention_scores(np.concatenate([active, on]).ravel(), xy, 250, 0.5, 0.01, 0.5)
-    assert np.max(np.abs(with_on - without) / without) > 0.1
+    assert np.max(np.abs(_density(np.concatenate([active, on]), xy) - without) / without) > 0.1
+
+
+def test_scores_keep_the_float32_order_and_break_ties_at_random():
+    rng = np.random.default_rng(8)
+    raw = rng.normal(size=(4, 5))
+    raw[0, gmm.WEIGHT] = 3.0
+    raw[0, gmm.MU] = 0.0  # an active component at the map centre, std 0.01 + ...
+    raw[0, gmm.SIGMA] = -4.0
+    raw[1:, gmm.WEIGHT] = -3.0
+    xy = rng.uniform(0, 250, size=(400, 2))
+    scores = gmm.retention_scores(raw.ravel(), xy, 250, 0.5, 0.01, 0.5, np.random.default_rng(0))
+    d32 = _density(raw, xy).astype(np.float32)
+    # Different float32 densities: same order; equal ones (far from the active component): ties broken.
+    i, j = np.triu_indices(len(xy), 1)
+    differ = d32[i] != d32[j]
+    assert np.all((scores[i] < scores[j])[differ] == (d32[i] < d32[j])[differ])
+    far = d32 == d32.min()
+    assert far.sum() > 100 and len(np.unique(scores[far])) == far.sum()
+    # Every component off: exactly the random pruner's order (same stream, same draws).
+    raw[0, gmm.WEIGHT] = -3.0
+    off = gmm.retention_scores(raw.ravel(), xy, 250, 0.5, 0.01, 0.5, np.random.default_rng(5))
+    assert np.array_equal(np.argsort(off), np.argsort(np.random.default_rng(5).random(len(xy))))
+
+
+def test_the_untrained_policy_prunes_like_random(tmp_path):
+    _save_tiny(tmp_path / "m.pt")
+    learned = run_episode(SIM, LearnedPruner(str(tmp_path / "m.pt")), 31).row
+    random = run_episode(SIM, make_pruner("random"), 31).row
+    assert learned["nodes_pruned"] > 0
+    assert [learned[k] for k in ("coverage_pct", "nodes_end", "nodes_pruned")] == [
+        random[k] for k in ("coverage_pct", "nodes_end", "nodes_pruned")
+    ]
 
 
 def test_gmm_density_against_a_direct_sum():

@@ -79,7 +79,8 @@ def test_ppo_learns_to_put_gmm_mass_where_the_reward_is():
 
     def reward(actions: np.ndarray) -> np.ndarray:
         c = cfg
-        return np.array([np.log(gmm.retention_scores(a, target, 250, c.weight_threshold, c.sigma_min, c.sigma_max)[0] + 1e-6)
+        pts = target / 250
+        return np.array([np.log(gmm.density(pts, *gmm.decode(a, c.weight_threshold, c.sigma_min, c.sigma_max))[0] + 1e-6)
                          for a in actions])  # fmt: skip
 
     def mean_reward() -> float:
@@ -107,7 +108,8 @@ def test_ppo_learns_to_put_gmm_mass_where_the_reward_is():
         buf.dones[:] = 1.0
         buf.compute_returns_and_advantage(torch.zeros(1), ppo.gamma, ppo.gae_lambda)
         ppo_update(agent, opt, buf.flat(), ppo)
-    assert mean_reward() > start + 1.0
+    end = mean_reward()
+    assert end > start + 1.0, (start, end)
 
 
 def test_env_reward_is_the_papers():

@@ -6,21 +6,27 @@ The policy's action is a raw vector ``a`` of ``5 K`` reals, laid out per compone
 - mean ``mu = sigmoid(a_mu)``;
 - std ``sigma = sigma_min + (sigma_max - sigma_min) * sigmoid(a_sigma)`` per axis (diagonal);
 - mixing weight ``w = sigmoid(a_w)``. Components with ``w < lambda_w`` are *deactivated*:
-  std ``DEACTIVATED_SIGMA`` (a variance of 100 map areas: flat over the map) and mixing
-  coefficient ``DEACTIVATED_PI``; the active ones share ``1 - K_off * DEACTIVATED_PI`` in
-  proportion to their ``w``. With every component off the density is a near-flat sum of wide
-  bumps, so its order still depends (weakly) on where those were put.
+  std ``DEACTIVATED_SIGMA`` (variance 10^10 map areas) and mixing coefficient
+  ``DEACTIVATED_PI``; the active ones share ``1 - K_off * DEACTIVATED_PI`` in proportion to
+  their ``w``.
 
-A node's retention score is the mixture density at its normalised coordinates ``(x, y) / size``.
-Scores are computed in float64 NumPy: the deactivated floor is ~1e-9 below active mass, well
-inside float64's resolution.
+A node's retention score is the mixture density at its normalised coordinates ``(x, y) / size``,
+compared at float32 resolution (the network's precision), equal scores ordered uniformly at
+random (our rule; see :func:`retention_scores`). A deactivated component is flat to far below
+float32 resolution, so wherever no active component reaches (beyond roughly 10 of its stds) all
+nodes tie and are pruned uniformly at random: the policy chooses, region by region, between
+learned and random pruning -- the mechanism of the paper's Appendix B (GMM expressivity). With
+every component off the learned pruner *is* the random pruner. Ordering by a smooth density
+where nothing is active would instead prune one side of every patch, and that measured 41 % vs
+random's 54 % coverage on dense 100-move worlds (seeds 5000-5039), far below what a policy
+starts from if it starts from random.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-DEACTIVATED_SIGMA = 10.0
+DEACTIVATED_SIGMA = 1e5
 DEACTIVATED_PI = 1e-9
 #: Offset of a packed component: mean x, mean y, std x, std y, weight.
 MU, SIGMA, WEIGHT = slice(0, 2), slice(2, 4), 4
@@ -60,19 +66,34 @@ def density(points: np.ndarray, pi: np.ndarray, mu: np.ndarray, sigma: np.ndarra
 
 
 def retention_scores(
-    action: np.ndarray, node_xy: np.ndarray, map_size: float, threshold: float, sigma_min: float, sigma_max: float
+    action: np.ndarray,
+    node_xy: np.ndarray,
+    map_size: float,
+    threshold: float,
+    sigma_min: float,
+    sigma_max: float,
+    rng: np.random.Generator,
 ) -> np.ndarray:
-    """Retention score of each node (px coordinates float[n, 2]) under the GMM of ``action``."""
+    """float64[n]: retention score of each node (px coordinates float[n, 2]) under the GMM of
+    ``action``.
+
+    The density is rounded to float32 and then moved up by less than half a float32 step, by a
+    uniform draw from ``rng``: nodes with different float32 densities keep their order, nodes
+    with equal ones are ordered at random (instead of by age, the patch rule's default)."""
     pi, mu, sigma = decode(action, threshold, sigma_min, sigma_max)
-    return density(np.asarray(node_xy, dtype=np.float64) / map_size, pi, mu, sigma)
+    d = density(np.asarray(node_xy, dtype=np.float64) / map_size, pi, mu, sigma).astype(np.float32)
+    step = np.spacing(d).astype(np.float64)  # float32 ulp at each score
+    return d.astype(np.float64) + 0.49 * step * rng.random(d.shape[0])
 
 
 def initial_action_bias(components: int, threshold: float) -> np.ndarray:
     """float32[5K]: the raw action the untrained actor centres on (our rule).
 
-    Means on a jittered-free lattice covering the map (cell centres of the smallest square grid
-    with >= K cells), stds at ~0.1, weights just above lambda_w: every component starts active,
-    and the policy's noise switches some off from the first rollout."""
+    Means on a lattice covering the map (cell centres of the smallest square grid with >= K
+    cells), stds at ~0.1 of the map, weights sigmoid(-1) = 0.27 < lambda_w: every component
+    starts *off*, so the untrained policy prunes like random, and the policy's noise (std
+    exp(-0.5) = 0.61 on the raw weight) switches a component on in ~5 % of decisions, exploring
+    where learned pruning beats random."""
     side = int(np.ceil(np.sqrt(components)))
     cells = (np.arange(side) + 0.5) / side
     gx, gy = np.meshgrid(cells, cells)
@@ -80,6 +101,5 @@ def initial_action_bias(components: int, threshold: float) -> np.ndarray:
     bias = np.zeros((components, 5), dtype=np.float64)
     bias[:, MU] = np.log(mu / (1.0 - mu))
     bias[:, SIGMA] = -1.5  # sigmoid(-1.5) = 0.18 of the std range
-    w = min(threshold + 0.1, 0.99)
-    bias[:, WEIGHT] = np.log(w / (1.0 - w))
+    bias[:, WEIGHT] = np.log(threshold / (1.0 - threshold)) - 1.0
     return bias.ravel().astype(np.float32)

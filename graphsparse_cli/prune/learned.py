@@ -2,9 +2,10 @@
 
 At every pruning decision the agent reads the rendered state, its GTrXL memory of this episode's
 earlier timesteps (emptied by :meth:`reset`), and outputs GMM parameters; the retention score of
-a node is the mixture density at its normalised coordinates. Evaluation uses the policy's mean
-action (no sampling noise), so an episode is a deterministic function of the world seed and
-the checkpoint.
+a node is the mixture density at its normalised coordinates (equal scores in random order, from
+the episode seed's pruner stream: see :mod:`graphsparse_cli.agent.gmm`). Evaluation uses the
+policy's mean action (no sampling noise), so an episode is a deterministic function of the
+world seed and the checkpoint.
 
 With no checkpoint given, the one shipped in the package is used (:mod:`.shipped`).
 """
@@ -23,6 +24,7 @@ from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
 from graphsparse_cli.agent.policy import check_finite
 from graphsparse_cli.prune.base import Pruner, PruneView
 from graphsparse_cli.prune.shipped import checkpoint_label, checkpoint_path
+from graphsparse_cli.sim.world import STREAM_PRUNER, episode_streams
 
 
 class LearnedPruner(Pruner):
@@ -41,6 +43,7 @@ class LearnedPruner(Pruner):
     def reset(self, seed: int) -> None:
         self.memory, self.valid = empty_memory(1, self.cfg, self.device)
         self.action = np.zeros(self.cfg.action_dim)
+        self.rng = np.random.default_rng(episode_streams(seed)[STREAM_PRUNER])  # ties between equal scores
 
     @torch.no_grad()
     def gmm_action(self, frame: np.ndarray) -> np.ndarray:
@@ -56,4 +59,4 @@ class LearnedPruner(Pruner):
     def retention_scores(self, view: PruneView) -> np.ndarray:
         c = self.cfg
         action = self.action
-        return retention_scores(action, view.node_xy, view.map_size[0], c.weight_threshold, c.sigma_min, c.sigma_max)
+        return retention_scores(action, view.node_xy, view.map_size[0], c.weight_threshold, c.sigma_min, c.sigma_max, self.rng)

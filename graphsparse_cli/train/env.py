@@ -29,6 +29,7 @@ from graphsparse_cli.agent.gmm import retention_scores
 from graphsparse_cli.config import SimConfig
 from graphsparse_cli.experiments.episode import Episode
 from graphsparse_cli.prune.base import Pruner, PruneView
+from graphsparse_cli.sim.world import STREAM_PRUNER, episode_streams
 
 
 class GMMScores(Pruner):
@@ -39,10 +40,17 @@ class GMMScores(Pruner):
     def __init__(self, agent: AgentConfig) -> None:
         self.agent = agent
         self.action = np.zeros(agent.action_dim)
+        self.reset(0)
+
+    def reset(self, seed: int) -> None:
+        """Ties between equal scores are broken from the episode seed's pruner stream."""
+        self.rng = np.random.default_rng(episode_streams(seed)[STREAM_PRUNER])
 
     def retention_scores(self, view: PruneView) -> np.ndarray:
         a = self.agent
-        return retention_scores(self.action, view.node_xy, view.map_size[0], a.weight_threshold, a.sigma_min, a.sigma_max)
+        return retention_scores(
+            self.action, view.node_xy, view.map_size[0], a.weight_threshold, a.sigma_min, a.sigma_max, self.rng
+        )
 
 
 @dataclass(frozen=True)
@@ -71,6 +79,7 @@ class PruneEnv:
 
     def reset(self, seed: int) -> np.ndarray:
         self.episode = Episode(self.sim, seed)
+        self.scorer.reset(seed)
         return self.episode.frame(self._frame).copy()
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, StepInfo]:
@@ -89,10 +98,10 @@ class PruneEnv:
         return ep.frame(self._frame).copy(), reward, StepInfo(ep.coverage, ep.done, ep.end_reason)
 
     def get_state(self) -> bytes:
-        return pickle.dumps(self.episode, protocol=pickle.HIGHEST_PROTOCOL)
+        return pickle.dumps((self.episode, self.scorer.rng), protocol=pickle.HIGHEST_PROTOCOL)
 
     def set_state(self, state: bytes) -> np.ndarray:
-        self.episode = pickle.loads(state)
+        self.episode, self.scorer.rng = pickle.loads(state)
         return self.episode.frame(self._frame).copy()
 
 
