@@ -90,16 +90,19 @@ def initial_action_bias(components: int, threshold: float) -> np.ndarray:
     """float32[5K]: the raw action the untrained actor centres on (our rule).
 
     Means on a lattice covering the map (cell centres of the smallest square grid with >= K
-    cells), stds at ~0.1 of the map, weights sigmoid(-1) = 0.27 < lambda_w: every component
+    cells), stds 0.033 of the map, weights sigmoid(-1) = 0.27 < lambda_w: every component
     starts *off*, so the untrained policy prunes like random, and the policy's noise (std
     exp(-0.5) = 0.61 on the raw weight) switches a component on in ~5 % of decisions, exploring
-    where learned pruning beats random."""
+    where learned pruning beats random. The small std keeps such a trial local: an active
+    component orders nodes out to ~12 stds (where it falls below float32 resolution of the
+    deactivated floor); at std 0.1 that is the whole map, and five random components on cost
+    5.8 pp of coverage against random, at std 0.033 1.7 pp (dense 100, seeds 5000-5019)."""
     side = int(np.ceil(np.sqrt(components)))
     cells = (np.arange(side) + 0.5) / side
     gx, gy = np.meshgrid(cells, cells)
     mu = np.stack([gx.ravel(), gy.ravel()], axis=1)[:components]
     bias = np.zeros((components, 5), dtype=np.float64)
     bias[:, MU] = np.log(mu / (1.0 - mu))
-    bias[:, SIGMA] = -1.5  # sigmoid(-1.5) = 0.18 of the std range
+    bias[:, SIGMA] = -3.0  # sigmoid(-3) = 0.047 of the std range: std 0.033, about a third of a patch
     bias[:, WEIGHT] = np.log(threshold / (1.0 - threshold)) - 1.0
     return bias.ravel().astype(np.float32)

@@ -3,11 +3,18 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Optional
 
 import typer
 
-from graphsparse_cli.cli.common import build_config, output_dir, parse_pruners, require_seeds, usage_error
+from graphsparse_cli.cli.common import (
+    build_config,
+    output_dir,
+    parse_pruners,
+    require_seeds,
+    resolve_checkpoint,
+    usage_error,
+)
 from graphsparse_cli.config import Density
 from graphsparse_cli.experiments.render import render_episode_files
 
@@ -16,7 +23,11 @@ def render_command(
     density: Annotated[Density, typer.Option(help="Obstacle density of the world.")] = Density.dense,
     seed: Annotated[int, typer.Option(help="World seed.")] = 3,
     moves: Annotated[int, typer.Option(help="Move budget lambda_M = lambda_R.")] = 300,
-    pruner: Annotated[str, typer.Option(help="Comma list of pruners: none, random.")] = "none,random",
+    pruner: Annotated[str, typer.Option(help="Comma list of pruners: none, random, learned.")] = "none,random",
+    checkpoint: Annotated[
+        Optional[Path],
+        typer.Option(help="Learned pruner weights [default: the checkpoint shipped in the package].", show_default=False),
+    ] = None,
     prune_frac: Annotated[float, typer.Option(help="lambda_f, in [0, 1).")] = 0.96,
     out: Annotated[Path, typer.Option(help="Folder for the images.")] = Path("results") / "render",
     video: Annotated[bool, typer.Option(help="Also write an MP4 of each episode, one frame per timestep.")] = False,
@@ -28,9 +39,10 @@ def render_command(
         raise usage_error(f"--scale must be an integer in 1..8, got {scale}")
     names = parse_pruners(pruner)
     config = build_config(density.value, moves, None, prune_frac, None)
+    label = resolve_checkpoint(names, checkpoint)
     out = output_dir(out)
     try:
-        written = render_episode_files(config, names, seed, out, scale, video)
+        written = render_episode_files(config, names, seed, out, scale, video, label)
     except FileExistsError as err:
         raise usage_error(f"{err.filename} exists; choose another --out or remove it") from None
     for path, row in written:

@@ -63,9 +63,10 @@ class VideoRecorder:
 
 
 def render_episode_files(
-    config: SimConfig, pruners: list[str], seed: int, out: Path, scale: int, video: bool
+    config: SimConfig, pruners: list[str], seed: int, out: Path, scale: int, video: bool, checkpoint: str | None = None
 ) -> list[tuple[Path, dict | None]]:
     """Write ``world`` and one final-state PNG (and MP4) per pruner; returns (path, row) pairs.
+    ``checkpoint`` is the learned pruner's (None: the shipped one).
 
     Refuses (FileExistsError) before running anything if a target file exists.
     """
@@ -94,7 +95,7 @@ def render_episode_files(
             if ep.done:
                 captured["frame"] = ep.frame()
 
-        result = run_episode(config, make_pruner(name), seed, on_timestep=keep_last)
+        result = run_episode(config, make_pruner(name, checkpoint), seed, on_timestep=keep_last)
         row = result.row
         caption = f"{name}: coverage {row['coverage_pct']:.1f}%, {row['nodes_end']} nodes, {row['moves']} moves"
         write_png(panel(captured["frame"], caption, scale), targets[name])
