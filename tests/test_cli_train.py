@@ -86,6 +86,10 @@ def test_eval_learned_with_a_checkpoint(tmp_path, capsys):
     assert learned.height == 2 and learned["checkpoint"].to_list() == [str(tmp_path / "m.pt")] * 2
     assert rows.filter(pl.col("pruner") == "none")["checkpoint"].null_count() == 2
     assert "learned" in stdout
+    argv[2] = "random,learned"
+    argv[argv.index("--out") + 1] = str(tmp_path / "res2")
+    code, stdout, err = run(argv, capsys)
+    assert code == 0 and "learned vs random (paired)" in stdout, err
 
 
 @pytest.mark.parametrize("kind", ["missing", "corrupt", "foreign", "mismatch"])

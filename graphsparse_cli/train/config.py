@@ -8,7 +8,9 @@ Presets
            0.9 M-parameter agent (d_model 64, 2 layers, 4 heads of 16, FF 128, memory 100,
            d_comp 8, MLP [256, 256]), the same K = 32 components and lambda_w, updates every
            1024 timesteps in 8 minibatches of 128, 3 x 10^5 timesteps (about two hours at the
-           ~40 timesteps/s measured on 2 cores); every other PPO setting is Table II's.
+           ~40 timesteps/s measured on 2 cores), learning rate 3e-4 (at Table II's 1e-4 the
+           mean action had not moved off its start after 20 updates: validation coverage equal
+           to the random pruner's to two decimals); every other PPO setting is Table II's.
 ``tiny``   Seconds, for tests: a 16-wide one-layer agent on 10-move episodes.
 
 Every field can be overridden from a TOML file (sections ``[agent]``, ``[ppo]``, ``[run]``) and
@@ -124,7 +126,7 @@ PRESETS: dict[str, TrainConfig] = {
     "cpu": TrainConfig(
         "cpu",
         AgentConfig(d_model=64, layers=2, heads=4, head_dim=16, ff_dim=128, mem_len=100, d_comp=8, hidden=(256, 256)),
-        PPOConfig(update_timesteps=1024, minibatches=8),
+        PPOConfig(learning_rate=3e-4, update_timesteps=1024, minibatches=8),
         RunConfig(timesteps=300_000, envs=2, eval_every=10, eval_episodes=24),
     ),
     "tiny": TrainConfig(
