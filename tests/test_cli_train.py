@@ -115,3 +115,33 @@ def test_checkpoint_without_learned_is_refused(tmp_path, capsys):
     _tiny_checkpoint(tmp_path / "m.pt")
     code, _, err = run(["eval", "--pruner", "none", "--checkpoint", str(tmp_path / "m.pt"), "--out", str(tmp_path / "r")], capsys)
     one_line_error(code, err, "add learned to --pruner")
+
+
+def test_ctrl_c_keeps_the_last_update_and_resume_finishes(tmp_path):
+    """A real SIGINT to `gsparse train`: exit 130, a loadable latest.pt, and --resume completes."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    run_dir = tmp_path / "run"
+    cmd = [sys.executable, "-m", "graphsparse_cli.cli.app", "train", "--preset", "tiny", "--timesteps", "100000",
+           "--run-dir", str(run_dir), "--no-progress", "--device", "cpu"]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    deadline = time.time() + 240
+    while time.time() < deadline and not (run_dir / "train_log.parquet").exists():
+        time.sleep(0.5)
+    assert (run_dir / "train_log.parquet").exists(), proc.stderr.read().decode() if proc.poll() is not None else "no log"
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err.decode()
+    assert "rerun with --resume" in err.decode()
+    from graphsparse_cli.agent.checkpoint import read_checkpoint
+
+    saved = read_checkpoint(run_dir / "latest.pt")
+    done = saved["meta"]["update"]
+    assert done >= 1 and pl.read_parquet(run_dir / "train_log.parquet").height == done
+    resumed = subprocess.run([*cmd[:7], str((done + 1) * 32), *cmd[8:], "--resume"], capture_output=True, timeout=240)
+    assert resumed.returncode == 0, resumed.stderr.decode()
+    assert pl.read_parquet(run_dir / "train_log.parquet")["update"].to_list() == list(range(1, done + 2))

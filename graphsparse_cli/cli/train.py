@@ -90,5 +90,5 @@ def train_command(
         typer.echo(f"interrupted: the last finished update is in {run_dir / LATEST}; rerun with --resume to continue", err=True)
         return 130
     best = f"best validation coverage {result.best_coverage:.2f} %" if result.updates else "no update run"
-    typer.echo(f"{result.updates} updates, {result.timesteps:,} timesteps in {result.wall_s:.0f} s; {best}")
+    typer.echo(f"{result.updates} updates, {result.timesteps:,} timesteps; {best}")
     return run_exit_code(result.wall_s, False, f"{run_dir}/ (latest.pt, best.pt, train_log.parquet, learning_curve.png)", "")

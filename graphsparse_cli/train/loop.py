@@ -416,12 +416,13 @@ def train(
                 f"SPS {row['sps']:.0f}, coverage {cov_recent:.1f} %" + (f", val {val:.1f} %" if val is not None else "")
             )
             if state.update % run.checkpoint_every == 0 or state.update == n_updates:
+                # The checkpoint first: the log on disk never runs ahead of what --resume restores.
+                _save_latest(agent, optimizer, cfg, state, seeds, envs, memory, valid, dev, latest)
                 df = write_log(state.log, run_dir)
                 title = f"gsparse train: {cfg.preset} preset, {run.density.value} {run.moves} moves, seed {run.seed}"
                 ok, png = cv2.imencode(".png", learning_curve(df, title))
                 if ok:
                     _write_atomic_bytes(png.tobytes(), run_dir / CURVE)
-                _save_latest(agent, optimizer, cfg, state, seeds, envs, memory, valid, dev, latest)
     finally:
         bar.close()
         envs.close()
