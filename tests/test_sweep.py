@@ -121,3 +121,29 @@ def test_a_second_sweep_into_a_busy_folder_is_refused(tmp_path):
         with pytest.raises(GridError, match="another sweep"):
             run_sweep(GRID, tmp_path, LocalPool(1), progress=False)
     assert not list(tmp_path.glob("*.parquet"))
+
+
+def test_learned_rows_carry_their_checkpoint_and_resume_by_it(tmp_path):
+    import torch
+
+    from graphsparse_cli.agent.checkpoint import model_checkpoint, save_atomic
+    from graphsparse_cli.agent.policy import Agent
+    from graphsparse_cli.train.config import PRESETS
+
+    torch.manual_seed(0)
+    ckpt = tmp_path / "m.pt"
+    save_atomic(model_checkpoint(Agent(PRESETS["tiny"].agent), PRESETS["tiny"].to_json(), {}), ckpt)
+    grid = Grid("g", (Cell("dense", 8, 2),), ("none", "learned"), seed=3)
+    assert plan(grid)[1] == ["learned"]  # no checkpoint: left out, and said so
+    units, missing = plan(grid, checkpoint=str(ckpt))
+    assert missing == [] and [u.checkpoint for u in units if u.pruner == "learned"] == [str(ckpt)] * 2
+    out = tmp_path / "out"
+    run_sweep(grid, out, LocalPool(1), progress=False, checkpoint=str(ckpt))
+    rows = _rows(out)
+    assert rows.filter(pl.col("pruner") == "learned")["checkpoint"].to_list() == [str(ckpt)] * 2
+    again = run_sweep(grid, out, LocalPool(1), progress=False, checkpoint=str(ckpt))
+    assert again.run is None and again.skipped == 4
+    other = tmp_path / "other.pt"
+    other.write_bytes(ckpt.read_bytes())
+    third = run_sweep(grid, out, LocalPool(1), progress=False, checkpoint=str(other))
+    assert third.skipped == 2 and len(third.run.rows) == 2  # another checkpoint: its own rows
