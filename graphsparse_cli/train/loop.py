@@ -309,8 +309,7 @@ def train(
     if not resume and latest.exists():
         raise FileExistsError(f"{run_dir} already holds a training run; pass --resume to continue it or choose another --run-dir")
     run_dir.mkdir(parents=True, exist_ok=True)
-    if not resume:
-        _write_atomic_bytes(cfg.to_json().encode(), run_dir / CONFIG)
+    _write_atomic_bytes(cfg.to_json().encode(), run_dir / CONFIG)  # on resume: with the new budget
 
     torch.manual_seed(run.seed)
     agent = Agent(acfg).to(dev)
