@@ -67,7 +67,7 @@ def test_eval_writes_episodes_and_traces_and_never_overwrites(tmp_path, capsys):
     episodes, traces = _files(out, "episodes"), _files(out, "traces")
     assert episodes and traces
     rows = pl.read_parquet(episodes)
-    assert rows.height == 4 and set(rows["pruner"]) == {"none", "random"}
+    assert rows.height == 6 and set(rows["pruner"]) == {"none", "random", "learned"}  # the shipped checkpoint
     assert rows.columns == EPISODE_SCHEMA.names
     assert sorted(rows.filter(pl.col("pruner") == "none")["seed"]) == [0, 1]
     assert pl.read_parquet(traces).columns == TRACE_SCHEMA.names
@@ -77,7 +77,7 @@ def test_eval_writes_episodes_and_traces_and_never_overwrites(tmp_path, capsys):
     after = {p: p.read_bytes() for p in out.iterdir()}
     assert len(after) > len(before) and all(after[p] == b for p, b in before.items())
     both = pl.read_parquet(_files(out, "episodes"))
-    assert both.height == 8 and both["run_id"].n_unique() == 2
+    assert both.height == 12 and both["run_id"].n_unique() == 2
     timing = {"wall_s", "sim_s", "pruner_s", "run_id", "timestamp"}
     first, second = (both.filter(pl.col("run_id") == r).drop(timing).sort("pruner", "seed") for r in both["run_id"].unique())
     assert first.equals(second)  # same seed, same config: same rows

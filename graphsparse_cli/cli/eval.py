@@ -31,7 +31,7 @@ def eval_command(
         Optional[int], typer.Option(help="Growth-attempt budget lambda_R [default: = --moves].")
     ] = None,
     episodes: Annotated[int, typer.Option(help="Episodes per pruner (episode i on world seed + i).")] = 200,
-    pruner: Annotated[str, typer.Option(help="Comma list of pruners: none, random, learned.")] = "none,random",
+    pruner: Annotated[str, typer.Option(help="Comma list of pruners: none, random, learned.")] = "none,random,learned",
     checkpoint: Annotated[
         Optional[Path],
         typer.Option(help="Learned pruner weights [default: the checkpoint shipped in the package].", show_default=False),

@@ -7,10 +7,10 @@ Presets
 ``cpu``    Scaled down so that a useful run fits in about two hours on a 2-core laptop: a
            0.9 M-parameter agent (d_model 64, 2 layers, 4 heads of 16, FF 128, memory 100,
            d_comp 8, MLP [256, 256]), the same K = 32 components and lambda_w, updates every
-           1024 timesteps in 8 minibatches of 128, 3 x 10^5 timesteps (about two hours at the
-           ~40 timesteps/s measured on 2 cores), learning rate 3e-4 (at Table II's 1e-4 the
-           mean action had not moved off its start after 20 updates: validation coverage equal
-           to the random pruner's to two decimals); every other PPO setting is Table II's.
+           1024 timesteps in 8 minibatches of 128, 3 x 10^5 timesteps (about 1.5 hours at the
+           median 56 timesteps/s measured on 2 cores), learning rate 3e-4 (at Table II's 1e-4
+           the mean action had not moved off its start after 31 updates: validation coverage
+           equal to the random pruner's to every digit); every other PPO setting is Table II's.
 ``tiny``   Seconds, for tests: a 16-wide one-layer agent on 10-move episodes.
 
 Every field can be overridden from a TOML file (sections ``[agent]``, ``[ppo]``, ``[run]``) and
