@@ -5,6 +5,13 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 
+def require_positive_fields(obj: object, section: str, names: tuple[str, ...]) -> None:
+    """ValueError naming ``section.field`` for the first of ``names`` that is not a positive integer."""
+    for name in names:
+        if int(getattr(obj, name)) <= 0:
+            raise ValueError(f"{section}.{name} must be a positive integer, got {getattr(obj, name)}")
+
+
 @dataclass(frozen=True)
 class AgentConfig:
     """Architecture of the pruning agent; the defaults are the paper's (Table II).
@@ -40,9 +47,7 @@ class AgentConfig:
     def __post_init__(self) -> None:
         object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
         positive = ("image_size", "patch_size", "d_model", "layers", "heads", "head_dim", "ff_dim", "d_comp", "components")
-        for name in positive:
-            if int(getattr(self, name)) <= 0:
-                raise ValueError(f"agent.{name} must be a positive integer, got {getattr(self, name)}")
+        require_positive_fields(self, "agent", positive)
         if self.image_size % self.patch_size:
             raise ValueError(f"agent.patch_size {self.patch_size} must divide agent.image_size {self.image_size}")
         if self.mem_len < 0:

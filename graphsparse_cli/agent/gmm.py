@@ -36,16 +36,23 @@ def _sigmoid(x: np.ndarray) -> np.ndarray:
     return 0.5 * (1.0 + np.tanh(0.5 * x))
 
 
+def require_finite(action: np.ndarray) -> np.ndarray:
+    """``action`` as float64; ValueError if the actor produced NaN or inf, so a broken policy
+    stops instead of pruning at random."""
+    a = np.asarray(action, dtype=np.float64)
+    if not np.all(np.isfinite(a)):
+        raise ValueError("the actor produced non-finite GMM parameters (NaN or inf); the checkpoint or its inputs are broken")
+    return a
+
+
 def decode(action: np.ndarray, threshold: float, sigma_min: float, sigma_max: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """float[5K] raw action -> (pi float64[K], mu float64[K, 2], sigma float64[K, 2]).
 
     Raises ValueError on a non-finite action, so a broken policy stops instead of pruning at
     random."""
-    a = np.asarray(action, dtype=np.float64)
+    a = require_finite(action)
     if a.ndim != 1 or a.shape[0] % 5:
         raise ValueError(f"a GMM action has 5 values per component, got shape {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError("the actor produced non-finite GMM parameters (NaN or inf); the checkpoint or its inputs are broken")
     p = a.reshape(-1, 5)
     mu = _sigmoid(p[:, MU])
     sigma = sigma_min + (sigma_max - sigma_min) * _sigmoid(p[:, SIGMA])

@@ -16,7 +16,7 @@ import torch
 from torch import nn
 
 from graphsparse_cli.agent.config import AgentConfig
-from graphsparse_cli.agent.gmm import initial_action_bias
+from graphsparse_cli.agent.gmm import initial_action_bias, require_finite
 from graphsparse_cli.agent.gtrxl import GTrXL
 from graphsparse_cli.agent.tokenizer import PatchTokenizer
 
@@ -103,7 +103,4 @@ def parameter_count(model: nn.Module) -> int:
 
 def check_finite(action: torch.Tensor) -> np.ndarray:
     """The action as float64 NumPy; raises ValueError if the actor produced NaN or inf."""
-    a = action.detach().cpu().double().numpy()
-    if not np.all(np.isfinite(a)):
-        raise ValueError("the actor produced non-finite GMM parameters (NaN or inf); the checkpoint or its inputs are broken")
-    return a
+    return require_finite(action.detach().cpu().double().numpy())

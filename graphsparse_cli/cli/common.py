@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Annotated, Optional
 
 import typer
 from typer import Abort
@@ -32,6 +33,13 @@ def parse_pruners(text: str) -> list[str]:
         if n not in PRUNERS:
             raise usage_error(f"unknown pruner {n!r}; accepted: a comma list of {', '.join(PRUNERS)}")
     return list(dict.fromkeys(names))
+
+
+#: ``--checkpoint`` of eval, render and sweep.
+CheckpointOption = Annotated[
+    Optional[Path],
+    typer.Option(help="Learned pruner weights [default: the checkpoint shipped in the package].", show_default=False),
+]
 
 
 def resolve_checkpoint(pruners: list[str], checkpoint: Path | None) -> str | None:

@@ -9,6 +9,7 @@ import polars as pl
 import typer
 
 from graphsparse_cli.cli.common import (
+    CheckpointOption,
     build_config,
     output_dir,
     parse_pruners,
@@ -32,10 +33,7 @@ def eval_command(
     ] = None,
     episodes: Annotated[int, typer.Option(help="Episodes per pruner (episode i on world seed + i).")] = 200,
     pruner: Annotated[str, typer.Option(help="Comma list of pruners: none, random, learned.")] = "none,random,learned",
-    checkpoint: Annotated[
-        Optional[Path],
-        typer.Option(help="Learned pruner weights [default: the checkpoint shipped in the package].", show_default=False),
-    ] = None,
+    checkpoint: CheckpointOption = None,
     seed: Annotated[int, typer.Option(help="Base world seed.")] = 0,
     workers: Annotated[
         int, typer.Option(help="Worker processes [default: all cores].", show_default=False)

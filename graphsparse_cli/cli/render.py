@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
 from graphsparse_cli.cli.common import (
+    CheckpointOption,
     build_config,
     output_dir,
     parse_pruners,
@@ -24,10 +25,7 @@ def render_command(
     seed: Annotated[int, typer.Option(help="World seed.")] = 3,
     moves: Annotated[int, typer.Option(help="Move budget lambda_M = lambda_R.")] = 300,
     pruner: Annotated[str, typer.Option(help="Comma list of pruners: none, random, learned.")] = "none,random",
-    checkpoint: Annotated[
-        Optional[Path],
-        typer.Option(help="Learned pruner weights [default: the checkpoint shipped in the package].", show_default=False),
-    ] = None,
+    checkpoint: CheckpointOption = None,
     prune_frac: Annotated[float, typer.Option(help="lambda_f, in [0, 1).")] = 0.96,
     out: Annotated[Path, typer.Option(help="Folder for the images.")] = Path("results") / "render",
     video: Annotated[bool, typer.Option(help="Also write an MP4 of each episode, one frame per timestep.")] = False,

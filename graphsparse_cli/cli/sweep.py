@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from graphsparse_cli.cli.common import output_dir, resolve_checkpoint, run_exit_code, usage_error
+from graphsparse_cli.cli.common import CheckpointOption, output_dir, resolve_checkpoint, run_exit_code, usage_error
 from graphsparse_cli.experiments.evaluate import LocalPool, available_cores
 from graphsparse_cli.experiments.sweep import GRIDS, GridError, load_grid, plan, run_sweep
 from graphsparse_cli.prune.shipped import SHIPPED_CHECKPOINT
@@ -23,10 +23,7 @@ def sweep_command(
     ] = None,
     out: Annotated[Path, typer.Option(help="Parquet dataset folder; a rerun skips what is there.")] = Path("results")
     / "sweep",
-    checkpoint: Annotated[
-        Optional[Path],
-        typer.Option(help="Learned pruner weights [default: the checkpoint shipped in the package].", show_default=False),
-    ] = None,
+    checkpoint: CheckpointOption = None,
     progress: Annotated[bool, typer.Option(help="Show the progress bar.")] = True,
 ) -> int:
     """Run a grid of paired episodes; episodes already in --out are skipped (resume)."""

@@ -19,20 +19,20 @@ import numpy as np
 import torch
 
 from graphsparse_cli.agent.checkpoint import load_agent
-from graphsparse_cli.agent.gmm import retention_scores
 from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
 from graphsparse_cli.agent.policy import check_finite
-from graphsparse_cli.prune.base import Pruner, PruneView
+from graphsparse_cli.prune.base import PruneView
+from graphsparse_cli.prune.gmm import GMMScores
 from graphsparse_cli.prune.shipped import checkpoint_label, checkpoint_path
-from graphsparse_cli.sim.world import STREAM_PRUNER, episode_streams
 
 
-class LearnedPruner(Pruner):
+class LearnedPruner(GMMScores):
     name = "learned"
 
     def __init__(self, checkpoint: str | Path | None = None, device: str = "cpu") -> None:
-        self.agent, ckpt = load_agent(checkpoint_path(checkpoint), device)
-        self.cfg = self.agent.cfg
+        agent, ckpt = load_agent(checkpoint_path(checkpoint), device)
+        super().__init__(agent.cfg)
+        self.agent = agent
         self.device = torch.device(device)
         self.checkpoint = checkpoint_label(checkpoint)
         self.trained = ckpt["meta"]
@@ -41,9 +41,8 @@ class LearnedPruner(Pruner):
         self.reset(0)
 
     def reset(self, seed: int) -> None:
+        super().reset(seed)
         self.memory, self.valid = empty_memory(1, self.cfg, self.device)
-        self.action = np.zeros(self.cfg.action_dim)
-        self.rng = np.random.default_rng(episode_streams(seed)[STREAM_PRUNER])  # ties between equal scores
 
     @torch.no_grad()
     def gmm_action(self, frame: np.ndarray) -> np.ndarray:
@@ -54,9 +53,5 @@ class LearnedPruner(Pruner):
         return check_finite(step.action)[0]
 
     def observe(self, view: PruneView) -> None:
+        """Every timestep: the agent decides (and remembers); the scores then use its GMM."""
         self.action = self.gmm_action(view.frame())
-
-    def retention_scores(self, view: PruneView) -> np.ndarray:
-        c = self.cfg
-        action = self.action
-        return retention_scores(action, view.node_xy, view.map_size[0], c.weight_threshold, c.sigma_min, c.sigma_max, self.rng)

@@ -25,7 +25,7 @@ import tomllib
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
-from graphsparse_cli.agent.config import AgentConfig
+from graphsparse_cli.agent.config import AgentConfig, require_positive_fields
 from graphsparse_cli.config import Density
 
 
@@ -52,9 +52,7 @@ class PPOConfig:
     warmup_value_epochs: int = 4
 
     def __post_init__(self) -> None:
-        for name in ("update_timesteps", "epochs", "minibatches"):
-            if int(getattr(self, name)) <= 0:
-                raise ValueError(f"ppo.{name} must be a positive integer, got {getattr(self, name)}")
+        require_positive_fields(self, "ppo", ("update_timesteps", "epochs", "minibatches"))
         if self.learning_rate <= 0:
             raise ValueError(f"ppo.learning_rate must be > 0, got {self.learning_rate}")
         for name in ("gamma", "gae_lambda"):
@@ -90,9 +88,7 @@ class RunConfig:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "density", Density(self.density))
-        for name in ("timesteps", "moves", "envs", "eval_every", "eval_episodes", "checkpoint_every"):
-            if int(getattr(self, name)) <= 0:
-                raise ValueError(f"run.{name} must be a positive integer, got {getattr(self, name)}")
+        require_positive_fields(self, "run", ("timesteps", "moves", "envs", "eval_every", "eval_episodes", "checkpoint_every"))
         if self.seed < 0:
             raise ValueError(f"run.seed must be >= 0, got {self.seed}")
 

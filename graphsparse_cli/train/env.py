@@ -25,32 +25,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from graphsparse_cli.agent.config import AgentConfig
-from graphsparse_cli.agent.gmm import retention_scores
+from graphsparse_cli.agent.gmm import require_finite
 from graphsparse_cli.config import SimConfig
 from graphsparse_cli.experiments.episode import Episode
-from graphsparse_cli.prune.base import Pruner, PruneView
-from graphsparse_cli.sim.world import STREAM_PRUNER, episode_streams
+from graphsparse_cli.prune.gmm import GMMScores
 
-
-class GMMScores(Pruner):
-    """Scores nodes with the GMM of one fixed raw action (the env's view of the learned pruner)."""
-
-    name = "learned"
-
-    def __init__(self, agent: AgentConfig) -> None:
-        self.agent = agent
-        self.action = np.zeros(agent.action_dim)
-        self.reset(0)
-
-    def reset(self, seed: int) -> None:
-        """Ties between equal scores are broken from the episode seed's pruner stream."""
-        self.rng = np.random.default_rng(episode_streams(seed)[STREAM_PRUNER])
-
-    def retention_scores(self, view: PruneView) -> np.ndarray:
-        a = self.agent
-        return retention_scores(
-            self.action, view.node_xy, view.map_size[0], a.weight_threshold, a.sigma_min, a.sigma_max, self.rng
-        )
+__all__ = ["GMMScores", "PruneEnv", "Reward", "StepInfo", "VecEnv"]
 
 
 @dataclass(frozen=True)
@@ -85,10 +65,7 @@ class PruneEnv:
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, StepInfo]:
         ep = self.episode
         assert ep is not None and not ep.done, "reset() before step()"
-        a = np.asarray(action, dtype=np.float64)
-        if not np.all(np.isfinite(a)):
-            raise ValueError("the actor produced non-finite GMM parameters (NaN or inf)")
-        self.scorer.action = a
+        self.scorer.action = require_finite(action)
         ep.prune(self.scorer)
         info = ep.advance()
         r = self.reward
@@ -111,20 +88,12 @@ def _worker(conn_in, conn_out, sim: SimConfig, agent: AgentConfig, reward: Rewar
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the trainer handles Ctrl-C and closes us
     env = PruneEnv(sim, agent, reward)
     while True:
-        cmd, arg = conn_in.recv()
+        cmd, args = conn_in.recv()
+        if cmd == "close":
+            conn_out.send(("ok", None))
+            return
         try:
-            if cmd == "reset":
-                out = env.reset(arg)
-            elif cmd == "step":
-                out = env.step(arg)
-            elif cmd == "get_state":
-                out = env.get_state()
-            elif cmd == "set_state":
-                out = env.set_state(arg)
-            else:  # close
-                conn_out.send(("ok", None))
-                return
-            conn_out.send(("ok", out))
+            conn_out.send(("ok", getattr(env, cmd)(*args)))  # reset, step, get_state, set_state
         except Exception as err:  # noqa: BLE001 - re-raised in the trainer
             conn_out.send(("error", f"{type(err).__name__}: {err}"))
 
@@ -149,39 +118,40 @@ class VecEnv:
             self._from.append(res_r)
             self._procs.append(p)
 
-    def _call(self, cmd: str, args: list) -> list:
-        if not self.processes:
-            return [getattr(env, cmd)(*([a] if a is not None else [])) for env, a in zip(self.envs, args)]
-        for conn, a in zip(self._to, args):
-            conn.send((cmd, a))
-        out = []
-        for conn in self._from:
-            status, value = conn.recv()
-            if status == "error":
-                raise RuntimeError(f"environment worker failed: {value}")
-            out.append(value)
-        return out
+    def _send(self, i: int, cmd: str, args: tuple) -> None:
+        self._to[i].send((cmd, args))
 
-    def call_one(self, i: int, cmd: str, arg=None):
-        if not self.processes:
-            return getattr(self.envs[i], cmd)(*([arg] if arg is not None else []))
-        self._to[i].send((cmd, arg))
+    def _receive(self, i: int):
         status, value = self._from[i].recv()
         if status == "error":
             raise RuntimeError(f"environment worker failed: {value}")
         return value
 
+    def _call(self, cmd: str, args: list[tuple]) -> list:
+        """``cmd`` on every environment (all workers first, then every answer)."""
+        if not self.processes:
+            return [getattr(env, cmd)(*a) for env, a in zip(self.envs, args)]
+        for i, a in enumerate(args):
+            self._send(i, cmd, a)
+        return [self._receive(i) for i in range(self.n)]
+
+    def call_one(self, i: int, cmd: str, *args):
+        if not self.processes:
+            return getattr(self.envs[i], cmd)(*args)
+        self._send(i, cmd, args)
+        return self._receive(i)
+
     def step(self, actions: np.ndarray) -> list[tuple[np.ndarray, float, StepInfo]]:
-        return self._call("step", list(actions))
+        return self._call("step", [(a,) for a in actions])
 
     def get_states(self) -> list[bytes]:
-        return self._call("get_state", [None] * self.n)
+        return self._call("get_state", [()] * self.n)
 
     def close(self) -> None:
         if self.processes:
             for conn, p in zip(self._to, self._procs):
                 try:
-                    conn.send(("close", None))
+                    conn.send(("close", ()))
                 except (BrokenPipeError, OSError):
                     pass
                 p.join(timeout=5)

@@ -50,9 +50,10 @@ from graphsparse_cli.agent.checkpoint import CheckpointError, load_weights, mode
 from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
 from graphsparse_cli.agent.policy import Agent, check_finite
 from graphsparse_cli.config import SimConfig, make_sim_config
-from graphsparse_cli.train.buffer import Batch, RolloutBuffer
+from graphsparse_cli.train.buffer import RolloutBuffer
 from graphsparse_cli.train.config import TRAIN_SEED_BASE, VALIDATION_SEED_BASE, TrainConfig
 from graphsparse_cli.train.env import PruneEnv, Reward, VecEnv
+from graphsparse_cli.train.gae import compute_gae
 from graphsparse_cli.train.ppo import fit_value, ppo_update
 
 LATEST = "latest.pt"
@@ -174,10 +175,10 @@ def warm_up_critic(agent, optimizer, envs: VecEnv, seeds: WorldSeeds, cfg: Train
         with torch.no_grad():
             step = agent.get_action_and_value(fr, memory, valid)
         results = envs.step(check_finite(step.action))
-        for i, (f, r, info) in enumerate(results):
-            open_eps[i].append((fr[i].cpu(), memory[i].cpu(), valid[i].cpu(), r))
+        seen, seen_valid = memory, valid  # what each action was taken with
         memory, valid = roll_memory(memory, valid, step.entered)
         for i, (f, r, info) in enumerate(results):
+            open_eps[i].append((fr[i].cpu(), seen[i].cpu(), seen_valid[i].cpu(), r))
             if info.done:
                 done_eps.append(open_eps[i])
                 open_eps[i] = []
@@ -187,25 +188,20 @@ def warm_up_critic(agent, optimizer, envs: VecEnv, seeds: WorldSeeds, cfg: Train
             frames[i] = f
         bar.set_postfix_str(f"warm-up {len(done_eps)}/{ppo.warmup_episodes} episodes")
     rows = [t for ep in done_eps[: ppo.warmup_episodes] for t in ep]
-    rets: list[float] = []
-    for ep in done_eps[: ppo.warmup_episodes]:
-        g, out = 0.0, []
-        for t in reversed(ep):
-            g = t[3] + ppo.gamma * g
-            out.append(g)
-        rets.extend(reversed(out))
-    returns = torch.tensor(rets, dtype=torch.float32, device=device)
-    scale = float(returns.std()) if len(rets) > 1 and float(returns.std()) > 1e-6 else max(float(returns.abs().mean()), 1.0)
+    # Discounted returns = GAE with lambda 1 against a zero critic, episode ends marked done.
+    rewards = torch.tensor([[t[3]] for t in rows], dtype=torch.float32)
+    ends = torch.zeros_like(rewards)
+    ends[np.cumsum([len(ep) for ep in done_eps[: ppo.warmup_episodes]]) - 1] = 1.0
+    _, returns = compute_gae(rewards, torch.zeros_like(rewards), ends, torch.zeros(1), ppo.gamma, 1.0)
+    returns = returns[:, 0].to(device)
+    std = float(returns.std()) if len(rows) > 1 else 0.0
+    scale = std if std > 1e-6 else max(float(returns.abs().mean()), 1.0)
     returns = returns / scale
     with torch.no_grad():
         agent.critic[-1].bias.fill_(float(returns.mean()))
-    batch = Batch(
-        torch.stack([r[0] for r in rows]).to(device), torch.stack([r[1] for r in rows]).to(device),
-        torch.stack([r[2] for r in rows]).to(device), torch.zeros(0), torch.zeros(0), torch.zeros(0), torch.zeros(0),
-        returns,
-    )  # fmt: skip
+    frames_t, memory_t, valid_t = (torch.stack([r[k] for r in rows]).to(device) for k in range(3))
     mb = max(ppo.update_timesteps // ppo.minibatches, 1)
-    fit_value(agent, optimizer, batch, ppo.warmup_value_epochs, mb, ppo.max_grad_norm)
+    fit_value(agent, optimizer, frames_t, memory_t, valid_t, returns, ppo.warmup_value_epochs, mb, ppo.max_grad_norm)
     return scale
 
 
@@ -219,8 +215,12 @@ def _write_atomic_bytes(data: bytes, path: Path) -> None:
     os.replace(tmp, path)
 
 
+def log_frame(log: list[dict]) -> pl.DataFrame:
+    return pl.DataFrame(log, schema=LOG_SCHEMA) if log else pl.DataFrame(schema=LOG_SCHEMA)
+
+
 def write_log(log: list[dict], run_dir: Path) -> pl.DataFrame:
-    df = pl.DataFrame(log, schema=LOG_SCHEMA) if log else pl.DataFrame(schema=LOG_SCHEMA)
+    df = log_frame(log)
     tmp = run_dir / f".{LOG}.{os.getpid()}.tmp"
     df.write_parquet(tmp)
     os.replace(tmp, run_dir / LOG)
@@ -337,7 +337,7 @@ def train(
             if dev.type == "cuda" and "cuda_rng" in saved:
                 torch.cuda.set_rng_state(saved["cuda_rng"])
             if state.warmed:
-                frames = [envs.call_one(i, "set_state", bytes(s.numpy().tobytes())) for i, s in enumerate(saved["envs"])]
+                frames = [envs.call_one(i, "set_state", s.numpy().tobytes()) for i, s in enumerate(saved["envs"])]
                 memory, valid = saved["memory"].to(dev), saved["valid"].to(dev)
             bar.update(state.timesteps)
         if not state.warmed:
@@ -426,8 +426,7 @@ def train(
         bar.close()
         envs.close()
         signal.signal(signal.SIGTERM, old_sigterm)
-    log = pl.DataFrame(state.log, schema=LOG_SCHEMA) if state.log else pl.DataFrame(schema=LOG_SCHEMA)
-    return TrainResult(run_dir, state.update, state.timesteps, state.wall_s, state.best_coverage, log)
+    return TrainResult(run_dir, state.update, state.timesteps, state.wall_s, state.best_coverage, log_frame(state.log))
 
 
 def _save_latest(

@@ -83,23 +83,30 @@ def ppo_update(agent: Agent, optimizer: torch.optim.Optimizer, batch: Batch, cfg
 
 
 def fit_value(
-    agent: Agent, optimizer: torch.optim.Optimizer, batch: Batch, epochs: int, minibatch: int, max_grad_norm: float
+    agent: Agent,
+    optimizer: torch.optim.Optimizer,
+    frames: torch.Tensor,
+    memory: torch.Tensor,
+    valid: torch.Tensor,
+    returns: torch.Tensor,
+    epochs: int,
+    minibatch: int,
+    max_grad_norm: float,
 ) -> float:
-    """Critic-only regression onto ``batch.returns`` (the warm-up); returns the last epoch's mean loss."""
-    size = batch.returns.shape[0]
+    """Critic-only regression of states (as in :class:`Batch`) onto ``returns`` [B] (the
+    warm-up); returns the last epoch's mean loss."""
+    size = returns.shape[0]
     loss_sum = 0.0
     for _ in range(epochs):
-        order = torch.randperm(size, device=batch.returns.device)
-        loss_sum, n = 0.0, 0
+        order = torch.randperm(size, device=returns.device)
+        losses = []
         for start in range(0, size, minibatch):
             idx = order[start : start + minibatch]
-            v = agent.get_value(batch.frames[idx], batch.memory[idx], batch.valid[idx])
-            loss = 0.5 * ((v - batch.returns[idx]) ** 2).mean()
+            loss = 0.5 * ((agent.get_value(frames[idx], memory[idx], valid[idx]) - returns[idx]) ** 2).mean()
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             nn.utils.clip_grad_norm_(agent.parameters(), max_grad_norm)
             optimizer.step()
-            loss_sum += float(loss.detach())
-            n += 1
-        loss_sum /= max(n, 1)
+            losses.append(float(loss.detach()))
+        loss_sum = float(np.mean(losses)) if losses else 0.0
     return loss_sum

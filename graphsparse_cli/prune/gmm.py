@@ -1,0 +1,38 @@
+"""The GMM half of the learned pruner, without the network (and without torch).
+
+:class:`GMMScores` scores nodes with the mixture of one raw action (:mod:`graphsparse_cli.agent.gmm`),
+breaking ties from the episode seed's pruner stream. The training environment sets ``action``
+from the policy each timestep; :class:`~graphsparse_cli.prune.learned.LearnedPruner` sets it from
+the trained agent in :meth:`observe`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from graphsparse_cli.agent.config import AgentConfig
+from graphsparse_cli.agent.gmm import retention_scores
+from graphsparse_cli.prune.base import Pruner, PruneView
+from graphsparse_cli.sim.world import STREAM_PRUNER, episode_streams
+
+
+class GMMScores(Pruner):
+    """Retention scores = density of the GMM of ``self.action`` (float64[5K]) at each node."""
+
+    name = "learned"
+
+    def __init__(self, agent: AgentConfig) -> None:
+        self.cfg = agent
+        self.action = np.zeros(agent.action_dim)
+        self.rng = np.random.default_rng(episode_streams(0)[STREAM_PRUNER])
+
+    def reset(self, seed: int) -> None:
+        """Ties between equal scores are broken from the episode seed's pruner stream."""
+        self.action = np.zeros(self.cfg.action_dim)
+        self.rng = np.random.default_rng(episode_streams(seed)[STREAM_PRUNER])
+
+    def retention_scores(self, view: PruneView) -> np.ndarray:
+        a = self.cfg
+        return retention_scores(
+            self.action, view.node_xy, view.map_size[0], a.weight_threshold, a.sigma_min, a.sigma_max, self.rng
+        )
