@@ -1,0 +1,200 @@
+"""How much a pruner that *knows where the frontier is* gains over random pruning.
+
+The learned pruner can only beat random by keeping the right nodes inside each patch (the
+patch-wise rule fixes how many go where). This script measures that headroom with
+hand-written pruners that read only what the agent reads (the rendered frame), paired with the
+random pruner on the same worlds:
+
+- ``frontier-gmm``: a GMM policy, so within what the learned pruner can express. Every patch
+  holding frontier pixels (known pixels with an unknown 4-neighbour) gets one component at their
+  centroid with the smallest std the action allows (``sigma_min``); when more than K patches
+  qualify, those with the most graph pixels win; patches without one prune at random.
+- ``frontier-kmeans``: a GMM too, its K components at the k-means centres of the frontier
+  pixels (OpenCV, k-means++ seeded per frame, 10 iterations), smallest std: more components
+  where the frontier is long, none where there is none.
+- ``frontier-gmm+jJ``: ``frontier-gmm`` with every mean moved by a Gaussian of J px std per axis
+  (``--jitter``): how precisely a learned actor would have to place its components.
+- ``frontier-nodes``: not a GMM; each node scores the unknown pixels within 4 px of it (random
+  tie-break), so the nodes poking into unknown space are kept.
+
+World seeds default to ``5000 .. 5000 + n - 1``: outside the reported range 0..n-1 of
+``gsparse eval`` (n <= 5000), and far below the training (>= 2^40) and validation (2^36 + i)
+worlds. Nothing here is used by training.
+
+Run:  python benchmarks/bench_headroom.py [--densities moderate,dense] [--moves 100] [--episodes 100]
+      [--jitter 2,4,8]
+Last line: ``gmm_minus_random_pp: <density>:<pruner>=<mean>+-<SE> ...`` for the two GMM pruners.
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import os
+import sys
+
+import cv2
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # repo root
+
+from graphsparse_cli.agent.config import AgentConfig  # noqa: E402
+from graphsparse_cli.config import make_sim_config  # noqa: E402
+from graphsparse_cli.experiments.episode import run_episode  # noqa: E402
+from graphsparse_cli.experiments.summary import paired_difference  # noqa: E402
+from graphsparse_cli.prune.base import Pruner, PruneView, RandomPruner  # noqa: E402
+from graphsparse_cli.prune.gmm import GMMScores  # noqa: E402
+from graphsparse_cli.sim.render import GRAPH, KNOWN_OBSTACLE  # noqa: E402
+
+AGENT = AgentConfig()
+
+
+def _is(frame: np.ndarray, colour: tuple[int, int, int]) -> np.ndarray:
+    return np.all(frame == np.array(colour, dtype=np.uint8), axis=2)
+
+
+def frontier_pixels(frame: np.ndarray) -> np.ndarray:
+    """bool[H, W]: known pixels (not unknown black, not known obstacle) with an unknown 4-neighbour."""
+    unknown = ~frame.any(axis=2)
+    near = np.zeros_like(unknown)
+    near[1:] |= unknown[:-1]
+    near[:-1] |= unknown[1:]
+    near[:, 1:] |= unknown[:, :-1]
+    near[:, :-1] |= unknown[:, 1:]
+    return near & ~unknown & ~_is(frame, KNOWN_OBSTACLE)
+
+
+def frontier_points(frame: np.ndarray, cfg: AgentConfig) -> np.ndarray:
+    """float[m, 2], m <= K: frontier-pixel centroid of each chosen patch, normalised."""
+    size, ps = cfg.image_size, cfg.patch_size
+    n = size // ps
+    ys, xs = np.nonzero(frontier_pixels(frame))
+    if not len(xs):
+        return np.zeros((0, 2))
+    patch = (ys // ps) * n + xs // ps
+    count = np.bincount(patch, minlength=n * n)
+    sum_x = np.bincount(patch, weights=xs, minlength=n * n)
+    sum_y = np.bincount(patch, weights=ys, minlength=n * n)
+    gy, gx = np.nonzero(_is(frame, GRAPH))
+    graph = np.bincount((gy // ps) * n + gx // ps, minlength=n * n)
+    has = np.nonzero(count)[0]
+    chosen = has[np.lexsort((-count[has], -graph[has]))][: cfg.components]
+    centre = np.stack([sum_x[chosen], sum_y[chosen]], axis=1) / count[chosen, None]
+    return (centre + 0.5) / size
+
+
+def points_action(points: np.ndarray, cfg: AgentConfig) -> np.ndarray:
+    """float64[5K] raw action: one active component of std sigma_min per point, the rest off."""
+
+    def logit(p: np.ndarray | float) -> np.ndarray:
+        p = np.clip(p, 1e-4, 1.0 - 1e-4)
+        return np.log(p / (1.0 - p))
+
+    act = np.zeros((cfg.components, 5))
+    act[:, 2:4] = logit(1e-3)  # sigma_min to within 0.1 % of the std range
+    act[:, 4] = -4.0  # sigmoid(-4) = 0.02 < lambda_w: off
+    act[: len(points), 0:2] = logit(points)
+    act[: len(points), 4] = 4.0
+    return act.ravel()
+
+
+class FrontierGMM(GMMScores):
+    name = "frontier-gmm"
+
+    def __init__(self, jitter_px: float = 0.0) -> None:
+        super().__init__(AGENT)
+        self.jitter = jitter_px / AGENT.image_size
+        self.noise = np.random.default_rng(0)
+
+    def reset(self, seed: int) -> None:
+        super().reset(seed)
+        self.noise = np.random.default_rng([seed, 0x717])
+
+    def observe(self, view: PruneView) -> None:
+        points = frontier_points(view.frame(), self.cfg)
+        if self.jitter > 0:
+            points = points + self.noise.normal(0.0, self.jitter, points.shape)
+        self.action = points_action(points, self.cfg)
+
+
+class FrontierKMeans(GMMScores):
+    name = "frontier-kmeans"
+
+    def __init__(self) -> None:
+        super().__init__(AGENT)
+
+    def observe(self, view: PruneView) -> None:
+        ys, xs = np.nonzero(frontier_pixels(view.frame()))
+        pts = np.stack([xs, ys], axis=1).astype(np.float32)
+        k = min(self.cfg.components, len(pts))
+        centres = np.zeros((0, 2))
+        if k:
+            cv2.setRNGSeed(len(pts))
+            criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 10, 0.5)
+            centres = cv2.kmeans(pts, k, None, criteria, 1, cv2.KMEANS_PP_CENTERS)[2]
+        self.action = points_action((centres + 0.5) / self.cfg.image_size, self.cfg)
+
+
+class FrontierNodes(RandomPruner):
+    name = "frontier-nodes"
+
+    def retention_scores(self, view: PruneView) -> np.ndarray:
+        unknown = ~view.frame().any(axis=2)
+        h, w = unknown.shape
+        xy = np.clip(np.floor(view.node_xy + 0.5).astype(np.int64), 0, [w - 1, h - 1])
+        # Unknown pixels in the 9 x 9 box around each node, from a summed-area table.
+        sat = np.pad(unknown.cumsum(0).cumsum(1), ((1, 0), (1, 0)))
+        x0, x1 = np.clip(xy[:, 0] - 4, 0, w), np.clip(xy[:, 0] + 5, 0, w)
+        y0, y1 = np.clip(xy[:, 1] - 4, 0, h), np.clip(xy[:, 1] + 5, 0, h)
+        count = sat[y1, x1] - sat[y0, x1] - sat[y1, x0] + sat[y0, x0]
+        return count + 0.5 * self._rng.random(len(xy))
+
+
+def make(name: str) -> Pruner:
+    """``random``, ``frontier-gmm``, ``frontier-gmm+j<px>``, ``frontier-kmeans`` or ``frontier-nodes``."""
+    if name == "random":
+        return RandomPruner()
+    if name == "frontier-nodes":
+        return FrontierNodes()
+    if name == "frontier-kmeans":
+        return FrontierKMeans()
+    base, _, jitter = name.partition("+j")
+    return FrontierGMM(float(jitter) if jitter else 0.0)
+
+
+def _coverage(args: tuple[str, int, str, int]) -> float:
+    density, moves, name, seed = args
+    return run_episode(make_sim_config(density, moves), make(name), seed).row["coverage_pct"]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--densities", default="moderate,dense")
+    ap.add_argument("--moves", type=int, default=100)
+    ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--seed-base", type=int, default=5000)
+    ap.add_argument("--jitter", default="", help="comma list of px: extra frontier-gmm rows with jittered means")
+    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    args = ap.parse_args()
+    seeds = range(args.seed_base, args.seed_base + args.episodes)
+    names = ["random", "frontier-gmm", "frontier-kmeans", "frontier-nodes"] + [
+        f"frontier-gmm+j{j.strip()}" for j in args.jitter.split(",") if j.strip()
+    ]
+    print(f"{'config':<14} {'pruner':<17} {'n':>4} {'coverage %':>10} {'minus random pp':>16} {'SE':>6}")
+    headline = []
+    with mp.get_context("spawn").Pool(args.workers) as pool:
+        for density in args.densities.split(","):
+            cov = {name: pool.map(_coverage, [(density, args.moves, name, s) for s in seeds]) for name in names}
+            for name, values in cov.items():
+                mean, se, n = paired_difference(values, cov["random"])
+                print(
+                    f"{density + ' ' + str(args.moves):<14} {name:<17} {n:>4} {np.mean(values):>10.2f} {mean:>16.2f} {se:>6.2f}",
+                    flush=True,
+                )
+                if name in ("frontier-gmm", "frontier-kmeans"):
+                    headline.append(f"{density}:{name}={mean:.2f}+-{se:.2f}")
+    print("gmm_minus_random_pp: " + " ".join(headline))
+
+
+if __name__ == "__main__":
+    main()
