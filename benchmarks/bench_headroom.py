@@ -39,7 +39,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # repo root
 
 from graphsparse_cli.agent.config import AgentConfig  # noqa: E402
-from graphsparse_cli.config import make_sim_config  # noqa: E402
+from graphsparse_cli.config import Density, make_sim_config  # noqa: E402
 from graphsparse_cli.experiments.episode import run_episode  # noqa: E402
 from graphsparse_cli.experiments.summary import paired_difference  # noqa: E402
 from graphsparse_cli.prune.base import Pruner, PruneView, RandomPruner  # noqa: E402
@@ -159,7 +159,19 @@ def make(name: str) -> Pruner:
     if name == "frontier-kmeans":
         return FrontierKMeans()
     base, _, jitter = name.partition("+j")
+    if base != "frontier-gmm":
+        raise ValueError(f"unknown pruner {name!r}")
     return FrontierGMM(float(jitter) if jitter else 0.0)
+
+
+def _jitters(text: str) -> list[str]:
+    try:
+        values = [float(j) for j in text.split(",") if j.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"takes a comma list of pixel stds >= 0, got {text!r}") from None
+    if any(v < 0 for v in values):
+        raise argparse.ArgumentTypeError(f"takes a comma list of pixel stds >= 0, got {text!r}")
+    return [f"{v:g}" for v in values]
 
 
 def _coverage(args: tuple[str, int, str, int]) -> float:
@@ -173,17 +185,20 @@ def main() -> None:
     ap.add_argument("--moves", type=int, default=100)
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--seed-base", type=int, default=5000)
-    ap.add_argument("--jitter", default="", help="comma list of px: extra frontier-gmm rows with jittered means")
+    ap.add_argument("--jitter", type=_jitters, default=[], help="comma list of px: extra frontier-gmm rows with jittered means")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     args = ap.parse_args()
+    densities = args.densities.split(",")
+    if unknown := [d for d in densities if d not in {x.value for x in Density}]:
+        ap.error(f"--densities takes a comma list of {', '.join(x.value for x in Density)}, got {', '.join(unknown)}")
+    if args.episodes < 2 or args.moves < 1 or args.workers < 1:
+        ap.error("--episodes takes an integer >= 2 (for an SE), --moves and --workers integers >= 1")
     seeds = range(args.seed_base, args.seed_base + args.episodes)
-    names = ["random", "frontier-gmm", "frontier-kmeans", "frontier-nodes"] + [
-        f"frontier-gmm+j{j.strip()}" for j in args.jitter.split(",") if j.strip()
-    ]
+    names = ["random", "frontier-gmm", "frontier-kmeans", "frontier-nodes"] + [f"frontier-gmm+j{j}" for j in args.jitter]
     print(f"{'config':<14} {'pruner':<17} {'n':>4} {'coverage %':>10} {'minus random pp':>16} {'SE':>6}")
     headline = []
     with mp.get_context("spawn").Pool(args.workers) as pool:
-        for density in args.densities.split(","):
+        for density in densities:
             cov = {name: pool.map(_coverage, [(density, args.moves, name, s) for s in seeds]) for name in names}
             for name, values in cov.items():
                 mean, se, n = paired_difference(values, cov["random"])

@@ -6,6 +6,7 @@ import importlib.util
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from graphsparse_cli.agent import gmm
 from graphsparse_cli.prune.base import PruneView
@@ -54,3 +55,20 @@ def test_frontier_nodes_keeps_the_nodes_next_to_unknown_space():
     pruner.reset(0)
     scores = pruner.retention_scores(view)
     assert np.argmax(scores) == 1 and np.argmin(scores) in (0, 2)
+
+
+def test_frontier_kmeans_puts_every_component_on_the_frontier():
+    frame = half_known_frame()
+    view = PruneView(np.arange(1), np.array([[50.0, 50.0]]), (250, 250), 0, lambda: frame)
+    pruner = bench.make("frontier-kmeans")
+    pruner.reset(0)
+    pruner.observe(view)
+    a = bench.AGENT
+    pi, mu, sigma = gmm.decode(pruner.action, a.weight_threshold, a.sigma_min, a.sigma_max)
+    assert np.all(sigma < 0.02) and np.allclose(mu[:, 0], 99.5 / 250, atol=1e-3)
+
+
+def test_make_rejects_unknown_pruners():
+    with pytest.raises(ValueError):
+        bench.make("frontier-foo")
+    assert bench.make("frontier-gmm+j4").jitter == 4 / 250
