@@ -39,10 +39,11 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # repo root
 
 from graphsparse_cli.agent.config import AgentConfig  # noqa: E402
+from graphsparse_cli.agent.gmm import MU, SIGMA, WEIGHT  # noqa: E402
 from graphsparse_cli.config import Density, make_sim_config  # noqa: E402
 from graphsparse_cli.experiments.episode import run_episode  # noqa: E402
 from graphsparse_cli.experiments.summary import paired_difference  # noqa: E402
-from graphsparse_cli.prune.base import Pruner, PruneView, RandomPruner  # noqa: E402
+from graphsparse_cli.prune.base import Pruner, PruneView, RandomPruner, patch_of  # noqa: E402
 from graphsparse_cli.prune.gmm import GMMScores  # noqa: E402
 from graphsparse_cli.sim.render import GRAPH, KNOWN_OBSTACLE  # noqa: E402
 
@@ -71,12 +72,12 @@ def frontier_points(frame: np.ndarray, cfg: AgentConfig) -> np.ndarray:
     ys, xs = np.nonzero(frontier_pixels(frame))
     if not len(xs):
         return np.zeros((0, 2))
-    patch = (ys // ps) * n + xs // ps
+    patch = patch_of(np.stack([xs, ys], axis=1), ps, n)  # the pruning rule's patches
     count = np.bincount(patch, minlength=n * n)
     sum_x = np.bincount(patch, weights=xs, minlength=n * n)
     sum_y = np.bincount(patch, weights=ys, minlength=n * n)
     gy, gx = np.nonzero(_is(frame, GRAPH))
-    graph = np.bincount((gy // ps) * n + gx // ps, minlength=n * n)
+    graph = np.bincount(patch_of(np.stack([gx, gy], axis=1), ps, n), minlength=n * n)
     has = np.nonzero(count)[0]
     chosen = has[np.lexsort((-count[has], -graph[has]))][: cfg.components]
     centre = np.stack([sum_x[chosen], sum_y[chosen]], axis=1) / count[chosen, None]
@@ -91,10 +92,10 @@ def points_action(points: np.ndarray, cfg: AgentConfig) -> np.ndarray:
         return np.log(p / (1.0 - p))
 
     act = np.zeros((cfg.components, 5))
-    act[:, 2:4] = logit(1e-3)  # sigma_min to within 0.1 % of the std range
-    act[:, 4] = -4.0  # sigmoid(-4) = 0.02 < lambda_w: off
-    act[: len(points), 0:2] = logit(points)
-    act[: len(points), 4] = 4.0
+    act[:, SIGMA] = logit(1e-3)  # sigma_min to within 0.1 % of the std range
+    act[:, WEIGHT] = -4.0  # sigmoid(-4) = 0.02 < lambda_w: off
+    act[: len(points), MU] = logit(points)
+    act[: len(points), WEIGHT] = 4.0
     return act.ravel()
 
 
@@ -139,15 +140,12 @@ class FrontierNodes(RandomPruner):
     name = "frontier-nodes"
 
     def retention_scores(self, view: PruneView) -> np.ndarray:
-        unknown = ~view.frame().any(axis=2)
+        unknown = (~view.frame().any(axis=2)).astype(np.float32)
         h, w = unknown.shape
+        # Unknown pixels in the 9 x 9 box around every pixel (outside the map counts as known).
+        count = cv2.boxFilter(unknown, -1, (9, 9), normalize=False, borderType=cv2.BORDER_CONSTANT)
         xy = np.clip(np.floor(view.node_xy + 0.5).astype(np.int64), 0, [w - 1, h - 1])
-        # Unknown pixels in the 9 x 9 box around each node, from a summed-area table.
-        sat = np.pad(unknown.cumsum(0).cumsum(1), ((1, 0), (1, 0)))
-        x0, x1 = np.clip(xy[:, 0] - 4, 0, w), np.clip(xy[:, 0] + 5, 0, w)
-        y0, y1 = np.clip(xy[:, 1] - 4, 0, h), np.clip(xy[:, 1] + 5, 0, h)
-        count = sat[y1, x1] - sat[y0, x1] - sat[y1, x0] + sat[y0, x0]
-        return count + 0.5 * self._rng.random(len(xy))
+        return count[xy[:, 1], xy[:, 0]].astype(np.float64) + 0.5 * self._rng.random(len(xy))
 
 
 def make(name: str) -> Pruner:
