@@ -10,24 +10,207 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields, replace
 from enum import Enum
 
 
 class Density(str, Enum):
-    """Obstacle density of a world (SPEC 1)."""
+    """Obstacle density of a world (SPEC 1): the paper's names, plus ``open`` (v1's sparse)."""
 
     sparse = "sparse"
     moderate = "moderate"
     dense = "dense"
+    open = "open"
 
 
-#: Obstacle count range per density, inclusive on both ends (SPEC 1 table).
-OBSTACLE_COUNTS: dict[Density, tuple[int, int]] = {
-    Density.sparse: (7, 9),
-    Density.moderate: (20, 39),
-    Density.dense: (42, 56),
+#: The authors' clutter class of each density (SPEC 1 table, both profiles).
+WORLD_CLASS: dict[Density, str] = {
+    Density.sparse: "mid",
+    Density.moderate: "high",
+    Density.dense: "spicy",
+    Density.open: "low",
 }
+
+#: Rectangle count range per rectangle class, inclusive on both ends (SPEC 1 table).
+OBSTACLE_COUNTS: dict[str, tuple[int, int]] = {"low": (7, 9), "mid": (20, 39), "high": (50, 56)}
+
+
+#: Accepted values of the rule fields that take a name (the first is the [paper] value).
+RULE_CHOICES: dict[str, tuple[str, ...]] = {
+    "start": ("fixed", "random"),
+    "ray": ("authors", "bresenham"),
+    "known_obstacles": ("touch", "first_hit"),
+    "reported_coverage": ("gain", "final"),
+    "disks": ("authors", "euclidean"),
+    "bounds": ("authors", "centres"),
+    "invalidation": ("subtree", "reparent"),
+    "candidate_order": ("hash", "newest"),
+    "corridor": ("authors", "2px"),
+    "fallback_target": ("farthest", "nearest"),
+    "travel": ("authors", "substep"),
+    "budget": ("counter", "separate"),
+    "random_scope": ("global", "patch"),
+}
+
+
+@dataclass(frozen=True)
+class Rules:
+    """The implementation rules in which the authors' two code revisions differ (SPEC v2).
+
+    One field per rule; a *profile* is a named bundle of field values (:data:`PROFILES`):
+    ``paper`` is the later revision (commit c7232a2, whose reward and hyperparameters are the
+    paper's), ``clean`` the first upload as SPEC v1 had it. Each layer reads only its own
+    fields, once, when it is built (the world its start rule, the known map its ray, disks and
+    clearance, the explorer its travel and candidate order, the episode its budget), so no hot
+    loop tests a profile. ``--set sim.<field>=<value>`` overrides one field for an ablation.
+
+    World (SPEC 1): ``start`` fixed (132, 36), heading pi/4, obstacles at distance < clearing
+    cleared / random point and heading, cleared at distance <= clearing; ``start_clearing`` px.
+    Sensing (SPEC 2): ``ray`` the authors' f32 DDA line from the truncated robot pixel /
+    Bresenham from the rounded one; ``known_obstacles`` touch (8-adjacent to an observed free
+    pixel, or 2-3 px from one along an axis) / the first pixel a ray hits; ``initial_scan`` ten
+    36 deg turns before the first timestep; ``reported_coverage`` (the ``coverage_pct`` column)
+    the gain over the initial coverage / the final coverage.
+    Tree (SPEC 3): ``node_clearance`` px; ``disks`` lopsided (offsets -r..r-1) / Euclidean;
+    ``bounds`` samples in [0, W), nodes need 0 < x < W, pixels by truncation / samples and
+    nodes within the pixel centres' range, pixels by rounding; ``first_step_skips_reach`` the
+    first step's 50 nodes need no explored pixel near; ``invalidation`` deletes the subtree /
+    re-parents the children.
+    Explorer (SPEC 4): ``reanchor`` attach the robot's position to the tree each step;
+    ``visited_exclusion`` never choose a node the robot ended a move on; ``candidate_order``
+    per-episode salted hash of the node id / newest first; ``corridor`` the authors' line of
+    width 2 / a 2 px corridor; ``fallback_target`` farthest / nearest frontier node;
+    ``travel`` the authors' 3 px tries with wiggle retries / 1 px sub-steps; ``walk_off`` the
+    map border does not stop the robot.
+    Episode (SPEC 5): ``budget`` one counter of 1 + attempts per step against lambda / moves and
+    growth attempts apart; ``random_scope`` the random pruner ranks the whole tree / patch-wise.
+    ``preloop_step``: one explorer step before the first timestep, unpruned, counted in the
+    budget (the authors' evaluation loop).
+    Not emulated: the authors' 30 s wall-clock timeout (``EpisodeConfig.time_limit_s`` is the
+    opt-in wall-clock limit of our own runs, not a model of theirs).
+    """
+
+    start: str = "fixed"
+    start_clearing: float = 21.0
+    ray: str = "authors"
+    known_obstacles: str = "touch"
+    initial_scan: bool = True
+    reported_coverage: str = "gain"
+    node_clearance: int = 2
+    disks: str = "authors"
+    bounds: str = "authors"
+    first_step_skips_reach: bool = True
+    invalidation: str = "subtree"
+    reanchor: bool = True
+    visited_exclusion: bool = True
+    candidate_order: str = "hash"
+    corridor: str = "authors"
+    fallback_target: str = "farthest"
+    travel: str = "authors"
+    walk_off: bool = True
+    budget: str = "counter"
+    random_scope: str = "global"
+    preloop_step: bool = True
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            where = f"sim.{f.name}"
+            if f.name in RULE_CHOICES:
+                if value not in RULE_CHOICES[f.name]:
+                    raise ValueError(f"{where} takes one of {', '.join(RULE_CHOICES[f.name])}, got {value!r}")
+            elif f.type == "bool" and not isinstance(value, bool):
+                raise ValueError(f"{where} takes true or false, got {value!r}")
+        if isinstance(self.node_clearance, bool) or not isinstance(self.node_clearance, int) or not 0 <= self.node_clearance <= 20:
+            raise ValueError(f"sim.node_clearance takes an integer in 0..20 px, got {self.node_clearance!r}")
+        if not (isinstance(self.start_clearing, (int, float)) and 0 <= self.start_clearing <= 250):
+            raise ValueError(f"sim.start_clearing takes a number of px in [0, 250], got {self.start_clearing!r}")
+
+    def label(self) -> str:
+        """The profile's name, plus every field that differs from it (``paper+walk_off=false``)."""
+        base = self.profile()
+        changed = [f"{k}={_text(v)}" for k, v in asdict(self).items() if v != getattr(PROFILES[base], k)]
+        return base + ("+" + ",".join(changed) if changed else "")
+
+    def profile(self) -> str:
+        """The profile this bundle is, or is nearest to (fewest fields changed; paper on ties)."""
+        def distance(name: str) -> int:
+            return sum(v != getattr(PROFILES[name], k) for k, v in asdict(self).items())
+        return min(PROFILES, key=distance)
+
+    def override(self, changes: dict[str, object]) -> "Rules":
+        """These rules with ``changes`` (field -> value or ``--set`` text) applied, validated."""
+        names = {f.name: f for f in fields(self)}
+        typed = {}
+        for key, value in changes.items():
+            if key not in names:
+                raise ValueError(f"unknown setting sim.{key}; accepted: {', '.join(sorted(names))}")
+            typed[key] = _coerce_rule(key, getattr(self, key), value)
+        return replace(self, **typed)
+
+
+def _text(value: object) -> str:
+    return str(value).lower() if isinstance(value, bool) or value is None else str(value)
+
+
+def _coerce_rule(key: str, current: object, value: object) -> object:
+    """A ``--set`` string or TOML value converted to the type of rule ``key``."""
+    text = str(value).strip().lower() if not isinstance(value, (bool, int, float)) else value
+    if isinstance(current, bool):
+        if isinstance(text, bool):
+            return text
+        if text in ("true", "1", "yes", "on"):
+            return True
+        if text in ("false", "0", "no", "off"):
+            return False
+        raise ValueError(f"sim.{key} takes true or false, got {value!r}")
+    if isinstance(current, float):
+        if isinstance(text, bool):
+            raise ValueError(f"sim.{key} takes a number, got {value!r}")
+        try:
+            return float(text)
+        except (TypeError, ValueError):
+            raise ValueError(f"sim.{key} takes a number, got {value!r}") from None
+    if isinstance(current, int):
+        try:
+            number = float(text)
+        except (TypeError, ValueError):
+            raise ValueError(f"sim.{key} takes an integer, got {value!r}") from None
+        if isinstance(text, bool) or number != int(number):
+            raise ValueError(f"sim.{key} takes an integer, got {value!r}")
+        return int(number)
+    return str(text)
+
+
+#: The two rule profiles (SPEC 0): ``paper`` (the default) and ``clean`` (= v1 behaviour).
+PROFILES: dict[str, Rules] = {}
+PROFILES["paper"] = Rules()
+PROFILES["clean"] = Rules(
+    start="random", start_clearing=40.0, ray="bresenham", known_obstacles="first_hit", initial_scan=False,
+    reported_coverage="final", node_clearance=5, disks="euclidean", bounds="centres", first_step_skips_reach=False,
+    invalidation="reparent", reanchor=False, visited_exclusion=False, candidate_order="newest", corridor="2px",
+    fallback_target="nearest", travel="substep", walk_off=False, budget="separate", random_scope="patch",
+    preloop_step=False,
+)  # fmt: skip
+
+
+def make_rules(profile: str = "paper", sets: dict[str, object] | None = None) -> Rules:
+    """The rules of ``profile`` with ``sets`` (field -> value) applied; ValueError names what is accepted."""
+    if profile not in PROFILES:
+        raise ValueError(f"unknown rules profile {profile!r}; accepted: {', '.join(PROFILES)}")
+    return PROFILES[profile].override(sets or {})
+
+
+def parse_sim_sets(items: list[str]) -> dict[str, str]:
+    """``["sim.node_clearance=5", ...]`` -> ``{"node_clearance": "5"}``; ValueError if malformed."""
+    out: dict[str, str] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        section, dot, name = key.strip().partition(".")
+        if not sep or section != "sim" or not name:
+            raise ValueError(f"--set takes sim.field=value (fields: {', '.join(f.name for f in fields(Rules))}), got {item!r}")
+        out[name] = value.strip()
+    return out
 
 
 @dataclass(frozen=True)
@@ -39,9 +222,14 @@ class WorldConfig:
     corner_min: int = 30  # top-left corner x, y uniform in [corner_min, size)
     extent_min: int = 3  # width, height uniform integers in [extent_min, extent_max)
     extent_max: int = 30
-    start_min: int = 10  # start uniform integer point in [start_min, start_max]^2
+    start_min: int = 10  # random start: uniform integer point in [start_min, start_max]^2
     start_max: int = 240
-    start_clearing: float = 40.0  # obstacle pixels within this radius of the start are removed
+    fixed_start: tuple[int, int] = (132, 36)  # the authors' start (x, y) and heading
+    fixed_heading: float = math.pi / 4
+    wall_thickness: int = 2  # spicy walls (SPEC 1)
+    wall_fraction: float = 0.15  # walls are added until this fraction of cells is obstacle
+    max_walls: int = 5000
+    closing_size: int = 5  # morphological closing with a square of this side
 
     def __post_init__(self) -> None:
         if not isinstance(self.density, Density):
@@ -49,14 +237,18 @@ class WorldConfig:
                 object.__setattr__(self, "density", Density(self.density))
             except ValueError:
                 raise ValueError(
-                    f"unknown density {self.density!r}; accepted: sparse, moderate, dense"
+                    f"unknown density {self.density!r}; accepted: {', '.join(d.value for d in Density)}"
                 ) from None
         if self.size < 50:
             raise ValueError(f"world size must be >= 50 px, got {self.size}")
 
     @property
+    def world_class(self) -> str:
+        return WORLD_CLASS[self.density]
+
+    @property
     def obstacle_count_range(self) -> tuple[int, int]:
-        return OBSTACLE_COUNTS[self.density]
+        return OBSTACLE_COUNTS[self.world_class]
 
 
 @dataclass(frozen=True)
@@ -77,7 +269,6 @@ class TreeConfig:
     """Global RRT (SPEC 3)."""
 
     step: float = 1.0  # new node placed this far from its nearest node
-    obstacle_clearance: int = 5  # no known obstacle within this many px of a node
     explored_reach: int = 7  # some observed free pixel within this many px of a node
     frontier_radius: int = 2  # frontier node: no observed free pixel within this many px
     max_tries_per_node: int = 1000  # our rule: the authors retry forever
@@ -98,8 +289,10 @@ class ExplorerConfig:
 class EpisodeConfig:
     """Episode budgets and pruning (SPEC 5)."""
 
-    max_moves: int = 100  # lambda_M
-    max_growth_attempts: int = 100  # lambda_R
+    max_moves: int = 100  # lambda_M (with the one-counter budget: lambda)
+    max_growth_attempts: int = 100  # lambda_R (separate budgets only)
+    giveup_attempts: int = 5  # our rule, counter budget: a step past lambda gives up after this many
+    max_step_attempts: int = 200  # our rule, counter budget: ... and any step after this many
     coverage_goal: float = 0.95
     prune_frac: float = 0.96  # lambda_f
     time_limit_s: float | None = None  # off by default; emulates the authors' ~60 s cut-off
@@ -124,6 +317,7 @@ class EpisodeConfig:
 class SimConfig:
     """Everything one episode needs, bundled; hashed into run ids."""
 
+    rules: Rules = field(default_factory=Rules)
     world: WorldConfig = field(default_factory=WorldConfig)
     sensor: SensorConfig = field(default_factory=SensorConfig)
     tree: TreeConfig = field(default_factory=TreeConfig)
@@ -132,6 +326,10 @@ class SimConfig:
 
     def to_dict(self) -> dict:
         return json.loads(json.dumps(asdict(self), default=_enum_value))
+
+    def rule_columns(self) -> dict[str, object]:
+        """The columns every result row carries: the rules label and each rule field."""
+        return {"rules": self.rules.label(), **{f"rule_{k}": v for k, v in asdict(self.rules).items()}}
 
     def digest(self) -> str:
         """Short stable hash of the resolved config (part of every run id)."""
@@ -151,9 +349,12 @@ def make_sim_config(
     growth_budget: int | None = None,
     prune_frac: float = 0.96,
     time_limit_s: float | None = None,
+    rules: Rules | str = "paper",
 ) -> SimConfig:
-    """The config of the paper's experiments: lambda_M = lambda_R = ``moves`` unless told apart."""
+    """The config of the paper's experiments: lambda_M = lambda_R = ``moves`` unless told apart;
+    ``rules`` a profile name or a :class:`Rules` bundle."""
     return SimConfig(
+        rules=make_rules(rules) if isinstance(rules, str) else rules,
         world=WorldConfig(density=density),  # type: ignore[arg-type]
         episode=EpisodeConfig(
             max_moves=moves,

@@ -2,8 +2,13 @@
 
 A *timestep* is one decision of the pruner: prune with the patch-wise rule, then run explorer
 steps until the tree is larger than it was right after pruning (normally one step). The episode
-ends when moves reach lambda_M, growth attempts reach lambda_R, coverage reaches the goal (95 %),
-or, only when one is set, the wall-clock limit passes.
+ends when coverage reaches the goal (95 %), or, only when one is set, the wall-clock limit
+passes, or its budget is spent: with separate budgets (``clean``) when moves reach lambda_M or
+growth attempts reach lambda_R; with the one counter (``paper``) after a timestep that leaves
+the counter (1 + growth attempts per explorer step) or the timesteps at lambda or more, or when
+a step gives up its search (our rule, :meth:`Explorer._out_of_attempts`). Under ``paper`` one
+unpruned explorer step runs before the first timestep (``preloop_step``), and the random
+pruner ranks the whole tree (``random_scope``).
 
 :class:`Episode` exposes the timestep as two calls (``prune`` then ``advance``) so that the
 learning environment can put an agent between them; :func:`run_episode` drives it with a
@@ -23,7 +28,7 @@ from graphsparse_cli import __version__
 from graphsparse_cli.config import SimConfig
 from graphsparse_cli.explore import rrt
 from graphsparse_cli.explore.explorer import R_HEADING, R_X, R_Y, Explorer
-from graphsparse_cli.prune.base import Pruner, PruneView, prune_budget, select_prune
+from graphsparse_cli.prune.base import Pruner, PruneView, prune_budget, select_global, select_prune
 from graphsparse_cli.sim.knownmap import C_FREE_TOTAL, C_OBSERVED_FREE
 from graphsparse_cli.sim.render import render_frame
 from graphsparse_cli.sim.world import make_world
@@ -32,6 +37,7 @@ END_MOVES = "moves"
 END_GROWTH = "growth_attempts"
 END_COVERAGE = "coverage"
 END_TIME = "time_limit"
+END_COUNTER = "counter"
 
 
 @njit(cache=True)
@@ -68,16 +74,22 @@ class Episode:
     def __init__(self, config: SimConfig, seed: int) -> None:
         self.config = config
         self.seed = seed
-        self.world = make_world(seed, config.world)
+        self.world = make_world(seed, config.world, config.rules)
+        self._started = time.perf_counter()
         self.explorer = Explorer(self.world, config)
-        self.size_after_prune = self.explorer.tree.n_alive
         self.end_reason: str | None = None
         self.timesteps = 0
         self.peak_nodes = self.explorer.tree.n_alive
         self.sim_s = 0.0
         self.pruner_s = 0.0
-        self._started = time.perf_counter()
         self._ids = np.empty(0, dtype=np.int32)
+        if config.rules.preloop_step:
+            t0 = time.perf_counter()
+            result = self.explorer.step()
+            self.peak_nodes = max(self.peak_nodes, self.explorer.tree.n_alive)
+            self._check_end(result.moved)
+            self.sim_s += time.perf_counter() - t0
+        self.size_after_prune = self.explorer.tree.n_alive
 
     @property
     def done(self) -> bool:
@@ -129,7 +141,10 @@ class Episode:
             pruner.observe(view)
             if budget > 0:
                 scores = pruner.retention_scores(view)
-                chosen = select_prune(ids, xy, scores, budget, self.config.episode.patch_size, size)
+                if pruner.follows_random_scope and self.config.rules.random_scope == "global":
+                    chosen = select_global(ids, scores, budget)
+                else:
+                    chosen = select_prune(ids, xy, scores, budget, self.config.episode.patch_size, size)
                 _delete_many(self.tree, chosen.astype(np.int32))
                 pruned = len(chosen)
         self.size_after_prune = self.tree.n_alive
@@ -154,6 +169,7 @@ class Episode:
             if ex.tree.n_alive > self.size_after_prune:
                 break
         self.timesteps += 1
+        self._check_counter()
         self.sim_s += time.perf_counter() - t0
         gain = (ex.km.counters[C_OBSERVED_FREE] - before[C_OBSERVED_FREE]) / float(
             ex.km.counters[C_FREE_TOTAL]
@@ -161,16 +177,27 @@ class Episode:
         return TimestepInfo(moves, float(gain), attempts / moves if moves else 0.0)
 
     def _check_end(self, moved: bool) -> None:
+        """After every explorer step: the goal, a spent separate budget, a step that gave up,
+        the wall-clock limit. The one counter is checked per timestep (:meth:`advance`)."""
         ep = self.config.episode
         ex = self.explorer
         if ex.coverage >= ep.coverage_goal:
             self.end_reason = END_COVERAGE
+        elif self.config.rules.budget == "counter":
+            if not moved:
+                self.end_reason = END_GROWTH
         elif ex.moves >= ep.max_moves:
             self.end_reason = END_MOVES
         elif ex.growth_attempts >= ep.max_growth_attempts or not moved:
             self.end_reason = END_GROWTH
-        elif ep.time_limit_s is not None and time.perf_counter() - self._started >= ep.time_limit_s:
+        if self.end_reason is None and ep.time_limit_s is not None and time.perf_counter() - self._started >= ep.time_limit_s:
             self.end_reason = END_TIME
+
+    def _check_counter(self) -> None:
+        ep = self.config.episode
+        if self.end_reason is None and self.config.rules.budget == "counter":
+            if self.explorer.counter >= ep.max_moves or self.timesteps >= ep.max_moves:
+                self.end_reason = END_COUNTER
 
 
 @dataclass
@@ -209,6 +236,8 @@ def run_episode(
     ex = ep.explorer
     meta = ex.tree.meta
     e = config.episode
+    final = 100.0 * ex.coverage
+    initial = 100.0 * ex.coverage_initial
     row = {
         "pruner": pruner.name,
         "checkpoint": pruner.checkpoint,
@@ -220,8 +249,12 @@ def run_episode(
         "config_hash": config.digest(),
         "episode": episode_index,
         "seed": seed,
-        "coverage_pct": 100.0 * ex.coverage,
+        "coverage_pct": final - initial if config.rules.reported_coverage == "gain" else final,
+        "coverage_initial_pct": initial,
+        "coverage_final_pct": final,
+        "coverage_gain_pct": final - initial,
         "moves": ex.moves,
+        "budget_counter": ex.counter,
         "growth_attempts": ex.growth_attempts,
         "timesteps": ep.timesteps,
         "end_reason": ep.end_reason,
@@ -238,6 +271,7 @@ def run_episode(
         "sim_s": ep.sim_s,
         "pruner_s": ep.pruner_s,
         "version": __version__,
+        **config.rule_columns(),
     }
     return EpisodeResult(row=row, trace=trace)
 
@@ -265,3 +299,8 @@ def warm_up() -> None:
     follow_path(ex.km, tree, tree.work, n, ex.robot.copy(), 2.0)
     ys, xs = np.nonzero(ep.world.obstacles)
     travel(ex.km, ex.robot.copy(), float(xs[0]), float(ys[0]), 2.0)
+    for rules in ("paper", "clean"):  # both rule sets' kernels (the other one's too)
+        ep = Episode(make_sim_config("dense", moves=3, rules=rules), seed=0)
+        while not ep.done:
+            ep.prune(pruner)
+            ep.advance()

@@ -31,18 +31,28 @@ from graphsparse_cli.config import SimConfig
 from graphsparse_cli.explore import rrt
 from graphsparse_cli.sim.knownmap import (
     C_KNOWN_OBSTACLES,
+    OBSTACLE,
+    OBSTACLE_KNOWN,
     KnownMap,
+    authors_line_blocked,
     cast_fov,
     collides,
+    corridor_blocked,
     new_known_map,
+    round_pixel,
     segment_blocked,
     sense,
+    trunc_pixel,
 )
 from graphsparse_cli.sim.rng import make_state
 from graphsparse_cli.sim.world import STREAM_TREE, World, episode_streams
 
 # Travel outcomes.
-ARRIVED, BLOCKED, COLLIDED = 0, 1, 2
+ARRIVED, BLOCKED, COLLIDED, WEDGED = 0, 1, 2, 3
+#: The authors' travel (SPEC 4 [paper]): unit steps per try, the wiggle angle step, the
+#: corridor re-check period (their VIEW_DIST - 4), arrival tolerance, re-anchoring radius.
+TRY_STEPS, WIGGLE_DEG, RECHECK_EVERY, ARRIVAL_PX, ANCHOR_PX = 3, 15, 17, 1.5, 30.0
+N_SCAN_TURNS = 10
 # Indices of the robot array.
 R_X, R_Y, R_HEADING, R_DISTANCE, R_COLLISIONS = 0, 1, 2, 3, 4
 
@@ -111,6 +121,116 @@ def follow_path(km, tree, path, n, robot, backoff):
     return status
 
 
+@njit(cache=True, inline="always")
+def _ground_obstacle(flags, x, y):
+    """The authors' collision test: the robot's rounded pixel (negatives saturate to 0, past the
+    far border taken as the last row / column: our rule for their index aliasing)."""
+    h, w = flags.shape
+    px = min(round_pixel(x), w - 1)
+    py = min(round_pixel(y), h - 1)
+    return flags[py, px] & OBSTACLE != 0
+
+
+@njit(cache=True)
+def travel_authors(km, robot, fx, fy, tx, ty, walk_off):
+    """The authors' ``goto`` (SPEC 4 [paper]) from node geometry (fx, fy) to (tx, ty); mutates
+    ``robot``; returns ARRIVED (the loop ran out), BLOCKED or WEDGED.
+
+    Heading theta and distance r come from (fx, fy). round(r) iterations of: a try of
+    TRY_STEPS unit steps along the heading, sensing after each, a step onto a ground-truth
+    obstacle pixel undone (a collision); a try that moved no more than 1.5 px in both axes is
+    repeated at theta + 15, + 30, ... + 345 deg from where it stopped; none moves: WEDGED.
+    Then the heading returns to theta, and after a wiggle or every 17th iteration the authors'
+    line (width 2) from the truncated robot pixel to the target's rounded pixel is re-checked
+    against known obstacles: blocked: BLOCKED. ``walk_off``: the border does not stop the
+    robot (coordinates that truncate past W are set to W, negatives stay); otherwise a step
+    off the map is undone like a collision.
+    """
+    flags = km.flags
+    h, w = flags.shape
+    theta = math.atan2(ty - fy, tx - fx)
+    r = math.hypot(tx - fx, ty - fy)
+    n_iter = int(math.floor(r + 0.5))
+    robot[R_HEADING] = theta
+    for i in range(n_iter):
+        moved = False
+        used = 0
+        for off in range(0, 360, WIGGLE_DEG):
+            bx = robot[R_X]
+            by = robot[R_Y]
+            heading = theta + math.radians(off)
+            robot[R_HEADING] = heading
+            c = math.cos(heading)
+            s = math.sin(heading)
+            for _ in range(TRY_STEPS):
+                x = robot[R_X]
+                y = robot[R_Y]
+                nx = x + c
+                ny = y + s
+                if walk_off:
+                    if nx >= w + 1:
+                        nx = float(w)
+                    if ny >= h + 1:
+                        ny = float(h)
+                    hit = _ground_obstacle(flags, nx, ny)
+                else:
+                    hit = not (0.0 <= nx <= w - 1 and 0.0 <= ny <= h - 1) or _ground_obstacle(flags, nx, ny)
+                if hit:
+                    robot[R_COLLISIONS] += 1
+                else:
+                    robot[R_DISTANCE] += math.hypot(nx - x, ny - y)
+                    robot[R_X] = nx
+                    robot[R_Y] = ny
+                cast_fov(km, robot[R_X], robot[R_Y], heading, True, False)
+            if abs(robot[R_X] - bx) > ARRIVAL_PX or abs(robot[R_Y] - by) > ARRIVAL_PX:
+                moved = True
+                used = off
+                break
+        if not moved:
+            return WEDGED
+        robot[R_HEADING] = theta
+        if used != 0 or i % RECHECK_EVERY == RECHECK_EVERY - 1:
+            if authors_line_blocked(
+                flags, OBSTACLE_KNOWN, trunc_pixel(robot[R_X]), trunc_pixel(robot[R_Y]),
+                round_pixel(tx), round_pixel(ty), True,
+            ):  # fmt: skip
+                return BLOCKED
+    return ARRIVED
+
+
+@njit(cache=True)
+def follow_path_authors(km, tree, path, n, robot, fx, fy, walk_off, mode):
+    """Follow ``path[:n]`` leg by leg with the authors' travel, each leg to the farthest path
+    node still in line of sight of the current position (corner cutting); stops after a leg that
+    does not end within 1.5 px of its node. Returns (outcome, last node reached or NONE); nodes
+    reached are marked visited."""
+    flags = km.flags
+    cur = 0
+    status = ARRIVED
+    reached = rrt.NONE
+    while cur < n - 1:
+        j = cur + 1
+        while j + 1 < n:
+            nxt = path[j + 1]
+            if corridor_blocked(flags, mode, fx, fy, tree.xy[nxt, 0], tree.xy[nxt, 1]):
+                break
+            j += 1
+        node = path[j]
+        tx = tree.xy[node, 0]
+        ty = tree.xy[node, 1]
+        status = travel_authors(km, robot, fx, fy, tx, ty, walk_off)
+        if math.hypot(robot[R_X] - tx, robot[R_Y] - ty) > ARRIVAL_PX:
+            return status, rrt.NONE
+        tree.visited[node] = 1
+        reached = node
+        fx = tx
+        fy = ty
+        if status != ARRIVED:
+            return status, reached
+        cur = j
+    return status, reached
+
+
 @dataclass
 class MoveResult:
     """What one explorer step did."""
@@ -123,22 +243,41 @@ class MoveResult:
 
 
 class Explorer:
-    """Robot, known map and global RRT of one episode, advanced one move at a time."""
+    """Robot, known map and global RRT of one episode, advanced one explorer step at a time.
+
+    The rule variants (``config.rules``) are resolved here once: the known map takes the ray,
+    touch, disk, clearance and corridor rules; the tree its bounds; the step its candidate
+    order, fallback target, travel, re-anchoring and visited exclusion.
+    """
 
     def __init__(self, world: World, config: SimConfig) -> None:
         self.config = config
         self.world = world
+        rules = config.rules
+        self.rules = rules
         h, w = world.obstacles.shape
-        self.km: KnownMap = new_known_map(world.obstacles, config.sensor, config.tree)
+        self.km: KnownMap = new_known_map(world.obstacles, config.sensor, config.tree, rules)
         self.robot = np.array([world.start[0], world.start[1], world.heading, 0.0, 0.0])
         self.rng = make_state(episode_streams(world.seed)[STREAM_TREE])
-        sense(self.km, self.robot[R_X], self.robot[R_Y], self.robot[R_HEADING])
+        # the hash order's per-episode salt, drawn first from the tree stream
+        self.salt = np.uint64(int(self.rng[0]) ^ int(self.rng[2]))
+        if rules.initial_scan:  # ten turns of 36 deg, sensing after each (no sensing before)
+            for _ in range(N_SCAN_TURNS):
+                self.robot[R_HEADING] += 2.0 * math.pi / N_SCAN_TURNS
+                sense(self.km, self.robot[R_X], self.robot[R_Y], self.robot[R_HEADING])
+        else:
+            sense(self.km, self.robot[R_X], self.robot[R_Y], self.robot[R_HEADING])
+        self.coverage_initial = self.km.coverage
         self.tree: rrt.Tree = rrt.new_tree(
-            world.start, w, h, config.tree.cell_size, config.tree.initial_capacity
+            world.start, w, h, config.tree.cell_size, config.tree.initial_capacity, authors_bounds=rules.bounds == "authors"
         )
         self.moves = 0
+        self.steps = 0
         self.growth_attempts = 0
+        self.counter = 0  # the one-counter budget: 1 + growth attempts per step
         self.max_growth_attempts = config.episode.max_growth_attempts
+        self.node = rrt.ROOT  # the robot's node (paper rules: NONE while it stands off the tree)
+        self.gave_up = False
 
     # -- state -----------------------------------------------------------------------------
     @property
@@ -154,50 +293,134 @@ class Explorer:
         return float(self.robot[R_DISTANCE])
 
     def robot_node(self) -> int:
-        """The node the robot stands on: the alive node nearest to it."""
+        """The node the robot stands on: its tracked node under re-anchoring (when alive),
+        otherwise the alive node nearest to it."""
+        if self.rules.reanchor and self.node != rrt.NONE and self.tree.alive[self.node]:
+            return int(self.node)
         return int(rrt.nearest(self.tree, self.robot[R_X], self.robot[R_Y]))
 
     # -- the steps of SPEC 4 ------------------------------------------------------------------
-    def grow(self, k: int) -> int:
+    def grow(self, k: int, check_reach: bool = True) -> int:
         self.tree = rrt.reserve(self.tree, k)
         cfg = self.config.tree
-        return int(rrt.grow(self.tree, self.km.flags, self.rng, k, cfg.step, cfg.max_tries_per_node))
+        return int(rrt.grow(self.tree, self.km.flags, self.rng, k, cfg.step, cfg.max_tries_per_node, check_reach))
 
     def invalidate(self) -> int:
-        return int(rrt.invalidate(self.tree, self.km, float(self.config.tree.obstacle_clearance)))
+        rules = self.rules
+        return int(rrt.invalidate(self.tree, self.km, float(rules.node_clearance), rules.invalidation == "subtree"))
+
+    def _reanchor(self) -> None:
+        """SPEC 4.2 [paper]: an off-tree robot joins the tree under the nearest node < 30 px away
+        with a clear corridor. Our rule: only inside the map (the grid index holds no node
+        outside it); outside, the robot stays off the tree until it walks back."""
+        if self.node != rrt.NONE and self.tree.alive[self.node]:
+            return
+        self.node = rrt.NONE
+        x, y = float(self.robot[R_X]), float(self.robot[R_Y])
+        w, h = self.world.obstacles.shape[1], self.world.obstacles.shape[0]
+        if not (0.0 < x < w and 0.0 < y < h):
+            return
+        anchor = int(rrt.anchor_node(self.tree, self.km.flags, self.km.mode, x, y, ANCHOR_PX))
+        if anchor != rrt.NONE:
+            self.tree = rrt.reserve(self.tree, 1)
+            self.node = int(rrt.add_node(self.tree, self.km.flags, x, y, anchor))
+            self.tree.visited[self.node] = 1  # the robot ended its last move here
+
+    def _origin(self) -> tuple[float, float]:
+        """Where searches and travel start: the robot's node under re-anchoring (the authors'
+        ``current``, up to 1.5 px from the robot), else the robot's position."""
+        if self.rules.reanchor and self.node != rrt.NONE and self.tree.alive[self.node]:
+            return float(self.tree.xy[self.node, 0]), float(self.tree.xy[self.node, 1])
+        return float(self.robot[R_X]), float(self.robot[R_Y])
+
+    def _search(self, fx: float, fy: float, exclude: int) -> int:
+        rules = self.rules
+        visited = rules.visited_exclusion
+        if rules.candidate_order == "hash":
+            return int(rrt.hashed_visible_frontier(self.tree, self.km.flags, self.km.mode, fx, fy, exclude, visited, self.salt))
+        return int(rrt.newest_visible_frontier(self.tree, self.km.flags, self.km.mode, fx, fy, exclude, visited))
+
+    def _travel(self, dest: int, fx: float, fy: float) -> int:
+        tx, ty = float(self.tree.xy[dest, 0]), float(self.tree.xy[dest, 1])
+        if self.rules.travel == "authors":
+            outcome = int(travel_authors(self.km, self.robot, fx, fy, tx, ty, self.rules.walk_off))
+        else:
+            outcome = int(travel(self.km, self.robot, tx, ty, self.config.sensor.collision_backoff))
+        self._landed(dest)
+        return outcome
+
+    def _landed(self, dest: int) -> None:
+        """After a move toward ``dest``: within 1.5 px the robot is on that node (visited);
+        otherwise it stands off the tree."""
+        close = math.hypot(self.robot[R_X] - self.tree.xy[dest, 0], self.robot[R_Y] - self.tree.xy[dest, 1]) <= ARRIVAL_PX
+        if close or self.rules.travel != "authors":
+            self.node = dest
+            self.tree.visited[dest] = 1
+        else:
+            self.node = rrt.NONE
+
+    def _follow(self, target: int, fx: float, fy: float) -> int:
+        start = self.robot_node()
+        path = self.tree.work
+        n = rrt.tree_path(self.tree, start, target, path)
+        if self.rules.travel == "authors":
+            outcome, reached = follow_path_authors(
+                self.km, self.tree, path, n, self.robot, fx, fy, self.rules.walk_off, self.km.mode
+            )
+            self.node = int(reached)
+            return int(outcome)
+        outcome = follow_path(self.km, self.tree, path, n, self.robot, self.config.sensor.collision_backoff)
+        self.node = int(target)
+        self.tree.visited[target] = 1
+        return int(outcome)
+
+    def _out_of_attempts(self, attempts: int) -> bool:
+        """Whether the step's search gives up. Separate budgets: the episode's lambda_R is spent.
+        One counter (our rule): 5+ attempts once the counter would reach lambda, or 200."""
+        ep = self.config.episode
+        if self.rules.budget == "separate":
+            return self.growth_attempts >= self.max_growth_attempts
+        if attempts >= ep.max_step_attempts:
+            return True
+        return attempts >= ep.giveup_attempts and self.counter + 1 + attempts >= ep.max_moves
 
     def step(self) -> MoveResult:
-        """One move (SPEC 4)."""
+        """One explorer step (SPEC 4)."""
         cfg = self.config.explorer
-        backoff = self.config.sensor.collision_backoff
+        rules = self.rules
         invalidated = self.invalidate()
-        self.grow(cfg.grow_per_move)
+        self.grow(cfg.grow_per_move, check_reach=not (rules.first_step_skips_reach and self.moves == 0))
+        if rules.reanchor:
+            self._reanchor()
         attempts = 0
         flags = self.km.flags
+        self.steps += 1
         while True:
-            rx, ry = self.robot[R_X], self.robot[R_Y]
-            dest = rrt.newest_visible_frontier(self.tree, flags, rx, ry)
+            fx, fy = self._origin()
+            exclude = self.node if rules.reanchor else rrt.NONE
+            fallback_now = attempts > 0 and attempts % cfg.path_fallback_every == 0
+            if fallback_now:
+                target = int(rrt.fallback_frontier(
+                    self.tree, flags, fx, fy, exclude, rules.visited_exclusion, rules.fallback_target == "farthest"
+                ))  # fmt: skip
+                if target != rrt.NONE:
+                    outcome = self._follow(target, fx, fy)
+                    fallback = True
+                    break
+            dest = rrt.NONE if (fallback_now and rules.budget == "counter") else self._search(fx, fy, exclude)
             if dest != rrt.NONE:
-                xy = self.tree.xy[dest]
-                outcome = travel(self.km, self.robot, xy[0], xy[1], backoff)
+                outcome = self._travel(dest, fx, fy)
                 fallback = False
                 break
-            if self.growth_attempts >= self.max_growth_attempts:
+            if self._out_of_attempts(attempts):
+                self.counter += 1 + attempts
+                self.gave_up = True
                 return MoveResult(False, attempts, ARRIVED, False, invalidated)
             self.grow(cfg.grow_per_attempt)
             attempts += 1
             self.growth_attempts += 1
-            if attempts % cfg.path_fallback_every == 0:
-                target = rrt.nearest_frontier(self.tree, flags, rx, ry)
-                if target != rrt.NONE:
-                    start = self.robot_node()
-                    path = self.tree.work
-                    n = rrt.tree_path(self.tree, start, target, path)
-                    outcome = follow_path(self.km, self.tree, path, n, self.robot, backoff)
-                    fallback = True
-                    break
         self.moves += 1
+        self.counter += 1 + attempts
         # SPEC 3: invalidate after every map update, so the pruner never sees invalid nodes.
         invalidated += self.invalidate()
         return MoveResult(True, attempts, int(outcome), fallback, invalidated)
-

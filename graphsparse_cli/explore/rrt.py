@@ -26,8 +26,8 @@ from graphsparse_cli.sim.knownmap import (
     NEAR_EXPLORED,
     NEAR_FREE,
     NEAR_OBSTACLE,
+    corridor_blocked,
     pixel_of,
-    segment_blocked,
 )
 from graphsparse_cli.sim.rng import uniform
 
@@ -61,8 +61,11 @@ class Tree(NamedTuple):
     dirty : int32[cap], dirty_flag : uint8[cap]  nodes whose parent edge changed (re-check)
     work : int32[2 * cap]        scratch worklist / path buffer
     stamp : int32[cap]           scratch marks for path search
+    visited : uint8[cap]         1 on nodes the robot ended a move on (SPEC 4 [paper])
     meta : int64[N_META]         counters, see the M_* indices
-    params : float64[4]          cell size, edge-length upper bound, map width, map height
+    params : float64[5]          cell size, edge-length upper bound, map width, map height,
+                                 bounds rule (1: the authors', samples in [0, W) and nodes
+                                 strictly inside; 0: within the pixel centres' range)
     """
 
     xy: np.ndarray
@@ -84,6 +87,7 @@ class Tree(NamedTuple):
     dirty_flag: np.ndarray
     work: np.ndarray
     stamp: np.ndarray
+    visited: np.ndarray
     meta: np.ndarray
     params: np.ndarray
 
@@ -105,13 +109,13 @@ class Tree(NamedTuple):
         return np.flatnonzero(self.alive[: self.n_total])
 
 
-P_CELL, P_EDGE_BOUND, P_WIDTH, P_HEIGHT = 0, 1, 2, 3
+P_CELL, P_EDGE_BOUND, P_WIDTH, P_HEIGHT, P_BOUNDS = 0, 1, 2, 3, 4
 
 # Per-node arrays and the value their new rows start with when capacity grows.
 _PER_NODE = {
     "xy": 0, "parent": NONE, "first_child": NONE, "next_sibling": NONE, "prev_sibling": NONE,
     "alive": 0, "cell_of": NONE, "slot_of": NONE, "frontier_stack": 0, "dirty": 0,
-    "dirty_flag": 0, "stamp": 0,
+    "dirty_flag": 0, "stamp": 0, "visited": 0,
 }  # fmt: skip
 
 
@@ -122,8 +126,9 @@ def new_tree(
     cell_size: int = 5,
     capacity: int = 4096,
     bucket: int = 64,
+    authors_bounds: bool = False,
 ) -> Tree:
-    """A tree holding only its root at ``root_xy``."""
+    """A tree holding only its root at ``root_xy``; ``authors_bounds`` picks the bounds rule."""
     if cell_size <= 0:
         raise ValueError(f"cell size must be positive, got {cell_size}")
     capacity = max(int(capacity), 16)
@@ -152,8 +157,9 @@ def new_tree(
         dirty_flag=np.zeros(capacity, dtype=np.uint8),
         work=np.zeros(2 * capacity, dtype=i32),
         stamp=np.zeros(capacity, dtype=i32),
+        visited=np.zeros(capacity, dtype=np.uint8),
         meta=np.zeros(N_META, dtype=np.int64),
-        params=np.array([cell_size, 0.0, width, height], dtype=np.float64),
+        params=np.array([cell_size, 0.0, width, height, float(authors_bounds)], dtype=np.float64),
     )
     tree.meta[M_GRID] = grid
     tree.meta[M_LEVELS] = levels
@@ -467,14 +473,15 @@ def _nearest(cell_count, cell_ids, cell_xy, pyramid, stack, g, levels, cs, qx, q
 
 
 @njit(cache=True)
-def grow(tree, flags, rng, k, step, max_tries):
+def grow(tree, flags, rng, k, step, max_tries, check_reach=True):
     """Grow ``k`` nodes (SPEC 3); returns how many hit the ``max_tries`` bound instead.
 
     One try: sample a point uniformly over the map, find the nearest alive node, place a node
-    ``step`` px from it toward the sample; accept if it lies inside the map (``0 <= x <= W - 1``,
-    same for y) and its pixel has no known obstacle within the clearance (``NEAR_OBSTACLE``)
-    and some observed free pixel within reach (``NEAR_EXPLORED``). ``rng`` (uint64[4]) is
-    advanced.
+    ``step`` px from it toward the sample; accept if it lies inside the map and its pixel has no
+    known obstacle within the clearance (``NEAR_OBSTACLE``) and, when ``check_reach``, some
+    observed free pixel within reach (``NEAR_EXPLORED``). Bounds: samples in ``[0, W - 1)`` and
+    nodes in ``[0, W - 1]``, or the authors' samples in ``[0, W)`` and nodes in ``(0, W)``
+    (``params[P_BOUNDS]``). Node pixels round in both. ``rng`` (uint64[4]) is advanced.
     """
     h, w = flags.shape
     # Arrays bound once, and the node append as a closure over them: this is the hottest loop
@@ -521,12 +528,15 @@ def grow(tree, flags, rng, k, step, max_tries):
             frontier_stack[top] = i
             meta[M_STACK] = top + 1
 
+    authors = params[P_BOUNDS] != 0.0
+    span_x = w if authors else w - 1
+    span_y = h if authors else h - 1
     failures = 0
     for _ in range(k):
         placed = False
         for _try in range(max_tries):
-            sx = uniform(rng) * (w - 1)
-            sy = uniform(rng) * (h - 1)
+            sx = uniform(rng) * span_x
+            sy = uniform(rng) * span_y
             near = _nearest(cell_count, cell_ids, cell_xy, pyramid, search, g, levels, cs, sx, sy)
             dx = sx - xy[near, 0]
             dy = sy - xy[near, 1]
@@ -537,10 +547,13 @@ def grow(tree, flags, rng, k, step, max_tries):
             ny = xy[near, 1] + dy / d * step
             # inside the map: within the pixel centres' range, so that every node lies inside
             # its grid cell (the nearest search's distance bounds rely on it)
-            if not (0.0 <= nx <= w - 1 and 0.0 <= ny <= h - 1):
+            if authors:
+                if not (0.0 < nx < w and 0.0 < ny < h):
+                    continue
+            elif not (0.0 <= nx <= w - 1 and 0.0 <= ny <= h - 1):
                 continue
             f = flags[pixel_of(ny), pixel_of(nx)]
-            if f & NEAR_OBSTACLE or not f & NEAR_EXPLORED:
+            if f & NEAR_OBSTACLE or (check_reach and not f & NEAR_EXPLORED):
                 continue
             append(nx, ny, near)
             placed = True
@@ -552,14 +565,43 @@ def grow(tree, flags, rng, k, step, max_tries):
 
 
 @njit(cache=True)
-def node_invalid(tree, flags, i):
-    """SPEC 3 invalidation test: known obstacle within the clearance, or parent edge blocked."""
+def node_invalid(tree, flags, mode, i):
+    """SPEC 3 invalidation test: known obstacle within the clearance, or parent edge blocked
+    (the corridor rule of ``mode``, km.mode)."""
     x = tree.xy[i, 0]
     y = tree.xy[i, 1]
     if flags[pixel_of(y), pixel_of(x)] & NEAR_OBSTACLE:
         return True
     p = tree.parent[i]
-    return segment_blocked(flags, x, y, tree.xy[p, 0], tree.xy[p, 1])
+    return corridor_blocked(flags, mode, x, y, tree.xy[p, 0], tree.xy[p, 1])
+
+
+@njit(cache=True)
+def delete_subtree(tree, i):
+    """Delete node ``i`` (not the root) and every descendant; returns how many went."""
+    _unlink_child(tree, i)
+    tree.parent[i] = NONE
+    # depth-first over the child lists, with the tail of ``work`` as the stack
+    base = tree.work.shape[0] // 2
+    top = base
+    tree.work[top] = i
+    top += 1
+    deleted = 0
+    while top > base:
+        top -= 1
+        u = tree.work[top]
+        c = tree.first_child[u]
+        while c != NONE:
+            tree.work[top] = c
+            top += 1
+            c = tree.next_sibling[c]
+        tree.first_child[u] = NONE
+        tree.parent[u] = NONE
+        _cell_remove(tree, u)
+        tree.alive[u] = 0
+        tree.meta[M_ALIVE] -= 1
+        deleted += 1
+    return deleted
 
 
 @njit(cache=True)
@@ -574,13 +616,14 @@ def _drain_dirty(tree, top):
 
 
 @njit(cache=True)
-def invalidate(tree, km, clearance):
+def invalidate(tree, km, clearance, subtree):
     """Delete every node that the map made invalid since the last call; returns how many.
 
-    Candidates are the nodes of the cells within ``max(clearance, edge bound + 1)`` px (+ pixel
+    Candidates are the nodes of the cells within ``max(clearance, edge bound + 2)`` px (+ pixel
     rounding) of an obstacle made known since the last call, plus every node whose parent edge
-    changed by re-parenting (the dirty list). Deleting a node re-parents its children, which are
-    checked in turn, so on return no alive node violates the rule. Consumes ``km.new_obstacles``.
+    changed by re-parenting (the dirty list). ``subtree``: an invalid node goes with its whole
+    subtree (SPEC 3 [paper]); otherwise its children are re-parented and checked in turn. On
+    return no alive node violates the rule. Consumes ``km.new_obstacles``.
     """
     flags = km.flags
     g = tree.meta[M_GRID]
@@ -600,7 +643,7 @@ def invalidate(tree, km, clearance):
                 if base + n_cells < tree.work.shape[0]:
                     tree.work[base + n_cells] = c
                 n_cells += 1
-        reach = max(clearance + 0.71, tree.params[P_EDGE_BOUND] + 1.71)
+        reach = max(clearance + 0.71, tree.params[P_EDGE_BOUND] + 2.71)
         cr = int(math.ceil(reach / cs))
         tree.meta[M_STAMP] += 1
         s_cand = np.int32(tree.meta[M_STAMP])
@@ -632,9 +675,12 @@ def invalidate(tree, km, clearance):
         while top > 0:
             top -= 1
             i = tree.work[top]
-            if i != ROOT and tree.alive[i] and node_invalid(tree, flags, i):
-                delete_node(tree, i)
-                deleted += 1
+            if i != ROOT and tree.alive[i] and node_invalid(tree, flags, km.mode, i):
+                if subtree:
+                    deleted += delete_subtree(tree, i)
+                else:
+                    delete_node(tree, i)
+                    deleted += 1
         top = _drain_dirty(tree, 0)
     tree.meta[M_INVALIDATED] += deleted
     return deleted
@@ -651,11 +697,34 @@ def _frontier_live(tree, flags, i):
     return tree.alive[i] == 1 and is_frontier(tree, flags, i)
 
 
+@njit(cache=True, inline="always")
+def _candidate(tree, i, rpx, rpy, robot_node, skip_visited):
+    """Not the robot's node (nor on its pixel), and, with ``skip_visited``, never visited."""
+    if i == robot_node or (skip_visited and tree.visited[i]):
+        return False
+    return not (pixel_of(tree.xy[i, 0]) == rpx and pixel_of(tree.xy[i, 1]) == rpy)
+
+
 @njit(cache=True)
-def newest_visible_frontier(tree, flags, rx, ry):
-    """Newest frontier node with a clear corridor from the robot at (rx, ry), not on the
-    robot's own pixel; NONE if there is none. Stale stack entries seen on the way are dropped
-    (frontier status only ever goes away, so the stack stays a superset of the frontier)."""
+def compact_frontier(tree, flags):
+    """Drop the stack entries that are no longer alive frontier nodes (order kept); returns
+    how many are left. Frontier status only ever goes away, so the stack stays a superset."""
+    stack = tree.frontier_stack
+    kept = 0
+    for r in range(tree.meta[M_STACK]):
+        i = stack[r]
+        if _frontier_live(tree, flags, i):
+            stack[kept] = i
+            kept += 1
+    tree.meta[M_STACK] = kept
+    return kept
+
+
+@njit(cache=True)
+def newest_visible_frontier(tree, flags, mode, rx, ry, robot_node=-1, skip_visited=False):
+    """Newest frontier node with a clear corridor (``mode``'s rule) from the robot at (rx, ry)
+    that is a candidate (:func:`_candidate`); NONE if there is none. Stale stack entries seen on
+    the way are dropped."""
     stack = tree.frontier_stack
     top = tree.meta[M_STACK]
     write = top
@@ -670,11 +739,9 @@ def newest_visible_frontier(tree, flags, rx, ry):
             continue
         write -= 1
         stack[write] = i
-        x = tree.xy[i, 0]
-        y = tree.xy[i, 1]
-        if pixel_of(x) == rpx and pixel_of(y) == rpy:
+        if not _candidate(tree, i, rpx, rpy, robot_node, skip_visited):
             continue
-        if not segment_blocked(flags, rx, ry, x, y):
+        if not corridor_blocked(flags, mode, rx, ry, tree.xy[i, 0], tree.xy[i, 1]):
             found = i
             break
     kept = top - write
@@ -684,33 +751,94 @@ def newest_visible_frontier(tree, flags, rx, ry):
     return found
 
 
+@njit(cache=True, inline="always")
+def hash_priority(i, salt):
+    """A fixed pseudo-random priority of node id ``i`` (splitmix64 of ``i ^ salt``)."""
+    z = (np.uint64(i) ^ salt) + np.uint64(0x9E3779B97F4A7C15)
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return z ^ (z >> np.uint64(31))
+
+
 @njit(cache=True)
-def nearest_frontier(tree, flags, rx, ry):
-    """Frontier node nearest to (rx, ry), not on the robot's own pixel; NONE if none.
-    Compacts the whole frontier stack on the way."""
-    stack = tree.frontier_stack
-    top = tree.meta[M_STACK]
-    kept = 0
-    best = NONE
-    best_d2 = np.inf
+def hashed_visible_frontier(tree, flags, mode, rx, ry, robot_node, skip_visited, salt):
+    """The first frontier node in the hash order (:func:`hash_priority` with the episode's
+    ``salt``, uint64) that is a candidate and has a clear corridor; NONE if none. Emulates the
+    authors' iteration over a hash map (SPEC 4 [paper]); O(F log F) in the frontier size F."""
+    n = compact_frontier(tree, flags)
+    if n == 0:
+        return NONE
+    keys = np.empty(n, dtype=np.uint64)
+    for k in range(n):
+        keys[k] = hash_priority(tree.frontier_stack[k], salt)
+    order = np.argsort(keys)
     rpx = pixel_of(rx)
     rpy = pixel_of(ry)
-    for r in range(top):
-        i = stack[r]
-        if not _frontier_live(tree, flags, i):
+    for k in range(n):
+        i = tree.frontier_stack[order[k]]
+        if not _candidate(tree, i, rpx, rpy, robot_node, skip_visited):
             continue
-        stack[kept] = i
-        kept += 1
-        x = tree.xy[i, 0]
-        y = tree.xy[i, 1]
-        if pixel_of(x) == rpx and pixel_of(y) == rpy:
+        if not corridor_blocked(flags, mode, rx, ry, tree.xy[i, 0], tree.xy[i, 1]):
+            return i
+    return NONE
+
+
+@njit(cache=True)
+def fallback_frontier(tree, flags, rx, ry, robot_node, skip_visited, farthest):
+    """The candidate frontier node nearest to (or, with ``farthest``, farthest from) (rx, ry),
+    no corridor filter; NONE if none. Newest wins ties. Compacts the frontier stack."""
+    n = compact_frontier(tree, flags)
+    best = NONE
+    best_d2 = -1.0 if farthest else np.inf
+    rpx = pixel_of(rx)
+    rpy = pixel_of(ry)
+    for r in range(n):
+        i = tree.frontier_stack[r]
+        if not _candidate(tree, i, rpx, rpy, robot_node, skip_visited):
             continue
-        d2 = (x - rx) ** 2 + (y - ry) ** 2
-        if d2 <= best_d2:  # later entries are newer: newest wins ties
+        d2 = (tree.xy[i, 0] - rx) ** 2 + (tree.xy[i, 1] - ry) ** 2
+        if (d2 >= best_d2) if farthest else (d2 <= best_d2):
             best = i
             best_d2 = d2
-    tree.meta[M_STACK] = kept
     return best
+
+
+def nearest_frontier(tree: "Tree", flags: np.ndarray, rx: float, ry: float) -> int:
+    """Frontier node nearest to (rx, ry), not on the robot's own pixel; NONE if none."""
+    return int(fallback_frontier(tree, flags, rx, ry, NONE, False, False))
+
+
+@njit(cache=True)
+def anchor_node(tree, flags, mode, rx, ry, radius):
+    """The node nearest to (rx, ry) at distance < ``radius`` with a clear corridor to it (the
+    authors' re-anchoring, SPEC 4 [paper]); NONE if none. Scans the grid cells in range."""
+    g = tree.meta[M_GRID]
+    cs = tree.params[P_CELL]
+    cr = int(math.ceil(radius / cs))
+    cx0 = min(max(int(rx / cs), 0), g - 1)
+    cy0 = min(max(int(ry / cs), 0), g - 1)
+    n = 0
+    base = tree.work.shape[0] // 2
+    for cy in range(max(cy0 - cr, 0), min(cy0 + cr, g - 1) + 1):
+        for cx in range(max(cx0 - cr, 0), min(cx0 + cr, g - 1) + 1):
+            c = cy * g + cx
+            for slot in range(tree.cell_count[c]):
+                i = tree.cell_ids[c, slot]
+                if (tree.xy[i, 0] - rx) ** 2 + (tree.xy[i, 1] - ry) ** 2 < radius * radius and base + n < tree.work.shape[0]:
+                    tree.work[base + n] = i
+                    n += 1
+    if n == 0:
+        return NONE
+    d2 = np.empty(n)
+    for k in range(n):
+        i = tree.work[base + k]
+        d2[k] = (tree.xy[i, 0] - rx) ** 2 + (tree.xy[i, 1] - ry) ** 2
+    order = np.argsort(d2, kind="mergesort")
+    for k in range(n):
+        i = tree.work[base + order[k]]
+        if not corridor_blocked(flags, mode, rx, ry, tree.xy[i, 0], tree.xy[i, 1]):
+            return i
+    return NONE
 
 
 @njit(cache=True)

@@ -51,6 +51,9 @@ class Pruner(ABC):
     checkpoint: str | None = None
     #: False for the unpruned baseline: its budget is zero and it is never asked to score.
     prunes: bool = True
+    #: True for the random pruner: the ``random_scope`` rule decides whether its lowest scores
+    #: are taken over the whole tree (the authors' later random arm) or patch-wise.
+    follows_random_scope: bool = False
 
     def reset(self, seed: int) -> None:
         """Start of an episode on world seed ``seed``."""
@@ -78,6 +81,7 @@ class RandomPruner(Pruner):
     """Uniform random retention scores, from the episode seed's pruner stream."""
 
     name = "random"
+    follows_random_scope = True
 
     def __init__(self) -> None:
         self._rng = np.random.default_rng(0)
@@ -144,6 +148,17 @@ def patch_shares(counts: np.ndarray, budget: int) -> np.ndarray:
         order = np.lexsort((np.arange(len(counts)), -remainder))
         shares[order[:left]] += 1
     return shares
+
+
+def select_global(node_ids: np.ndarray, scores: np.ndarray, budget: int) -> np.ndarray:
+    """Ids to prune ranking the whole tree: the ``budget`` lowest scores (oldest first on ties)."""
+    scores = np.asarray(scores, dtype=np.float64)
+    if scores.shape != (len(node_ids),):
+        raise ValueError(f"pruner returned {scores.shape} scores for {len(node_ids)} nodes")
+    if budget <= 0 or len(node_ids) == 0:
+        return np.empty(0, dtype=np.int64)
+    order = np.lexsort((node_ids, scores))
+    return np.sort(np.asarray(node_ids)[order[:budget]])
 
 
 def select_prune(
