@@ -18,7 +18,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__)))) 
 
 from graphsparse_cli.config import make_sim_config  # noqa: E402
 from graphsparse_cli.experiments.episode import run_episode, warm_up  # noqa: E402
-from graphsparse_cli.prune.base import make_pruner  # noqa: E402
+from graphsparse_cli.prune.registry import make_pruner  # noqa: E402
 
 
 def main() -> None:

@@ -3,17 +3,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from graphsparse_cli.config import SimConfig, make_sim_config
+from graphsparse_cli.config import PROFILES, SimConfig, make_sim_config
+
+CLEAN = PROFILES["clean"]  # the kernel oracles here are the v1 (clean) rules'
 from graphsparse_cli.explore import rrt
 from graphsparse_cli.sim.knownmap import C_NEW_OBSTACLES, mark_free, mark_obstacle, new_known_map, sense
 from graphsparse_cli.sim.rng import make_state
 from graphsparse_cli.sim.world import make_world
 
 
-def known_world(seed: int = 0, density: str = "dense"):
+def known_world(seed: int = 0, density: str = "moderate"):
     """A world whose every pixel is known: (world, known map)."""
-    world = make_world(seed, make_sim_config(density).world)
-    km = new_known_map(world.obstacles)
+    world = make_world(seed, make_sim_config(density).world, CLEAN)
+    km = new_known_map(world.obstacles, rules=CLEAN)
     h, w = world.obstacles.shape
     for y in range(h):
         for x in range(w):
@@ -30,10 +32,10 @@ def dense_known():
     return known_world(0, "dense")
 
 
-def sensed_world(seed: int, density: str = "dense"):
+def sensed_world(seed: int, density: str = "moderate"):
     """A world and its known map after one sensing from the start: (world, known map)."""
-    world = make_world(seed, make_sim_config(density).world)
-    km = new_known_map(world.obstacles)
+    world = make_world(seed, make_sim_config(density).world, CLEAN)
+    km = new_known_map(world.obstacles, rules=CLEAN)
     sense(km, *world.start, world.heading)
     return world, km
 

@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from graphsparse_cli.explore import rrt
+from graphsparse_cli.sim.knownmap import segment_blocked
 
 
 def line_cells(x0: int, y0: int, x1: int, y1: int) -> list[tuple[int, int]]:
@@ -99,7 +100,7 @@ def visible_frontier(tree: rrt.Tree, flags: np.ndarray, rx: float, ry: float) ->
     frontier = [int(i) for i in tree.alive_ids() if rrt.is_frontier(tree, flags, i)]
     visible = [
         i for i in frontier
-        if not rrt.segment_blocked(flags, rx, ry, tree.xy[i, 0], tree.xy[i, 1])
+        if not segment_blocked(flags, rx, ry, tree.xy[i, 0], tree.xy[i, 1])
         and (pix(tree.xy[i, 0]), pix(tree.xy[i, 1])) != (pix(rx), pix(ry))
     ]
     return frontier, visible

@@ -6,7 +6,8 @@ import pytest
 from graphsparse_cli.config import make_sim_config
 from graphsparse_cli.experiments.episode import END_COVERAGE, END_GROWTH, END_MOVES, END_TIME, run_episode
 from graphsparse_cli.experiments.evaluate import plan_units
-from graphsparse_cli.prune.base import NonePruner, RandomPruner, make_pruner
+from graphsparse_cli.prune.base import NonePruner, RandomPruner
+from graphsparse_cli.prune.registry import make_pruner
 
 TIMINGS = {"wall_s", "sim_s", "pruner_s"}
 
@@ -33,11 +34,14 @@ def test_coverage_never_decreases_and_stays_at_most_100(density):
         result = run_episode(config, pruner, 3)
         cov = np.array(result.trace.coverage)
         assert np.all(np.diff(cov) >= 0) and cov.max() <= 100.0 and cov.min() > 0
-        assert result.row["coverage_pct"] == cov[-1]
+        assert result.row["coverage_final_pct"] == cov[-1]
+        # paper rules report the gain over the initial scan's coverage
+        assert result.row["coverage_pct"] == cov[-1] - result.row["coverage_initial_pct"]
 
 
 def test_budgets_end_the_episode():
-    config = make_sim_config("moderate", 25)
+    """The clean rules' separate budgets (the paper's one counter: tests/test_paper_rules.py)."""
+    config = make_sim_config("moderate", 25, rules="clean")
     for seed in range(4):
         row = run_episode(config, NonePruner(), seed).row
         assert row["moves"] <= 25 and row["growth_attempts"] <= 25
@@ -46,7 +50,7 @@ def test_budgets_end_the_episode():
             assert row["moves"] == 25
         if row["end_reason"] == END_GROWTH:
             assert row["growth_attempts"] == 25
-    apart = make_sim_config("dense", 10, growth_budget=1000)
+    apart = make_sim_config("dense", 10, growth_budget=1000, rules="clean")
     row = run_episode(apart, NonePruner(), 0).row
     assert row["max_growth_attempts"] == 1000 and row["moves"] <= 10
 

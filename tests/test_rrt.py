@@ -3,7 +3,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from conftest import grown_tree, known_world, sensed_world
+from conftest import CLEAN, grown_tree, known_world, sensed_world
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from naive import brute_nearest_d2, check_tree, pix, visible_frontier
@@ -14,7 +14,7 @@ from graphsparse_cli.sim.rng import make_state
 from graphsparse_cli.sim.world import make_world
 
 _, DENSE_KM = known_world(0, "dense")
-DENSE_START = make_world(0).start
+DENSE_START = make_world(0, rules=CLEAN).start
 
 
 @settings(max_examples=30, deadline=None)
@@ -93,12 +93,12 @@ def test_invalidation_removes_every_violating_node_and_keeps_a_tree():
         for dx in range(-2, 3):
             mark_obstacle(km, pix(cx) + dx, pix(cy))
     before = tree.n_alive
-    deleted = rrt.invalidate(tree, km, 5.0)
+    deleted = rrt.invalidate(tree, km, 5.0, False)
     assert deleted > 0 and tree.n_alive == before - deleted
     check_tree(tree)
     for i in tree.alive_ids()[1:]:
-        assert not rrt.node_invalid(tree, km.flags, i)
-    assert rrt.invalidate(tree, km, 5.0) == 0  # nothing left to do
+        assert not rrt.node_invalid(tree, km.flags, km.mode, i)
+    assert rrt.invalidate(tree, km, 5.0, False) == 0  # nothing left to do
 
 
 def test_root_is_never_deleted_by_invalidation():
@@ -106,7 +106,7 @@ def test_root_is_never_deleted_by_invalidation():
     tree = grown_tree(km, world.start, 200, 0)
     sx, sy = (pix(v) for v in world.start)
     mark_obstacle(km, sx + 1, sy)  # root now violates the clearance
-    rrt.invalidate(tree, km, 5.0)
+    rrt.invalidate(tree, km, 5.0, False)
     assert tree.alive[rrt.ROOT]
     check_tree(tree)
 
@@ -115,7 +115,7 @@ def test_frontier_selection_prefers_the_newest_visible_node():
     world, km = sensed_world(3)
     tree = grown_tree(km, world.start, 1500, 2)
     rx, ry = world.start
-    best = rrt.newest_visible_frontier(tree, km.flags, rx, ry)
+    best = rrt.newest_visible_frontier(tree, km.flags, km.mode, rx, ry)
     frontier, visible = visible_frontier(tree, km.flags, rx, ry)
     assert best == (max(visible) if visible else rrt.NONE)
     # the stack still holds every frontier node after its lazy compaction
@@ -128,7 +128,7 @@ def test_frontier_selection_prefers_the_newest_visible_node():
 
 
 def _free_known_map():
-    km = new_known_map(np.zeros((250, 250), dtype=np.uint8))
+    km = new_known_map(np.zeros((250, 250), dtype=np.uint8), rules=CLEAN)
     for y in range(250):
         for x in range(250):
             mark_free(km, x, y)
@@ -166,7 +166,7 @@ def test_frontier_stack_compaction_after_the_map_grows():
         stack = tree.frontier_stack[: tree.meta[rrt.M_STACK]].copy()
         stale_seen += sum(not rrt.is_frontier(tree, km.flags, j) for j in stack)
         rx, ry = world.start
-        best = rrt.newest_visible_frontier(tree, km.flags, rx, ry)
+        best = rrt.newest_visible_frontier(tree, km.flags, km.mode, rx, ry)
         frontier, visible = visible_frontier(tree, km.flags, rx, ry)
         assert best == (max(visible) if visible else rrt.NONE)
         after = tree.frontier_stack[: tree.meta[rrt.M_STACK]]
@@ -187,7 +187,7 @@ def test_invalidation_catches_long_re_parented_edges():
         ids = tree.alive_ids()[1:]
         for i in rng.permutation(ids)[: int(0.97 * len(ids))]:  # prune 97 %: long edges
             rrt.delete_node(tree, int(i))
-        rrt.invalidate(tree, km, 5.0)
+        rrt.invalidate(tree, km, 5.0, False)
         alive = tree.alive_ids()[1:]
         lengths = np.hypot(*(tree.xy[alive] - tree.xy[tree.parent[alive]]).T)
         longest = max(longest, lengths.max())
@@ -195,9 +195,9 @@ def test_invalidation_catches_long_re_parented_edges():
             i = alive[j]
             mx, my = (tree.xy[i] + tree.xy[tree.parent[i]]) / 2
             mark_obstacle(km, pix(mx), pix(my))
-        rrt.invalidate(tree, km, 5.0)
+        rrt.invalidate(tree, km, 5.0, False)
         check_tree(tree)
-        violators += sum(rrt.node_invalid(tree, km.flags, i) for i in tree.alive_ids()[1:])
+        violators += sum(rrt.node_invalid(tree, km.flags, km.mode, i) for i in tree.alive_ids()[1:])
     assert longest > 30 and violators == 0
 
 

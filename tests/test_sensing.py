@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 from naive import dilate, pix
 
-from graphsparse_cli.config import make_sim_config
+from graphsparse_cli.config import PROFILES, make_sim_config
+
+CLEAN = PROFILES["clean"]
 from graphsparse_cli.sim.knownmap import (
     CORRIDOR,
     FREE_SEEN,
@@ -45,9 +47,9 @@ def _behind_obstacle(obstacles, rx, ry, px, py) -> bool:
 def test_fov_never_marks_a_pixel_behind_an_obstacle(density):
     rng = np.random.default_rng(7)
     for seed in range(3):
-        world = make_world(seed, make_sim_config(density).world)
+        world = make_world(seed, make_sim_config(density).world, CLEAN)
         for x, y, heading in _poses(world, rng, 6):
-            km = new_known_map(world.obstacles)
+            km = new_known_map(world.obstacles, rules=CLEAN)
             sense(km, x, y, heading)
             rx, ry = pix(x), pix(y)
             seen = np.argwhere(km.flags & (FREE_SEEN | OBSTACLE_KNOWN))
@@ -67,9 +69,9 @@ def test_fov_never_marks_a_pixel_behind_an_obstacle(density):
 
 
 def test_open_field_sees_the_whole_cone():
-    world = make_world(0, make_sim_config("sparse").world)
+    world = make_world(0, make_sim_config("open").world, CLEAN)
     empty = np.zeros_like(world.obstacles)
-    km = new_known_map(empty)
+    km = new_known_map(empty, rules=CLEAN)
     sense(km, 125.0, 125.0, 0.0)
     ys, xs = np.nonzero(km.flags & FREE_SEEN)
     d = np.hypot(xs - 125, ys - 125)
@@ -84,8 +86,8 @@ def test_open_field_sees_the_whole_cone():
 
 
 def test_masks_equal_brute_force_dilation():
-    world = make_world(4)
-    km = new_known_map(world.obstacles)
+    world = make_world(4, rules=CLEAN)
+    km = new_known_map(world.obstacles, rules=CLEAN)
     rng = np.random.default_rng(1)
     for x, y, h in _poses(world, rng, 25):
         sense(km, x, y, h)
@@ -100,8 +102,8 @@ def test_masks_equal_brute_force_dilation():
 
 
 def test_collision_is_on_or_8_adjacent_to_an_obstacle():
-    world = make_world(6)
-    km = new_known_map(world.obstacles)
+    world = make_world(6, rules=CLEAN)
+    km = new_known_map(world.obstacles, rules=CLEAN)
     rng = np.random.default_rng(3)
     h, w = world.obstacles.shape
     for _ in range(2000):

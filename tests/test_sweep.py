@@ -8,7 +8,7 @@ import pytest
 
 from graphsparse_cli.experiments.evaluate import LocalPool
 from graphsparse_cli.experiments.sweep import Cell, Grid, GridError, load_grid, plan, run_sweep
-from graphsparse_cli.prune.base import PRUNERS
+from graphsparse_cli.prune.registry import PRUNERS
 
 GRID = Grid("tiny", (Cell("sparse", 8, 3), Cell("dense", 12, 2)), ("none", "random"), seed=40)
 VOLATILE = ["run_id", "timestamp", "wall_s", "sim_s", "pruner_s"]

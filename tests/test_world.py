@@ -3,7 +3,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from graphsparse_cli.config import make_sim_config
+from graphsparse_cli.config import PROFILES, make_sim_config
+
+CLEAN = PROFILES["clean"]
 from graphsparse_cli.sim.world import make_world
 
 
@@ -13,11 +15,12 @@ def test_same_seed_same_world_and_different_seeds_differ():
     assert not np.array_equal(a.obstacles, c.obstacles)
 
 
-@pytest.mark.parametrize("density", ["sparse", "moderate", "dense"])
+@pytest.mark.parametrize("density", ["open", "sparse", "moderate"])
 def test_world_follows_spec_1(density):
+    """The clean (v1) start rule on the rectangle classes."""
     cfg = make_sim_config(density).world
     for seed in range(20):
-        world = make_world(seed, cfg)
+        world = make_world(seed, cfg, CLEAN)
         g = world.obstacles
         assert g.shape == (250, 250) and g.dtype == np.uint8
         sx, sy = world.start
@@ -26,17 +29,17 @@ def test_world_follows_spec_1(density):
         assert not g[(xs - sx) ** 2 + (ys - sy) ** 2 <= 40**2].any(), "start not cleared"
         assert not g[:30, :30].any(), "no rectangle starts left of / above 30 px"
         assert world.free_pixels == int((g == 0).sum())
-    sparse_area = np.mean([make_world(s, make_sim_config("sparse").world).obstacles.mean() for s in range(20)])
-    dense_area = np.mean([make_world(s, make_sim_config("dense").world).obstacles.mean() for s in range(20)])
-    assert dense_area > 3 * sparse_area
+    open_area = np.mean([make_world(s, make_sim_config("open").world).obstacles.mean() for s in range(20)])
+    dense_area = np.mean([make_world(s, make_sim_config("moderate").world).obstacles.mean() for s in range(20)])
+    assert dense_area > 3 * open_area
 
 
 def test_bad_density_is_rejected():
-    with pytest.raises(ValueError, match="accepted: sparse, moderate, dense"):
+    with pytest.raises(ValueError, match="accepted: sparse, moderate, dense, open"):
         make_sim_config("foggy")
 
 
-@pytest.mark.parametrize("density", ["sparse", "moderate", "dense"])
+@pytest.mark.parametrize("density", ["open", "sparse", "moderate"])
 def test_rectangles_follow_spec_1(density):
     cfg = make_sim_config(density).world
     lo, hi = cfg.obstacle_count_range

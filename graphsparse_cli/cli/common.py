@@ -15,9 +15,9 @@ except ImportError:  # pragma: no cover - older typer on real click
 
 __all__ = ["Abort", "ClickException", "UsageError"]
 
-from graphsparse_cli.config import SimConfig, make_sim_config
+from graphsparse_cli.config import PROFILES, Rules, SimConfig, make_rules, make_sim_config, parse_sim_sets
 from graphsparse_cli.experiments.results import ResultsError, prepare_output_dir
-from graphsparse_cli.prune.base import PRUNERS
+from graphsparse_cli.prune.registry import PRUNERS
 
 
 def usage_error(message: str) -> UsageError:
@@ -60,15 +60,35 @@ def resolve_checkpoint(pruners: list[str], checkpoint: Path | None) -> str | Non
     return label
 
 
+#: ``--rules`` and ``--set`` of eval, render, sweep (and train's ``--rules``).
+RulesOption = Annotated[
+    str, typer.Option(help=f"Rule profile (SPEC v2): {', '.join(PROFILES)}; paper = the authors' later revision.")
+]
+SetOption = Annotated[
+    Optional[list[str]],
+    typer.Option("--set", help="Override one rule field: sim.FIELD=VALUE (repeatable), e.g. sim.node_clearance=5."),
+]
+
+
+def build_rules(profile: str, sets: list[str] | None) -> Rules:
+    """The rules of ``--rules`` with every ``--set sim.field=value`` applied; a usage error
+    (one line, exit 2) names what is accepted."""
+    try:
+        return make_rules(profile, parse_sim_sets(sets or []))
+    except ValueError as err:
+        raise usage_error(str(err)) from None
+
+
 def build_config(
     density: str,
     moves: int,
     growth_budget: int | None,
     prune_frac: float,
     time_limit: float | None,
+    rules: Rules | None = None,
 ) -> SimConfig:
     try:
-        return make_sim_config(density, moves, growth_budget, prune_frac, time_limit)
+        return make_sim_config(density, moves, growth_budget, prune_frac, time_limit, rules or make_rules("paper"))
     except ValueError as err:
         raise usage_error(str(err)) from None
 

@@ -10,7 +10,10 @@ import typer
 
 from graphsparse_cli.cli.common import (
     CheckpointOption,
+    RulesOption,
+    SetOption,
     build_config,
+    build_rules,
     output_dir,
     parse_pruners,
     require_positive,
@@ -26,14 +29,18 @@ DEFAULT_OUT = Path("results") / "eval"
 
 
 def eval_command(
-    density: Annotated[Density, typer.Option(help="Obstacle density of the worlds.")] = Density.dense,
-    moves: Annotated[int, typer.Option(help="Move budget lambda_M (also lambda_R unless --growth-budget).")] = 100,
+    density: Annotated[Density, typer.Option(help="Worlds: sparse, moderate, dense (spicy walls), open (v1's sparse).")] = Density.dense,
+    moves: Annotated[
+        int, typer.Option(help="Budget lambda: the one counter (paper rules), or lambda_M = lambda_R (clean).")
+    ] = 100,
     growth_budget: Annotated[
-        Optional[int], typer.Option(help="Growth-attempt budget lambda_R [default: = --moves].")
+        Optional[int], typer.Option(help="Growth-attempt budget lambda_R of the clean rules [default: = --moves].")
     ] = None,
     episodes: Annotated[int, typer.Option(help="Episodes per pruner (episode i on world seed + i).")] = 200,
     pruner: Annotated[str, typer.Option(help="Comma list of pruners: none, random, learned.")] = "none,random,learned",
     checkpoint: CheckpointOption = None,
+    rules: RulesOption = "paper",
+    set_: SetOption = None,
     seed: Annotated[int, typer.Option(help="Base world seed.")] = 0,
     workers: Annotated[
         int, typer.Option(help="Worker processes [default: all cores].", show_default=False)
@@ -51,7 +58,7 @@ def eval_command(
     if workers < 0:
         raise typer.BadParameter(f"must be >= 0 (0 = all cores), got {workers}", param_hint="--workers")
     names = parse_pruners(pruner)
-    config = build_config(density.value, moves, growth_budget, prune_frac, time_limit)
+    config = build_config(density.value, moves, growth_budget, prune_frac, time_limit, build_rules(rules, set_))
     label = resolve_checkpoint(names, checkpoint)
     out = output_dir(out)
     n_workers = min(workers or available_cores(), episodes * len(names))
@@ -59,7 +66,7 @@ def eval_command(
     limit = f", time limit {e.time_limit_s:g} s" if e.time_limit_s else ""
     learned = f"; learned pruner: {label}" if label else ""
     typer.echo(
-        f"{config.world.density.value} worlds, lambda_M {e.max_moves}, lambda_R {e.max_growth_attempts}, "
+        f"rules {config.rules.label()}; {config.world.density.value} worlds, lambda_M {e.max_moves}, lambda_R {e.max_growth_attempts}, "
         f"lambda_f {e.prune_frac:g}{limit}; {episodes} episodes x {len(names)} pruners, "
         f"seeds {seed}..{seed + episodes - 1}, {n_workers} workers{learned}"
     )

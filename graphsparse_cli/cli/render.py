@@ -9,7 +9,10 @@ import typer
 
 from graphsparse_cli.cli.common import (
     CheckpointOption,
+    RulesOption,
+    SetOption,
     build_config,
+    build_rules,
     output_dir,
     parse_pruners,
     require_seeds,
@@ -26,6 +29,8 @@ def render_command(
     moves: Annotated[int, typer.Option(help="Move budget lambda_M = lambda_R.")] = 300,
     pruner: Annotated[str, typer.Option(help="Comma list of pruners: none, random, learned.")] = "none,random",
     checkpoint: CheckpointOption = None,
+    rules: RulesOption = "paper",
+    set_: SetOption = None,
     prune_frac: Annotated[float, typer.Option(help="lambda_f, in [0, 1).")] = 0.96,
     out: Annotated[Path, typer.Option(help="Folder for the images.")] = Path("results") / "render",
     video: Annotated[bool, typer.Option(help="Also write an MP4 of each episode, one frame per timestep.")] = False,
@@ -36,7 +41,7 @@ def render_command(
     if not 1 <= scale <= 8:
         raise usage_error(f"--scale must be an integer in 1..8, got {scale}")
     names = parse_pruners(pruner)
-    config = build_config(density.value, moves, None, prune_frac, None)
+    config = build_config(density.value, moves, None, prune_frac, None, build_rules(rules, set_))
     label = resolve_checkpoint(names, checkpoint)
     out = output_dir(out)
     try:

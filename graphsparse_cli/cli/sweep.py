@@ -8,7 +8,16 @@ from typing import Annotated, Optional
 
 import typer
 
-from graphsparse_cli.cli.common import CheckpointOption, output_dir, resolve_checkpoint, run_exit_code, usage_error
+from graphsparse_cli.cli.common import (
+    CheckpointOption,
+    RulesOption,
+    SetOption,
+    build_rules,
+    output_dir,
+    resolve_checkpoint,
+    run_exit_code,
+    usage_error,
+)
 from graphsparse_cli.experiments.evaluate import LocalPool, available_cores
 from graphsparse_cli.experiments.sweep import GRIDS, GridError, load_grid, plan, run_sweep
 from graphsparse_cli.prune.shipped import SHIPPED_CHECKPOINT
@@ -24,6 +33,8 @@ def sweep_command(
     out: Annotated[Path, typer.Option(help="Parquet dataset folder; a rerun skips what is there.")] = Path("results")
     / "sweep",
     checkpoint: CheckpointOption = None,
+    rules: RulesOption = "paper",
+    set_: SetOption = None,
     progress: Annotated[bool, typer.Option(help="Show the progress bar.")] = True,
 ) -> int:
     """Run a grid of paired episodes; episodes already in --out are skipped (resume)."""
@@ -31,6 +42,7 @@ def sweep_command(
         raise usage_error(f"--workers must be >= 0 (0 = all cores), got {workers}")
     if not (math.isfinite(episodes_scale) and episodes_scale > 0):
         raise usage_error(f"--episodes-scale must be a number > 0, got {episodes_scale}")
+    sim_rules = build_rules(rules, set_)
     try:
         spec = load_grid(grid)
     except GridError as err:
@@ -41,7 +53,7 @@ def sweep_command(
     elif checkpoint is not None:
         raise usage_error(f"--checkpoint applies to the learned pruner, which grid {spec.name} does not run")
     try:
-        units, missing = plan(spec, episodes_scale, time_limit, label)
+        units, missing = plan(spec, episodes_scale, time_limit, label, sim_rules)
     except (GridError, ValueError) as err:
         raise usage_error(str(err)) from None
     out = output_dir(out)
@@ -49,7 +61,7 @@ def sweep_command(
     if missing:
         typer.echo(f"pruners not available in this installation (no checkpoint), left out: {', '.join(missing)}")
     try:
-        outcome = run_sweep(spec, out, LocalPool(n_workers), episodes_scale, time_limit, progress, label)
+        outcome = run_sweep(spec, out, LocalPool(n_workers), episodes_scale, time_limit, progress, label, sim_rules)
     except GridError as err:
         raise usage_error(str(err)) from None
     typer.echo(

@@ -35,8 +35,10 @@ def train_command(
     run_dir: Annotated[Path, typer.Option(help="Folder for config, checkpoints, log and curve.")] = Path("runs") / "train",
     resume: Annotated[bool, typer.Option(help="Continue the run in --run-dir from its latest checkpoint.")] = False,
     config: Annotated[Optional[Path], typer.Option(help="TOML file with [agent], [ppo], [run] overrides.")] = None,
+    rules: Annotated[str, typer.Option(help="Simulation rule profile: paper or clean (SPEC v2).")] = "paper",
     set_: Annotated[
-        Optional[list[str]], typer.Option("--set", help="Override one setting: section.field=value (repeatable).")
+        Optional[list[str]],
+        typer.Option("--set", help="Override one setting: section.field=value (sections agent, ppo, run, sim; repeatable)."),
     ] = None,
     progress: Annotated[bool, typer.Option(help="Show the progress bar.")] = True,
 ) -> int:
@@ -59,7 +61,7 @@ def train_command(
     if density is not None:
         run_over["density"] = density.value
     try:
-        cfg = resolve(preset, config, set_ or [])
+        cfg = resolve(preset, config, set_ or [], rules)
         cfg = apply_overrides(cfg, {"run": run_over}) if run_over else cfg
         dev = resolve_device(device)
     except (ConfigError, ValueError) as err:
@@ -80,7 +82,7 @@ def train_command(
     r = cfg.run
     typer.echo(
         f"preset {cfg.preset}: {parameter_count(Agent(cfg.agent)):,} parameters, {r.timesteps:,} timesteps on "
-        f"{r.density.value} worlds, {r.moves} moves, {r.envs} envs, seed {r.seed}, device {dev.type}"
+        f"{r.density.value} worlds, {r.moves} moves, rules {cfg.sim.label()}, {r.envs} envs, seed {r.seed}, device {dev.type}"
     )
     try:
         result = train(cfg, run_dir, resume=resume, device=device, progress=progress)

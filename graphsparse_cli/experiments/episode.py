@@ -106,7 +106,11 @@ class Episode:
     def frame(self, out: np.ndarray | None = None) -> np.ndarray:
         """The rendered state: known map, graph, field of view, robot (uint8[H, W, 3])."""
         r = self.explorer.robot
-        return render_frame(self.explorer.km, self.tree, (r[R_X], r[R_Y]), r[R_HEADING], out)
+        tree = self.tree
+        if self._ids.shape[0] < tree.capacity:
+            self._ids = np.empty(tree.capacity, dtype=np.int32)
+        n = rrt.alive_nodes(tree, self._ids)
+        return render_frame(self.explorer.km, tree.xy, tree.parent, self._ids[:n], (r[R_X], r[R_Y]), r[R_HEADING], out)
 
     def prunable_nodes(self) -> tuple[np.ndarray, np.ndarray]:
         """(ids int64[n] ascending, xy float64[n, 2]) of every alive node but the root and the

@@ -21,7 +21,8 @@ from tqdm import tqdm
 from graphsparse_cli.config import SimConfig
 from graphsparse_cli.experiments.episode import EpisodeResult, run_episode, warm_up
 from graphsparse_cli.experiments.results import ResultsWriter, new_run_id
-from graphsparse_cli.prune.base import Pruner, make_pruner
+from graphsparse_cli.prune.base import Pruner
+from graphsparse_cli.prune.registry import make_pruner
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ import numpy as np
 from graphsparse_cli.config import SimConfig
 from graphsparse_cli.experiments.episode import Episode, run_episode
 from graphsparse_cli.experiments.results import publish, temp_path, write_bytes_new
-from graphsparse_cli.prune.base import make_pruner
+from graphsparse_cli.prune.registry import make_pruner
 from graphsparse_cli.sim.render import render_world
 from graphsparse_cli.sim.world import make_world
 

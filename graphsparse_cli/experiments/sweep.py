@@ -17,6 +17,10 @@ Grids (SPEC 7):
 - ``table1``: sparse / moderate / dense at 100 moves with n = 500, dense at 1000 and 2000 moves
   with n = 100; pruners none, random, learned.
 - ``speedup``: sparse / moderate / dense x 100, 500, 1000, 2000 moves, n = 20; none, learned.
+- ``ablation`` (beyond the paper): the ``paper`` profile and, for every rule field, the
+  profile with that one field set to its ``clean`` value (leave-one-out), on sparse / moderate /
+  dense at 100 moves (n = 100) and dense at 1000 moves (n = 30), none and random, paired.
+  ``gsparse report`` turns it into ``ablation.md`` and a figure of each rule's effect.
 - a TOML file::
 
       pruners = ["none", "random"]
@@ -26,6 +30,10 @@ Grids (SPEC 7):
       moves = 100
       episodes = 50
       growth_budget = 100           # optional, default = moves
+      rules = "paper"               # optional, default: the sweep's --rules
+      set = { node_clearance = 5 }  # optional rule fields over that profile
+
+``--rules`` / ``--set`` of the command apply to every cell that does not name its own.
 """
 
 from __future__ import annotations
@@ -33,16 +41,16 @@ from __future__ import annotations
 import fcntl
 import tomllib
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Iterator
 
 import polars as pl
 
-from graphsparse_cli.config import SimConfig, make_sim_config
+from graphsparse_cli.config import PROFILES, Rules, SimConfig, make_rules, make_sim_config
 from graphsparse_cli.experiments.evaluate import EvalOutcome, Executor, Unit, run_units
 from graphsparse_cli.experiments.results import new_run_id
-from graphsparse_cli.prune.base import PRUNERS
+from graphsparse_cli.prune.registry import PRUNERS
 
 
 class GridError(ValueError):
@@ -57,6 +65,8 @@ class Cell:
     moves: int
     episodes: int
     growth_budget: int | None = None
+    rules: str | None = None  # None: the sweep's --rules
+    sets: tuple[tuple[str, object], ...] = ()  # rule fields over the profile (--set)
 
 
 @dataclass(frozen=True)
@@ -87,9 +97,23 @@ GRIDS: dict[str, Grid] = {
 }
 
 
+def _ablation() -> Grid:
+    cells = [("sparse", 100, 100), ("moderate", 100, 100), ("dense", 100, 100), ("dense", 1000, 30)]
+    clean = asdict(PROFILES["clean"])
+    variants: list[tuple[tuple[str, object], ...]] = [()]
+    variants += [((name, clean[name]),) for name in asdict(PROFILES["paper"])]
+    return Grid(
+        "ablation",
+        tuple(Cell(d, m, n, None, "paper", v) for v in variants for d, m, n in cells),
+        ("none", "random"),
+    )
+
+
+GRIDS["ablation"] = _ablation()
+
 #: Pruners a grid may name; those not installed yet (``learned`` before its issue) are left out.
 KNOWN_PRUNERS = ("none", "random", "learned")
-_CELL_KEYS = {"density": str, "moves": int, "episodes": int, "growth_budget": int}
+_CELL_KEYS = {"density": str, "moves": int, "episodes": int, "growth_budget": int, "rules": str, "set": dict}
 MAX_SEED = 2**63 - 1
 
 
@@ -98,6 +122,8 @@ def _typed(value: object, kind: type, where: str) -> object:
         raise GridError(f"{where} must be an integer, got {value!r}")
     if kind is str and not isinstance(value, str):
         raise GridError(f"{where} must be a string, got {value!r}")
+    if kind is dict and not isinstance(value, dict):
+        raise GridError(f"{where} must be a table of rule fields, e.g. {{ node_clearance = 5 }}, got {value!r}")
     return value
 
 
@@ -127,9 +153,10 @@ def load_grid(spec: str) -> Grid:
     for k, table in enumerate(configs):
         where = f"grid file {path}: config {k + 1}"
         if not isinstance(table, dict) or set(table) - set(_CELL_KEYS) or not {"density", "moves", "episodes"} <= set(table):
-            raise GridError(f"{where}: keys must be density, moves, episodes and optionally growth_budget")
+            raise GridError(f"{where}: keys must be density, moves, episodes and optionally growth_budget, rules, set")
         values = {key: _typed(v, _CELL_KEYS[key], f"{where}: {key}") for key, v in table.items()}
-        cells.append(Cell(**values))
+        sets = tuple(sorted(values.pop("set", {}).items()))
+        cells.append(Cell(**values, sets=sets))
     return Grid(path.stem, tuple(cells), tuple(dict.fromkeys(pruners)), int(seed))
 
 
@@ -138,12 +165,31 @@ def scaled(episodes: int, scale: float) -> int:
     return max(1, round(episodes * scale))
 
 
+def cell_rules(cell: Cell, default: Rules) -> Rules:
+    """The rules of a cell: its own profile and fields, else the sweep's (``--rules``/``--set``)."""
+    if cell.rules is None and not cell.sets:
+        return default
+    base = PROFILES[cell.rules] if cell.rules in PROFILES else None
+    if cell.rules is not None and base is None:
+        raise GridError(f"unknown rules profile {cell.rules!r} in {cell}; accepted: {', '.join(PROFILES)}")
+    try:
+        return (base or default).override(dict(cell.sets))
+    except ValueError as err:
+        raise GridError(f"{err} (in {cell})") from None
+
+
 def plan(
-    grid: Grid, scale: float = 1.0, time_limit_s: float | None = None, checkpoint: str | None = None
+    grid: Grid,
+    scale: float = 1.0,
+    time_limit_s: float | None = None,
+    checkpoint: str | None = None,
+    rules: Rules | None = None,
 ) -> tuple[list[Unit], list[str]]:
     """All units of the grid (config-major, then episode, then pruner) and the pruners left out
     because they are not available in this installation. ``checkpoint`` is the learned
-    pruner's checkpoint label (None: learned is left out)."""
+    pruner's checkpoint label (None: learned is left out); ``rules`` the rules of every cell
+    that names none (default: the paper profile)."""
+    rules = rules or make_rules("paper")
     if not scale > 0:
         raise GridError(f"--episodes-scale must be > 0, got {scale}")
     most = max(scaled(c.episodes, scale) for c in grid.cells)
@@ -156,7 +202,9 @@ def plan(
         if cell.episodes <= 0:
             raise GridError(f"episodes must be positive, got {cell.episodes} for {cell}")
         try:
-            config = make_sim_config(cell.density, cell.moves, cell.growth_budget, time_limit_s=time_limit_s)
+            config = make_sim_config(
+                cell.density, cell.moves, cell.growth_budget, time_limit_s=time_limit_s, rules=cell_rules(cell, rules)
+            )
         except ValueError as err:
             raise GridError(f"{err} (in {cell})") from None
         for i in range(scaled(cell.episodes, scale)):
@@ -215,9 +263,10 @@ def run_sweep(
     time_limit_s: float | None = None,
     progress: bool = True,
     checkpoint: str | None = None,
+    rules: Rules | None = None,
 ) -> SweepOutcome:
     """Run the units of ``grid`` not yet in ``out_dir``; see the module docstring."""
-    units, missing = plan(grid, scale, time_limit_s, checkpoint)
+    units, missing = plan(grid, scale, time_limit_s, checkpoint, rules)
     with folder_lock(out_dir):
         done = done_keys(out_dir)
         digests: dict[SimConfig, str] = {}

@@ -34,6 +34,14 @@ from graphsparse_cli.sim.rng import uniform
 ROOT = 0
 NONE = -1
 
+
+@njit(cache=True, inline="always")
+def node_pixel(v, size):
+    """A node's pixel index along an axis of ``size`` px: rounded, and at most ``size - 1`` (the
+    authors' bounds admit nodes in (size - 0.5, size), whose rounded pixel their buffer
+    arithmetic aliases into the next row; our rule takes the last column / row)."""
+    return min(pixel_of(v), size - 1)
+
 # Indices of Tree.meta.
 M_TOTAL, M_ALIVE, M_STACK, M_DIRTY, M_STAMP, M_GRID, M_GROWN, M_INVALIDATED = range(8)
 M_PRUNED, M_GROWTH_FAILURES, M_LEVELS = 8, 9, 10
@@ -326,7 +334,7 @@ def add_node(tree, flags, x, y, p):
     tree.meta[M_TOTAL] = i + 1
     tree.meta[M_ALIVE] += 1
     tree.meta[M_GROWN] += 1
-    if not flags[pixel_of(y), pixel_of(x)] & NEAR_FREE:
+    if not flags[node_pixel(y, flags.shape[0]), node_pixel(x, flags.shape[1])] & NEAR_FREE:
         s = tree.meta[M_STACK]
         tree.frontier_stack[s] = i
         tree.meta[M_STACK] = s + 1
@@ -523,7 +531,7 @@ def grow(tree, flags, rng, k, step, max_tries, check_reach=True):
         meta[M_TOTAL] = i + 1
         meta[M_ALIVE] += 1
         meta[M_GROWN] += 1
-        if not flags[pixel_of(y), pixel_of(x)] & NEAR_FREE:
+        if not flags[node_pixel(y, h), node_pixel(x, w)] & NEAR_FREE:
             top = meta[M_STACK]
             frontier_stack[top] = i
             meta[M_STACK] = top + 1
@@ -552,7 +560,7 @@ def grow(tree, flags, rng, k, step, max_tries, check_reach=True):
                     continue
             elif not (0.0 <= nx <= w - 1 and 0.0 <= ny <= h - 1):
                 continue
-            f = flags[pixel_of(ny), pixel_of(nx)]
+            f = flags[node_pixel(ny, h), node_pixel(nx, w)]
             if f & NEAR_OBSTACLE or (check_reach and not f & NEAR_EXPLORED):
                 continue
             append(nx, ny, near)
@@ -570,7 +578,7 @@ def node_invalid(tree, flags, mode, i):
     (the corridor rule of ``mode``, km.mode)."""
     x = tree.xy[i, 0]
     y = tree.xy[i, 1]
-    if flags[pixel_of(y), pixel_of(x)] & NEAR_OBSTACLE:
+    if flags[node_pixel(y, flags.shape[0]), node_pixel(x, flags.shape[1])] & NEAR_OBSTACLE:
         return True
     p = tree.parent[i]
     return corridor_blocked(flags, mode, x, y, tree.xy[p, 0], tree.xy[p, 1])
@@ -689,7 +697,7 @@ def invalidate(tree, km, clearance, subtree):
 @njit(cache=True)
 def is_frontier(tree, flags, i):
     """A frontier node has no observed free pixel within the frontier radius (SPEC 3)."""
-    return not flags[pixel_of(tree.xy[i, 1]), pixel_of(tree.xy[i, 0])] & NEAR_FREE
+    return not flags[node_pixel(tree.xy[i, 1], flags.shape[0]), node_pixel(tree.xy[i, 0], flags.shape[1])] & NEAR_FREE
 
 
 @njit(cache=True)

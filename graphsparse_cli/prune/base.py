@@ -93,29 +93,6 @@ class RandomPruner(Pruner):
         return self._rng.random(len(view.node_ids))
 
 
-def _learned(checkpoint: str | None) -> Pruner:
-    # Imported on first use: torch is only loaded by runs that need the learned pruner.
-    from graphsparse_cli.prune.learned import LearnedPruner
-
-    return LearnedPruner(checkpoint)
-
-
-#: name -> factory taking the checkpoint (only ``learned`` reads it).
-PRUNERS: dict[str, Callable[[str | None], Pruner]] = {
-    "none": lambda checkpoint=None: NonePruner(),
-    "random": lambda checkpoint=None: RandomPruner(),
-    "learned": _learned,
-}
-
-
-def make_pruner(name: str, checkpoint: str | None = None) -> Pruner:
-    """The pruner called ``name``; ``checkpoint`` selects the learned pruner's weights
-    (None or ``shipped:<file>`` = the checkpoint shipped in the package)."""
-    if name not in PRUNERS:
-        raise ValueError(f"unknown pruner {name!r}; accepted: {', '.join(PRUNERS)}")
-    return PRUNERS[name](checkpoint)
-
-
 def prune_budget(size_now: int, size_after_last_prune: int, prune_frac: float, prunable: int) -> int:
     """``floor(lambda_f * growth)`` since the last prune, within ``[0, prunable]`` (SPEC 5)."""
     growth = size_now - size_after_last_prune

@@ -11,7 +11,6 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from graphsparse_cli.explore import rrt
 from graphsparse_cli.sim.knownmap import FREE_SEEN, OBSTACLE_KNOWN, KnownMap, cast_fov, line_cells, pixel_of
 
 UNKNOWN = (0, 0, 0)
@@ -39,8 +38,11 @@ def _line(out, cells, x0, y0, x1, y1):
         _put(out, cells[k, 0], cells[k, 1], GRAPH)
 
 
+NO_PARENT = -1
+
+
 @njit(cache=True)
-def _draw(km, tree, rx, ry, heading, out):
+def _draw(km, xy, parent, ids, rx, ry, heading, out):
     flags = km.flags
     h, w = flags.shape
     km.fov_buf[:] = 0
@@ -56,18 +58,17 @@ def _draw(km, tree, rx, ry, heading, out):
                 _put(out, x, y, FREE)
             else:
                 _put(out, x, y, UNKNOWN)
-    # The graph: alive nodes through the cell buckets (no scan of dead ids).
+    # The graph: the given (alive) node ids only, no scan of dead ids.
     cells = np.empty((h + w + 1, 2), dtype=np.int32)
-    for c in range(tree.cell_count.shape[0]):
-        for slot in range(tree.cell_count[c]):
-            i = tree.cell_ids[c, slot]
-            p = tree.parent[i]
-            xi = pixel_of(tree.xy[i, 0])
-            yi = pixel_of(tree.xy[i, 1])
-            if p != rrt.NONE:
-                _line(out, cells, xi, yi, pixel_of(tree.xy[p, 0]), pixel_of(tree.xy[p, 1]))
-            else:
-                _put(out, xi, yi, GRAPH)
+    for k in range(ids.shape[0]):
+        i = ids[k]
+        p = parent[i]
+        xi = pixel_of(xy[i, 0])
+        yi = pixel_of(xy[i, 1])
+        if p != NO_PARENT:
+            _line(out, cells, xi, yi, pixel_of(xy[p, 0]), pixel_of(xy[p, 1]))
+        else:
+            _put(out, xi, yi, GRAPH)
     px = pixel_of(rx)
     py = pixel_of(ry)
     for oy in range(-ROBOT_RADIUS, ROBOT_RADIUS + 1):
@@ -77,16 +78,20 @@ def _draw(km, tree, rx, ry, heading, out):
 
 
 def render_frame(
-    km: KnownMap, tree: rrt.Tree, robot_xy: tuple[float, float], heading: float,
-    out: np.ndarray | None = None,
+    km: KnownMap, node_xy: np.ndarray, node_parent: np.ndarray, node_ids: np.ndarray,
+    robot_xy: tuple[float, float], heading: float, out: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Render the known map, the tree and the robot into ``out`` (uint8[H, W, 3], RGB)."""
+    """Render the known map, the graph and the robot into ``out`` (uint8[H, W, 3], RGB).
+
+    The graph comes as arrays (the renderer knows no tree type): ``node_xy`` float64[cap, 2]
+    and ``node_parent`` int32[cap] indexed by node id (-1: no parent), ``node_ids`` int32[n] the
+    ids to draw, each with the edge to its parent."""
     h, w = km.flags.shape
     if out is None:
         out = np.empty((h, w, 3), dtype=np.uint8)
     elif out.shape != (h, w, 3) or out.dtype != np.uint8:
         raise ValueError(f"frame buffer must be uint8[{h}, {w}, 3], got {out.dtype}{list(out.shape)}")
-    _draw(km, tree, float(robot_xy[0]), float(robot_xy[1]), float(heading), out)
+    _draw(km, node_xy, node_parent, node_ids, float(robot_xy[0]), float(robot_xy[1]), float(heading), out)
     return out
 
 

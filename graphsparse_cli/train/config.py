@@ -13,8 +13,11 @@ Presets
            equal to the random pruner's to every digit); every other PPO setting is Table II's.
 ``tiny``   Seconds, for tests: a 16-wide one-layer agent on 10-move episodes.
 
-Every field can be overridden from a TOML file (sections ``[agent]``, ``[ppo]``, ``[run]``) and
-then from ``--set section.field=value``; the resolved config is saved with the run.
+Every field can be overridden from a TOML file (sections ``[agent]``, ``[ppo]``, ``[run]``,
+``[sim]``) and then from ``--set section.field=value``; the resolved config is saved with the
+run. ``[sim]`` holds the simulation rules (SPEC v2, :class:`graphsparse_cli.config.Rules`): the
+``paper`` profile by default (``gsparse train --rules clean`` for the v1 rules). A saved config
+without it comes from before the profiles existed, when every run used the ``clean`` rules.
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from graphsparse_cli.agent.config import AgentConfig, require_positive_fields
-from graphsparse_cli.config import Density
+from graphsparse_cli.config import PROFILES, Density, Rules
 
 
 @dataclass(frozen=True)
@@ -103,18 +106,20 @@ class TrainConfig:
     agent: AgentConfig = field(default_factory=AgentConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
     run: RunConfig = field(default_factory=RunConfig)
+    sim: Rules = field(default_factory=Rules)
 
     def to_dict(self) -> dict:
         run = asdict(self.run)
         run["density"] = self.run.density.value
-        return {"preset": self.preset, "agent": self.agent.to_dict(), "ppo": asdict(self.ppo), "run": run}
+        return {"preset": self.preset, "agent": self.agent.to_dict(), "ppo": asdict(self.ppo), "run": run, "sim": asdict(self.sim)}
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=2, sort_keys=True)
 
     @classmethod
     def from_dict(cls, d: dict) -> "TrainConfig":
-        return cls(d["preset"], AgentConfig(**d["agent"]), PPOConfig(**d["ppo"]), RunConfig(**d["run"]))
+        sim = Rules(**d["sim"]) if "sim" in d else PROFILES["clean"]  # runs before the profiles: v1 rules
+        return cls(d["preset"], AgentConfig(**d["agent"]), PPOConfig(**d["ppo"]), RunConfig(**d["run"]), sim)
 
 
 PRESETS: dict[str, TrainConfig] = {
@@ -133,7 +138,7 @@ PRESETS: dict[str, TrainConfig] = {
     ),
 }
 
-SECTIONS = ("agent", "ppo", "run")
+SECTIONS = ("agent", "ppo", "run", "sim")
 
 
 class ConfigError(ValueError):
@@ -190,6 +195,12 @@ def apply_overrides(cfg: TrainConfig, overrides: dict[str, dict[str, object]]) -
         if section not in SECTIONS:
             raise ConfigError(f"unknown config section {section!r}; accepted: {', '.join(SECTIONS)}")
         current = _section(cfg, section)
+        if section == "sim":
+            try:
+                cfg = replace(cfg, sim=current.override(values))
+            except ValueError as err:
+                raise ConfigError(str(err)) from None
+            continue
         fields = {f.name: f for f in dataclasses.fields(current)}
         names = set(fields)
         changes = {}
@@ -230,10 +241,14 @@ def load_toml(path: Path) -> dict[str, dict[str, object]]:
     return data
 
 
-def resolve(preset: str, toml_path: Path | None = None, sets: list[str] | None = None) -> TrainConfig:
+def resolve(
+    preset: str, toml_path: Path | None = None, sets: list[str] | None = None, rules: str = "paper"
+) -> TrainConfig:
     if preset not in PRESETS:
         raise ConfigError(f"unknown preset {preset!r}; accepted: {', '.join(PRESETS)}")
-    cfg = PRESETS[preset]
+    if rules not in PROFILES:
+        raise ConfigError(f"unknown rules profile {rules!r}; accepted: {', '.join(PROFILES)}")
+    cfg = replace(PRESETS[preset], sim=PROFILES[rules])
     if toml_path is not None:
         cfg = apply_overrides(cfg, load_toml(toml_path))
     if sets:

@@ -80,7 +80,7 @@ def resolve_device(device: str) -> torch.device:
 
 
 def sim_config_of(cfg: TrainConfig) -> SimConfig:
-    return make_sim_config(cfg.run.density.value, cfg.run.moves)
+    return make_sim_config(cfg.run.density.value, cfg.run.moves, rules=cfg.sim)
 
 
 def reward_of(cfg: TrainConfig) -> Reward:
