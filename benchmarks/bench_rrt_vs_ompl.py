@@ -1,8 +1,9 @@
 """RRT growth speed, ours (numba) vs OMPL's RRT (pip ``ompl`` Python bindings), in one run.
 
-Both grow a tree from ``world.start`` on the same fully known dense 250 x 250 world with the
-same rule: a node is valid iff its pixel ``floor(v + 0.5)`` is inside the map and has no
-obstacle within 5 px (Euclidean, pixel centres). Step / range 1 px, no goal bias, an unreachable
+Both grow a tree from ``world.start`` on the same fully known 250 x 250 world (``--density``,
+default dense: the spicy walls of SPEC 1, start (132, 36)) with the same rule: a node is valid
+iff its pixel ``floor(v + 0.5)`` is inside the map and has no obstacle within ``--clearance`` px
+(default 2, the paper rules' node clearance; Euclidean, pixel centres). Step / range 1 px, no goal bias, an unreachable
 goal (OMPL adds a sample nearer than 1 px as is; ours always steps 1 px). Timed: the growth
 loop only (sampling, nearest neighbour, validity, failed tries included), as new nodes/s.
 Each of ``--repeats`` rounds grows OMPL to about ``--nodes`` new nodes, then ours to the same
@@ -10,7 +11,7 @@ count (both rates fall as the tree grows, so compare at equal sizes only); the p
 is the median of the per-round ratios.
 
 Run:  cd /work/main && /work/venv/bin/python benchmarks/bench_rrt_vs_ompl.py \
-      [--seed 0] [--nodes 50000] [--repeats 5]
+      [--seed 0] [--nodes 50000] [--repeats 5] [--density dense] [--clearance 2]
 Last line: ``rrt_growth_speedup_vs_ompl: <ours / ompl>x``.
 """
 
@@ -29,7 +30,7 @@ from ompl import util as ou
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # repo root
 
-from graphsparse_cli.config import TreeConfig, WorldConfig
+from graphsparse_cli.config import PROFILES, TreeConfig, WorldConfig
 from graphsparse_cli.explore import rrt
 from graphsparse_cli.sim.knownmap import (
     NEAR_EXPLORED,
@@ -67,12 +68,13 @@ def valid_mask(obstacles: np.ndarray, clearance: float) -> np.ndarray:
     return ~near
 
 
-def bench_ours(world, n_nodes: int, tcfg: TreeConfig) -> tuple[int, float]:
-    km = new_known_map(world.obstacles, tree=tcfg)
+def bench_ours(world, n_nodes: int, tcfg: TreeConfig, clearance: int) -> tuple[int, float]:
+    # the clean rules' Euclidean disks, at the given clearance: the same rule as OMPL's checker
+    km = new_known_map(world.obstacles, tree=tcfg, rules=PROFILES["clean"].override({"node_clearance": clearance}))
     _reveal_all(km)
-    flags = km.flags  # same rule as OMPL's checker:
+    flags = km.flags
     ok = ((flags & NEAR_OBSTACLE) == 0) & ((flags & NEAR_EXPLORED) != 0)
-    assert np.array_equal(ok, valid_mask(world.obstacles, tcfg.obstacle_clearance))
+    assert np.array_equal(ok, valid_mask(world.obstacles, clearance))
     h, w = flags.shape
     warm = rrt.new_tree(world.start, w, h, tcfg.cell_size)  # JIT warm-up, untimed
     rrt.grow(rrt.reserve(warm, 100), flags, make_state(np.random.SeedSequence(1)), 100, 1.0, 1000)
@@ -142,18 +144,20 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--nodes", type=int, default=50_000, help="tree size to grow (both)")
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--density", default="dense", choices=["sparse", "moderate", "dense", "open"])
+    ap.add_argument("--clearance", type=int, default=2)
     args = ap.parse_args()
     tcfg = TreeConfig()
     ou.setLogLevel(ou.LOG_WARN)
     ou.RNG.setSeed(args.seed + 1)  # once per process (OMPL refuses later re-seeding)
-    world = make_world(args.seed, WorldConfig(density="dense"))
-    print(f"world: seed {args.seed}, dense, {world.obstacles.shape[1]}x{world.obstacles.shape[0]}"
-          f", start {world.start}, clearance {tcfg.obstacle_clearance} px, step 1 px")
+    world = make_world(args.seed, WorldConfig(density=args.density))
+    print(f"world: seed {args.seed}, {args.density}, {world.obstacles.shape[1]}x{world.obstacles.shape[0]}"
+          f", start {world.start}, clearance {args.clearance} px, step 1 px")
     rate_o, rate_u = [], []
     for _ in range(args.repeats):  # interleaved, so both sides see the same machine load
-        n, t = bench_ompl(world, args.nodes, tcfg.obstacle_clearance)
+        n, t = bench_ompl(world, args.nodes, args.clearance)
         rate_o.append(n / t)
-        n_u, t_u = bench_ours(world, n, tcfg)
+        n_u, t_u = bench_ours(world, n, tcfg, args.clearance)
         rate_u.append(n_u / t_u)
         print(f"  {n} nodes: ompl {t:.3f} s = {n / t:,.0f} nodes/s, "
               f"ours {t_u:.3f} s = {n_u / t_u:,.0f} nodes/s")

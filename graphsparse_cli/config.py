@@ -86,8 +86,9 @@ class Rules:
     growth attempts apart; ``random_scope`` the random pruner ranks the whole tree / patch-wise.
     ``preloop_step``: one explorer step before the first timestep, unpruned, counted in the
     budget (the authors' evaluation loop).
-    Not emulated: the authors' 30 s wall-clock timeout (``EpisodeConfig.time_limit_s`` is the
-    opt-in wall-clock limit of our own runs, not a model of theirs).
+    ``timeout_model``: opt-in (false in both profiles): end the episode where the authors' 30 s
+    timeout would, by a cost model of their loops (:mod:`graphsparse_cli.explore.cost`); every
+    row carries the modelled times either way.
     """
 
     start: str = "fixed"
@@ -111,6 +112,7 @@ class Rules:
     budget: str = "counter"
     random_scope: str = "global"
     preloop_step: bool = True
+    timeout_model: bool = False
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -190,7 +192,7 @@ PROFILES["clean"] = Rules(
     reported_coverage="final", node_clearance=5, disks="euclidean", bounds="centres", first_step_skips_reach=False,
     invalidation="reparent", reanchor=False, visited_exclusion=False, candidate_order="newest", corridor="2px",
     fallback_target="nearest", travel="substep", walk_off=False, budget="separate", random_scope="patch",
-    preloop_step=False,
+    preloop_step=False, timeout_model=False,
 )  # fmt: skip
 
 

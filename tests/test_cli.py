@@ -36,6 +36,11 @@ def run(argv, capsys):
         (["--pruner", "magic"], "accepted"),
         (["--time-limit", "0"], "> 0"),
         (["--moves", "abc"], "integer"),
+        (["--rules", "fancy"], "accepted: paper, clean"),
+        (["--set", "sim.warp=1"], "unknown setting sim.warp"),
+        (["--set", "sim.node_clearance=two"], "takes an integer"),
+        (["--set", "sim.walk_off=maybe"], "true or false"),
+        (["--set", "node_clearance=5"], "sim.field=value"),
     ],
 )
 def test_bad_eval_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, args, says):
@@ -155,3 +160,22 @@ def test_more_bad_input(tmp_path, capsys, args, says):
     code, _, err = run(argv + args, capsys)
     assert code == 2 and says in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "res").exists()
+
+
+@pytest.mark.parametrize("command", [["render"], ["sweep", "--grid", "table1"]])
+def test_bad_rules_on_render_and_sweep(tmp_path, capsys, command):
+    out = tmp_path / "res"
+    code, _, err = run([*command, "--out", str(out), "--rules", "fancy"], capsys)
+    assert code == 2 and "accepted: paper, clean" in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_eval_rows_carry_the_rules(tmp_path, capsys):
+    out = tmp_path / "res"
+    args = ["eval", "--out", str(out), "--episodes", "2", "--moves", "8", "--pruner", "none", "--workers", "1",
+            "--no-progress", "--density", "sparse", "--set", "sim.node_clearance=3"]  # fmt: skip
+    code, stdout, _ = run(args, capsys)
+    assert code == 0 and "rules paper+node_clearance=3" in stdout
+    rows = pl.read_parquet(out / "episodes-*.parquet")
+    assert rows["rules"].to_list() == ["paper+node_clearance=3"] * 2
+    assert rows["rule_node_clearance"].to_list() == [3, 3] and rows["rule_travel"].to_list() == ["authors"] * 2

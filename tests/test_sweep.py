@@ -147,3 +147,38 @@ def test_learned_rows_carry_their_checkpoint_and_resume_by_it(tmp_path):
     other.write_bytes(ckpt.read_bytes())
     third = run_sweep(grid, out, LocalPool(1), progress=False, checkpoint=str(other))
     assert third.skipped == 2 and len(third.run.rows) == 2  # another checkpoint: its own rows
+
+
+def test_toml_cells_take_rules_and_rule_fields(tmp_path):
+    from graphsparse_cli.experiments.sweep import load_grid, plan
+
+    grid_file = tmp_path / "g.toml"
+    grid_file.write_text(
+        'pruners = ["none"]\n[[config]]\ndensity = "dense"\nmoves = 5\nepisodes = 1\nrules = "clean"\n'
+        '[[config]]\ndensity = "dense"\nmoves = 5\nepisodes = 1\nset = { walk_off = false }\n'
+    )
+    units, _ = plan(load_grid(str(grid_file)))
+    assert [u.config.rules.label() for u in units] == ["clean", "paper+walk_off=false"]
+    grid_file.write_text('pruners = ["none"]\n[[config]]\ndensity = "dense"\nmoves = 5\nepisodes = 1\nset = { warp = 1 }\n')
+    with pytest.raises(GridError, match="unknown setting sim.warp"):
+        plan(load_grid(str(grid_file)))
+
+
+def test_ablation_grid_is_leave_one_out_from_paper():
+    from dataclasses import asdict
+
+    from graphsparse_cli.config import PROFILES
+    from graphsparse_cli.experiments.sweep import GRIDS, cell_rules
+
+    grid = GRIDS["ablation"]
+    paper = PROFILES["paper"]
+    labels = {cell_rules(c, paper).label() for c in grid.cells}
+    differing = [k for k, v in asdict(PROFILES["clean"]).items() if v != getattr(paper, k)]
+    assert "paper" in labels and len(labels) == 1 + len(differing)
+    for cell in grid.cells:
+        rules = cell_rules(cell, paper)
+        changed = [k for k in asdict(rules) if getattr(rules, k) != getattr(paper, k)]
+        assert len(changed) <= 1 and all(getattr(rules, k) == getattr(PROFILES["clean"], k) for k in changed)
+    assert grid.pruners == ("none", "random")
+    assert {(c.density, c.moves, c.episodes) for c in grid.cells} == {
+        ("sparse", 100, 100), ("moderate", 100, 100), ("dense", 100, 100), ("dense", 1000, 30)}

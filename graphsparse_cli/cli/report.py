@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Optional
 
 import typer
 
@@ -20,10 +20,13 @@ def report_command(
         Path, typer.Option(help="Parquet dataset folder (episodes-*.parquet and traces-*.parquet).")
     ] = DEFAULT_RESULTS,
     out: Annotated[Path, typer.Option(help="Folder for the report; existing files are never overwritten.")] = DEFAULT_OUT,
+    ablation: Annotated[
+        Optional[Path], typer.Option(help="Dataset of gsparse sweep --grid ablation: adds ablation.md and its figures.")
+    ] = None,
 ) -> int:
     """Write Table I (md, csv), Fig. 3, Fig. 4, the graph-size figure and report.md; print Table I."""
     try:
-        outcome = build_report(results, out)
+        outcome = build_report(results, out, ablation)
     except ResultsError as err:
         raise usage_error(str(err)) from None
     except FileExistsError as err:

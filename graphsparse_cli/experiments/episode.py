@@ -38,6 +38,7 @@ END_GROWTH = "growth_attempts"
 END_COVERAGE = "coverage"
 END_TIME = "time_limit"
 END_COUNTER = "counter"
+END_TIMEOUT_MODEL = "timeout_model"
 
 
 @njit(cache=True)
@@ -196,6 +197,8 @@ class Episode:
             self.end_reason = END_GROWTH
         if self.end_reason is None and ep.time_limit_s is not None and time.perf_counter() - self._started >= ep.time_limit_s:
             self.end_reason = END_TIME
+        if self.end_reason is None and self.config.rules.timeout_model and ex.model_timed_out:
+            self.end_reason = END_TIMEOUT_MODEL
 
     def _check_counter(self) -> None:
         ep = self.config.episode
@@ -259,6 +262,9 @@ def run_episode(
         "coverage_gain_pct": final - initial,
         "moves": ex.moves,
         "budget_counter": ex.counter,
+        "model_whole_s": ex.model_whole_s,
+        "model_max_step_s": ex.model_max_step_s,
+        "model_timed_out": ex.model_timed_out,
         "growth_attempts": ex.growth_attempts,
         "timesteps": ep.timesteps,
         "end_reason": ep.end_reason,

@@ -38,6 +38,7 @@ import graphsparse_cli
 from graphsparse_cli.experiments import figures
 from graphsparse_cli.experiments.render import write_png
 from graphsparse_cli.experiments.results import ResultsError, prepare_output_dir, write_bytes_new
+from graphsparse_cli.experiments.ablation import ablation_figure, ablation_frame, ablation_markdown
 from graphsparse_cli.experiments.summary import CONFIG_KEYS, summarize
 
 #: The paper's Table I: final explored area (%), (mean, std), by pruner and (density, lambda_M).
@@ -76,7 +77,7 @@ PRUNER_COLORS: dict[str, figures.Color] = {"none": (70, 70, 70), "random": (14, 
 MIN_EPISODES = 2  # a std (and an SE) needs two episodes
 
 EPISODE_REQUIRED = [
-    "run_id", "config_hash", "pruner", "checkpoint", *CONFIG_KEYS, "episode", "seed", "version",
+    "run_id", "config_hash", "pruner", "checkpoint", *[k for k in CONFIG_KEYS if k != "rules"], "episode", "seed", "version",
     "coverage_pct", "nodes_mean", "nodes_end", "nodes_pruned", "moves", "wall_s",
 ]  # fmt: skip
 TRACE_REQUIRED = ["run_id", "config_hash", "pruner", "density", "max_moves", "episode", "seed", "moves", "nodes"]
@@ -91,7 +92,10 @@ FIG3 = "fig3_pp_difference.png"
 FIG4 = "fig4_speedup.png"
 GRAPH_SIZE = "graph_size.png"
 REPORT_MD = "report.md"
-TARGETS = (TABLE_MD, TABLE_CSV, FIG3, FIG4, GRAPH_SIZE, REPORT_MD)
+ABLATION_MD = "ablation.md"
+ABLATION_NONE = "ablation_none.png"
+ABLATION_GAP = "ablation_gap.png"
+TARGETS = (TABLE_MD, TABLE_CSV, FIG3, FIG4, GRAPH_SIZE, REPORT_MD, ABLATION_MD, ABLATION_NONE, ABLATION_GAP)
 
 
 @dataclass(frozen=True)
@@ -153,8 +157,8 @@ def read_kind(results_dir: Path, prefix: str, required: list[str]) -> pl.DataFra
         missing = [c for c in required if c not in names]
         if missing:
             raise ResultsError(f"{path} lacks column(s) {', '.join(missing)}")
-    try:
-        frame = pl.read_parquet(results_dir / pattern)
+    try:  # file by file: rows from before the rule profiles lack the rule columns
+        frame = pl.concat([with_rules(pl.read_parquet(path)) for path in files], how="diagonal_relaxed")
     except (pl.exceptions.PolarsError, OSError) as err:
         raise ResultsError(f"cannot read {results_dir / pattern}: {first_line(err)}") from None
     if frame.height == 0:
@@ -180,6 +184,13 @@ def load_dataset(results_dir: Path) -> tuple[pl.DataFrame, pl.DataFrame]:
     return episodes, traces
 
 
+def with_rules(frame: pl.DataFrame) -> pl.DataFrame:
+    """Rows written before the rule profiles existed ran the v1 rules: label them ``clean``."""
+    if "rules" in frame.columns:
+        return frame
+    return frame.with_columns(pl.lit("clean").alias("rules"))
+
+
 # ------------------------------------------------------------------------------------ configs
 
 
@@ -199,8 +210,8 @@ def config_frame(episodes: pl.DataFrame) -> pl.DataFrame:
     rank = {d: i for i, d in enumerate(DENSITY_ORDER)}
     configs = configs.with_columns(
         pl.col("density").replace_strict(rank, default=len(rank), return_dtype=pl.Int64).alias("_rank")
-    ).sort(["_rank", "density", "max_moves", "max_growth_attempts", "prune_frac", "time_limit_s"], nulls_last=False)
-    varies = {k: configs[k].n_unique() > 1 for k in ("prune_frac", "time_limit_s")}
+    ).sort(["rules", "_rank", "density", "max_moves", "max_growth_attempts", "prune_frac", "time_limit_s"], nulls_last=False)
+    varies = {k: configs[k].n_unique() > 1 for k in ("rules", "prune_frac", "time_limit_s")}
     varies["max_growth_attempts"] = bool((configs["max_growth_attempts"] != configs["max_moves"]).any())
     labels = [config_label(row, varies) for row in configs.iter_rows(named=True)]
     return configs.drop("_rank").with_columns(pl.Series("config", labels, dtype=pl.String))
@@ -209,6 +220,8 @@ def config_frame(episodes: pl.DataFrame) -> pl.DataFrame:
 def config_label(row: dict, varies: dict[str, bool]) -> str:
     """Short label of one config row; see :func:`config_frame`."""
     parts = [f"{row['density']} {row['max_moves']}"]
+    if varies.get("rules"):
+        parts.append(f"[{row['rules']}]")
     if varies.get("max_growth_attempts"):
         parts.append(f"R{row['max_growth_attempts']}")
     if varies.get("prune_frac"):
@@ -590,6 +603,8 @@ def report_markdown(
         f"{m['cores']} logical cores, {m['os']}, Python {m['python']}.",
         f"- Package version: report by graphsparse-cli {graphsparse_cli.__version__}; rows written by {versions}.",
         f"- Checkpoints: {checkpoints_text(episodes)}.",
+        f"- Rules: {', '.join(sorted(episodes['rules'].unique().to_list()))} (SPEC v2; `paper` is the default). "
+        "The shipped checkpoint `learned-dense-cpu.pt` was trained under `clean` (the v1 rules).",
         f"- Wall-clock limit: {time_limit_text(episodes)}.",
         f"- Episodes per cell: n = {n_cells.min()} to {n_cells.max()} (each cell below gives its n); "
         f"the paper used n = 500 at 100 moves and n = 100 at 1000 and 2000 moves.",
@@ -674,7 +689,7 @@ def check_targets(out_dir: Path) -> dict[str, Path]:
     return targets
 
 
-def build_report(results_dir: Path, out_dir: Path) -> ReportOutcome:
+def build_report(results_dir: Path, out_dir: Path, ablation_dir: Path | None = None) -> ReportOutcome:
     """Read the dataset in ``results_dir`` and write the report files into ``out_dir``.
 
     Everything is computed before anything is written, and nothing is written if any target
@@ -686,6 +701,8 @@ def build_report(results_dir: Path, out_dir: Path) -> ReportOutcome:
         Folder of ``episodes-*.parquet`` and ``traces-*.parquet`` files.
     out_dir : Path
         Folder for the report (created if missing).
+    ablation_dir : Path, optional
+        Dataset of ``gsparse sweep --grid ablation``: adds ``ablation.md`` and its two figures.
 
     Returns
     -------
@@ -729,12 +746,27 @@ def build_report(results_dir: Path, out_dir: Path) -> ReportOutcome:
     else:
         images[GRAPH_SIZE] = graph_size_figure(curves, configs, pruners)
 
-    written = [TABLE_MD, TABLE_CSV, *[n for n in (FIG3, FIG4, GRAPH_SIZE) if n in images], REPORT_MD]
+    ablation_text = None
+    if ablation_dir is not None:
+        ablation_rows, _ = drop_repeats(read_kind(Path(ablation_dir), "episodes", EPISODE_REQUIRED))
+        frame = ablation_frame(ablation_rows)
+        if frame.height == 0:
+            raise ResultsError(f"{ablation_dir} holds no ablation rows (paper profile and its variants, none and random)")
+        ablation_text = ablation_markdown(frame)
+        images[ABLATION_NONE] = ablation_figure(frame, "none_pp", "Rule ablation: unpruned (none) coverage shift")
+        images[ABLATION_GAP] = ablation_figure(frame, "gap_pp", "Rule ablation: shift of the random - none gap")
+    figures = (FIG3, FIG4, GRAPH_SIZE, ABLATION_NONE, ABLATION_GAP)
+    written = [TABLE_MD, TABLE_CSV, *[n for n in figures if n in images], REPORT_MD]
+    if ablation_text is not None:
+        written.insert(-1, ABLATION_MD)
     texts = {
         TABLE_MD: "# Table I: final explored area (%, mean +- std)\n\n" + table1_markdown(table) + "\n",
         TABLE_CSV: table.write_csv(),
         REPORT_MD: report_markdown(results_dir, episodes, table, reduction, grid, written, skipped, dropped),
     }
+    if ablation_text is not None:
+        texts[ABLATION_MD] = ablation_text
+        texts[REPORT_MD] += f"\n## Rule ablation\n\nFrom `{ablation_dir}`: see `{ABLATION_MD}`, `{ABLATION_NONE}`, `{ABLATION_GAP}`.\n"
     prepare_output_dir(out_dir)
     files = []
     for name in written:

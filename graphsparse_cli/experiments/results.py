@@ -26,6 +26,16 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+def _rule_columns() -> list[tuple[str, pa.DataType, str]]:
+    """One column per rule field (``rule_<field>``), typed as the field."""
+    from dataclasses import fields
+
+    from graphsparse_cli.config import Rules
+
+    kinds = {"bool": pa.bool_(), "int": pa.int64(), "float": pa.float64(), "str": pa.string()}
+    return [(f"rule_{f.name}", kinds[str(f.type)], f"rule field {f.name} (SPEC v2)") for f in fields(Rules)]
+
+
 #: (column, type, meaning). The README's schema section is generated from these lists.
 EPISODE_COLUMNS: list[tuple[str, pa.DataType, str]] = [
     ("run_id", pa.string(), "id of the run that wrote the row: UTC time, config hash, random suffix"),
@@ -41,11 +51,15 @@ EPISODE_COLUMNS: list[tuple[str, pa.DataType, str]] = [
     ("config_hash", pa.string(), "hash of the resolved simulation config"),
     ("episode", pa.int64(), "episode index i within the run"),
     ("seed", pa.int64(), "world seed (base seed + i), shared by every pruner"),
-    ("coverage_pct", pa.float64(), "final observed free pixels / free pixels, %"),
+    ("coverage_pct", pa.float64(), "the reported coverage, %: the gain (paper rules) or the final coverage (clean)"),
+    ("coverage_initial_pct", pa.float64(), "observed free / free pixels before the first timestep (after the scan), %"),
+    ("coverage_final_pct", pa.float64(), "observed free pixels / free pixels at the end, %"),
+    ("coverage_gain_pct", pa.float64(), "final - initial coverage, pp"),
     ("moves", pa.int64(), "moves made"),
     ("growth_attempts", pa.int64(), "growth attempts used"),
     ("timesteps", pa.int64(), "pruning decisions (timesteps)"),
-    ("end_reason", pa.string(), "coverage | moves | growth_attempts | time_limit"),
+    ("budget_counter", pa.int64(), "the one-counter budget: 1 + growth attempts summed over explorer steps"),
+    ("end_reason", pa.string(), "coverage | moves | growth_attempts | counter | time_limit | timeout_model"),
     ("nodes_end", pa.int64(), "alive tree nodes at the end"),
     ("nodes_peak", pa.int64(), "most alive nodes after any move"),
     ("nodes_mean", pa.float64(), "alive nodes averaged over timesteps"),
@@ -58,6 +72,11 @@ EPISODE_COLUMNS: list[tuple[str, pa.DataType, str]] = [
     ("wall_s", pa.float64(), "wall time of the episode, s"),
     ("sim_s", pa.float64(), "of which simulation (explorer steps), s"),
     ("pruner_s", pa.float64(), "of which pruning (scoring, selection, deletion), s"),
+    ("model_whole_s", pa.int64(), "the authors' timeout clock by the cost model: whole seconds summed over steps"),
+    ("model_max_step_s", pa.float64(), "the cost model's longest step, s"),
+    ("model_timed_out", pa.bool_(), "whether the authors' 30 s timeout would have ended the episode (cost model)"),
+    ("rules", pa.string(), "rules profile and the fields changed from it, e.g. paper+walk_off=false"),
+    *_rule_columns(),
 ]
 
 TRACE_COLUMNS: list[tuple[str, pa.DataType, str]] = [

@@ -11,7 +11,7 @@ import math
 
 import polars as pl
 
-CONFIG_KEYS = ["density", "max_moves", "max_growth_attempts", "prune_frac", "time_limit_s"]
+CONFIG_KEYS = ["rules", "density", "max_moves", "max_growth_attempts", "prune_frac", "time_limit_s"]
 
 
 def paired_difference(values: list[float], baseline: list[float]) -> tuple[float, float, int]:

@@ -101,7 +101,7 @@ def _ablation() -> Grid:
     cells = [("sparse", 100, 100), ("moderate", 100, 100), ("dense", 100, 100), ("dense", 1000, 30)]
     clean = asdict(PROFILES["clean"])
     variants: list[tuple[tuple[str, object], ...]] = [()]
-    variants += [((name, clean[name]),) for name in asdict(PROFILES["paper"])]
+    variants += [((name, value),) for name, value in clean.items() if value != getattr(PROFILES["paper"], name)]
     return Grid(
         "ablation",
         tuple(Cell(d, m, n, None, "paper", v) for v in variants for d, m, n in cells),

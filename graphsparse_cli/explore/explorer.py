@@ -28,7 +28,7 @@ import numpy as np
 from numba import njit
 
 from graphsparse_cli.config import SimConfig
-from graphsparse_cli.explore import rrt
+from graphsparse_cli.explore import cost, rrt
 from graphsparse_cli.sim.knownmap import (
     C_KNOWN_OBSTACLES,
     OBSTACLE,
@@ -278,6 +278,11 @@ class Explorer:
         self.max_growth_attempts = config.episode.max_growth_attempts
         self.node = rrt.ROOT  # the robot's node (paper rules: NONE while it stands off the tree)
         self.gave_up = False
+        self.max_tries = cost.STALL_TRIES if rules.timeout_model else config.tree.max_tries_per_node
+        # the authors' timeout, by the cost model (explore/cost.py): whole seconds, longest step
+        self.model_whole_s = 0
+        self.model_max_step_s = 0.0
+        self.model_timed_out = False
 
     # -- state -----------------------------------------------------------------------------
     @property
@@ -303,7 +308,7 @@ class Explorer:
     def grow(self, k: int, check_reach: bool = True) -> int:
         self.tree = rrt.reserve(self.tree, k)
         cfg = self.config.tree
-        return int(rrt.grow(self.tree, self.km.flags, self.rng, k, cfg.step, cfg.max_tries_per_node, check_reach))
+        return int(rrt.grow(self.tree, self.km.flags, self.rng, k, cfg.step, self.max_tries, check_reach))
 
     def invalidate(self) -> int:
         rules = self.rules
@@ -385,7 +390,20 @@ class Explorer:
         return attempts >= ep.giveup_attempts and self.counter + 1 + attempts >= ep.max_moves
 
     def step(self) -> MoveResult:
-        """One explorer step (SPEC 4)."""
+        """One explorer step (SPEC 4), priced by the authors' cost model on the way."""
+        meta = self.tree.meta
+        tries, failures = int(meta[rrt.M_TRIES]), int(meta[rrt.M_GROWTH_FAILURES])
+        result = self._step()
+        meta = self.tree.meta
+        step_s = cost.step_cost_s(
+            self.tree.n_alive, int(meta[rrt.M_TRIES]) - tries, 1 + result.attempts, int(meta[rrt.M_GROWTH_FAILURES]) - failures
+        )
+        self.model_timed_out = self.model_timed_out or cost.times_out(step_s, self.model_whole_s)
+        self.model_whole_s += math.floor(step_s)
+        self.model_max_step_s = max(self.model_max_step_s, step_s)
+        return result
+
+    def _step(self) -> MoveResult:
         cfg = self.config.explorer
         rules = self.rules
         invalidated = self.invalidate()

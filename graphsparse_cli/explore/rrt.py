@@ -44,8 +44,8 @@ def node_pixel(v, size):
 
 # Indices of Tree.meta.
 M_TOTAL, M_ALIVE, M_STACK, M_DIRTY, M_STAMP, M_GRID, M_GROWN, M_INVALIDATED = range(8)
-M_PRUNED, M_GROWTH_FAILURES, M_LEVELS = 8, 9, 10
-N_META = 11
+M_PRUNED, M_GROWTH_FAILURES, M_LEVELS, M_TRIES = 8, 9, 10, 11
+N_META = 12
 
 
 class Tree(NamedTuple):
@@ -540,9 +540,11 @@ def grow(tree, flags, rng, k, step, max_tries, check_reach=True):
     span_x = w if authors else w - 1
     span_y = h if authors else h - 1
     failures = 0
+    tries = 0
     for _ in range(k):
         placed = False
         for _try in range(max_tries):
+            tries += 1
             sx = uniform(rng) * span_x
             sy = uniform(rng) * span_y
             near = _nearest(cell_count, cell_ids, cell_xy, pyramid, search, g, levels, cs, sx, sy)
@@ -569,6 +571,7 @@ def grow(tree, flags, rng, k, step, max_tries, check_reach=True):
         if not placed:
             failures += 1
     tree.meta[M_GROWTH_FAILURES] += failures
+    tree.meta[M_TRIES] += tries
     return failures
 
 

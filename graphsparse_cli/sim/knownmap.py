@@ -4,7 +4,7 @@ All map state lives in one ``uint8[H, W]`` array of bit flags, indexed ``[y, x]`
 ground truth and what is known, it carries the dilated masks that the tree needs, kept up to date
 incrementally whenever a pixel becomes known, so that every tree rule is one lookup:
 
-- ``NEAR_OBSTACLE``: a known obstacle within ``obstacle_clearance`` (5) px (SPEC 3 (b), invalidation)
+- ``NEAR_OBSTACLE``: a known obstacle within the node clearance (rules: 2 or 5 px; SPEC 3, invalidation)
 - ``NEAR_EXPLORED``: an observed free pixel within ``explored_reach`` (7) px (SPEC 3 (c))
 - ``NEAR_FREE``: an observed free pixel within ``frontier_radius`` (2) px (not a frontier)
 - ``CORRIDOR``: a known obstacle within 1 px, i.e. inside a 2 px wide corridor (line of sight)
