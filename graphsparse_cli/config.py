@@ -123,7 +123,8 @@ class Rules:
                     raise ValueError(f"{where} takes one of {', '.join(RULE_CHOICES[f.name])}, got {value!r}")
             elif f.type == "bool" and not isinstance(value, bool):
                 raise ValueError(f"{where} takes true or false, got {value!r}")
-        if isinstance(self.node_clearance, bool) or not isinstance(self.node_clearance, int) or not 0 <= self.node_clearance <= 20:
+        clearance = self.node_clearance
+        if isinstance(clearance, bool) or not isinstance(clearance, int) or not 0 <= clearance <= 20:
             raise ValueError(f"sim.node_clearance takes an integer in 0..20 px, got {self.node_clearance!r}")
         if not (isinstance(self.start_clearing, (int, float)) and 0 <= self.start_clearing <= 250):
             raise ValueError(f"sim.start_clearing takes a number of px in [0, 250], got {self.start_clearing!r}")

@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 
 from graphsparse_cli.config import PROFILES, SimConfig, make_sim_config
-
-CLEAN = PROFILES["clean"]  # the kernel oracles here are the v1 (clean) rules'
 from graphsparse_cli.explore import rrt
 from graphsparse_cli.sim.knownmap import C_NEW_OBSTACLES, mark_free, mark_obstacle, new_known_map, sense
 from graphsparse_cli.sim.rng import make_state
 from graphsparse_cli.sim.world import make_world
+
+CLEAN = PROFILES["clean"]  # the kernel oracles here are the v1 (clean) rules'
 
 
 def known_world(seed: int = 0, density: str = "moderate"):

@@ -15,8 +15,8 @@ from graphsparse_cli.agent.policy import Agent, gaussian_entropy, gaussian_log_p
 from graphsparse_cli.agent.tokenizer import patchify
 from graphsparse_cli.config import make_sim_config
 from graphsparse_cli.experiments.episode import run_episode
-from graphsparse_cli.prune.registry import make_pruner
 from graphsparse_cli.prune.learned import LearnedPruner
+from graphsparse_cli.prune.registry import make_pruner
 from graphsparse_cli.train.config import PRESETS
 
 TINY = PRESETS["tiny"].agent

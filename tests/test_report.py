@@ -86,7 +86,7 @@ def test_report_writes_every_file(dataset, tmp_path):
     out = tmp_path / "report"
     outcome = build_report(dataset, out)
     names = {p.name for p in outcome.files}
-    assert names == set(rep.TARGETS)
+    assert names == set(rep.TARGETS) - {rep.ABLATION_MD, rep.ABLATION_NONE, rep.ABLATION_GAP}
     assert all(p.is_file() and p.stat().st_size > 0 for p in outcome.files)
     assert outcome.skipped == {} and outcome.speedup_written
     assert outcome.configs == ("sparse 100", "dense 100", "dense 1000")
@@ -180,7 +180,7 @@ def test_no_learned_rows_means_no_fig4(tmp_path):
     assert "`fig4_speedup.png` not written: the dataset has no learned rows" in text
     assert "sparse 100: learned" in text and outcome.missing_pruners["dense 1000"] == ("learned",)
     assert "Checkpoints: none" in text
-    assert {p.name for p in outcome.files} == set(rep.TARGETS) - {rep.FIG4}
+    assert {p.name for p in outcome.files} == set(rep.TARGETS) - {rep.FIG4, rep.ABLATION_MD, rep.ABLATION_NONE, rep.ABLATION_GAP}
 
 
 def test_missing_dataset_is_an_error(tmp_path):
@@ -282,3 +282,22 @@ def test_paper_numbers_only_for_the_papers_setup(tmp_path):
     build_report(write_dataset(tmp_path / "res", rows + other), tmp_path / "out")
     table = pl.read_csv(tmp_path / "out" / "table1.csv").filter(pl.col("pruner") == "none").sort("max_growth_attempts")
     assert table["paper_mean"].to_list() == [13.49, None]
+
+
+def test_report_with_an_ablation_dataset(dataset, tmp_path):
+    rows = []
+    for rules, shift in (("paper", 0.0), ("paper+walk_off=false", 4.0)):
+        for pruner in ("none", "random"):
+            for seed in SEEDS:
+                row = episode_row("sparse", 100, pruner, seed)
+                row.update(rules=rules, coverage_pct=row["coverage_pct"] + (shift if pruner == "none" else 0.0))
+                rows.append(row)
+    ablation = write_dataset(tmp_path / "ablation", rows)
+    out = tmp_path / "report"
+    outcome = build_report(dataset, out, ablation)
+    assert {rep.ABLATION_MD, rep.ABLATION_NONE, rep.ABLATION_GAP} <= {p.name for p in outcome.files}
+    text = (out / rep.ABLATION_MD).read_text()
+    assert "| `walk_off=false` | +4.0 +- 0.0 / -4.0 +- 0.0 |" in text
+    assert "## Rule ablation" in (out / "report.md").read_text()
+    with pytest.raises(ResultsError, match="no ablation rows"):
+        build_report(dataset, tmp_path / "r2", dataset)  # no paper-profile variants there

@@ -220,4 +220,5 @@ def test_grow_appends_exactly_like_add_node():
         if name == "meta":
             a, b = a.copy(), b.copy()
             a[rrt.M_GROWTH_FAILURES] = b[rrt.M_GROWTH_FAILURES] = 0
+            a[rrt.M_TRIES] = b[rrt.M_TRIES] = 0  # grow counts its tries, add_node has none
         assert np.array_equal(a, b), name

@@ -29,11 +29,14 @@ def test_paper_profile_is_the_default_and_exactly_its_bundle():
         "first_step_skips_reach": True, "invalidation": "subtree", "reanchor": True, "visited_exclusion": True,
         "candidate_order": "hash", "corridor": "authors", "fallback_target": "farthest", "travel": "authors",
         "walk_off": True, "budget": "counter", "random_scope": "global", "preloop_step": True,
+        "timeout_model": False,
     }  # fmt: skip
     assert asdict(paper) == expected_paper
     clean = asdict(PROFILES["clean"])
-    # every field differs between the two bundles, and clean takes the second choice of each named rule
-    assert all(clean[k] != v for k, v in expected_paper.items())
+    # every rule field but the opt-in timeout model differs between the two bundles, and clean
+    # takes the second choice of each named rule
+    assert all(clean[k] != v for k, v in expected_paper.items() if k != "timeout_model")
+    assert clean["timeout_model"] is False
     assert all(clean[k] == RULE_CHOICES[k][1] for k in RULE_CHOICES)
     assert clean["node_clearance"] == 5 and clean["start_clearing"] == 40.0
 

@@ -7,8 +7,6 @@ import pytest
 from naive import dilate, pix
 
 from graphsparse_cli.config import PROFILES, make_sim_config
-
-CLEAN = PROFILES["clean"]
 from graphsparse_cli.sim.knownmap import (
     CORRIDOR,
     FREE_SEEN,
@@ -22,6 +20,8 @@ from graphsparse_cli.sim.knownmap import (
     sense,
 )
 from graphsparse_cli.sim.world import make_world
+
+CLEAN = PROFILES["clean"]
 
 
 def _poses(world, rng, n):

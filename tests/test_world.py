@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from graphsparse_cli.config import PROFILES, make_sim_config
+from graphsparse_cli.sim.world import make_world
 
 CLEAN = PROFILES["clean"]
-from graphsparse_cli.sim.world import make_world
 
 
 def test_same_seed_same_world_and_different_seeds_differ():

@@ -29,7 +29,9 @@ DEFAULT_OUT = Path("results") / "eval"
 
 
 def eval_command(
-    density: Annotated[Density, typer.Option(help="Worlds: sparse, moderate, dense (spicy walls), open (v1's sparse).")] = Density.dense,
+    density: Annotated[
+        Density, typer.Option(help="Worlds: sparse, moderate, dense (spicy walls), open (v1's sparse).")
+    ] = Density.dense,
     moves: Annotated[
         int, typer.Option(help="Budget lambda: the one counter (paper rules), or lambda_M = lambda_R (clean).")
     ] = 100,
@@ -66,7 +68,8 @@ def eval_command(
     limit = f", time limit {e.time_limit_s:g} s" if e.time_limit_s else ""
     learned = f"; learned pruner: {label}" if label else ""
     typer.echo(
-        f"rules {config.rules.label()}; {config.world.density.value} worlds, lambda_M {e.max_moves}, lambda_R {e.max_growth_attempts}, "
+        f"rules {config.rules.label()}; {config.world.density.value} worlds, "
+        f"lambda_M {e.max_moves}, lambda_R {e.max_growth_attempts}, "
         f"lambda_f {e.prune_frac:g}{limit}; {episodes} episodes x {len(names)} pruners, "
         f"seeds {seed}..{seed + episodes - 1}, {n_workers} workers{learned}"
     )

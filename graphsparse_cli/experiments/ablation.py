@@ -43,7 +43,9 @@ def ablation_frame(episodes: pl.DataFrame) -> pl.DataFrame:
     if not need <= set(wide.columns):
         return pl.DataFrame()
     wide = wide.drop_nulls(["_d_none", "_d_random"]).with_columns(
-        ((pl.col("coverage_pct_random") - pl.col("coverage_pct_none")) - (pl.col("_ref_random") - pl.col("_ref_none"))).alias("_g")
+        (
+            (pl.col("coverage_pct_random") - pl.col("coverage_pct_none")) - (pl.col("_ref_random") - pl.col("_ref_none"))
+        ).alias("_g")
     )
     out = (
         wide.group_by("rules", *CELL_KEYS)

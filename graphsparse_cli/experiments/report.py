@@ -36,9 +36,9 @@ import pyarrow.parquet as pq
 
 import graphsparse_cli
 from graphsparse_cli.experiments import figures
+from graphsparse_cli.experiments.ablation import ablation_figure, ablation_frame, ablation_markdown
 from graphsparse_cli.experiments.render import write_png
 from graphsparse_cli.experiments.results import ResultsError, prepare_output_dir, write_bytes_new
-from graphsparse_cli.experiments.ablation import ablation_figure, ablation_frame, ablation_markdown
 from graphsparse_cli.experiments.summary import CONFIG_KEYS, summarize
 
 #: The paper's Table I: final explored area (%), (mean, std), by pruner and (density, lambda_M).
@@ -187,7 +187,7 @@ def load_dataset(results_dir: Path) -> tuple[pl.DataFrame, pl.DataFrame]:
 def with_rules(frame: pl.DataFrame) -> pl.DataFrame:
     """Rows written before the rule profiles existed ran the v1 rules: label them ``clean``."""
     if "rules" in frame.columns:
-        return frame
+        return frame.with_columns(pl.col("rules").fill_null("clean"))
     return frame.with_columns(pl.lit("clean").alias("rules"))
 
 
@@ -206,7 +206,7 @@ def config_frame(episodes: pl.DataFrame) -> pl.DataFrame:
     ``<limit>s``: lambda_R when some config's differs from its lambda_M, the others when they
     vary between the dataset's configs.
     """
-    configs = episodes.select(CONFIG_KEYS).unique()
+    configs = with_rules(episodes).select(CONFIG_KEYS).unique()
     rank = {d: i for i, d in enumerate(DENSITY_ORDER)}
     configs = configs.with_columns(
         pl.col("density").replace_strict(rank, default=len(rank), return_dtype=pl.Int64).alias("_rank")
@@ -392,6 +392,7 @@ def speedup_grid(episodes: pl.DataFrame, pruner: str = "learned") -> SpeedupGrid
     A (density, lambda_M) cell holding several configs is left empty. Returns None when no
     cell has rows of both.
     """
+    episodes = with_rules(episodes)
     rows = episodes.filter(pl.col("pruner").is_in([BASELINE, pruner]))
     # A cell is one config: where several configs (other lambda_R, lambda_f or time limit)
     # share a density and horizon, their wall times are not comparable and the cell stays empty.
@@ -450,6 +451,7 @@ def graph_size_curves(traces: pl.DataFrame, episodes: pl.DataFrame, bins: int = 
         Columns: the config keys, ``pruner``, ``move_bin``, ``nodes`` (mean), ``n`` (episodes
         averaged), sorted by config, pruner and bin.
     """
+    episodes = with_rules(episodes)
     episode_keys = CONFIG_KEYS + ["pruner", "run_id", "episode", "seed"]
     keyed = traces.select(TRACE_JOIN + ["moves", "nodes"]).join(
         episodes.select(TRACE_JOIN + [k for k in CONFIG_KEYS if k not in TRACE_JOIN]), on=TRACE_JOIN, how="inner"
@@ -766,7 +768,9 @@ def build_report(results_dir: Path, out_dir: Path, ablation_dir: Path | None = N
     }
     if ablation_text is not None:
         texts[ABLATION_MD] = ablation_text
-        texts[REPORT_MD] += f"\n## Rule ablation\n\nFrom `{ablation_dir}`: see `{ABLATION_MD}`, `{ABLATION_NONE}`, `{ABLATION_GAP}`.\n"
+        texts[REPORT_MD] += (
+            f"\n## Rule ablation\n\nFrom `{ablation_dir}`: see `{ABLATION_MD}`, `{ABLATION_NONE}`, `{ABLATION_GAP}`.\n"
+        )
     prepare_output_dir(out_dir)
     files = []
     for name in written:

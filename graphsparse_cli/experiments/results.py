@@ -26,6 +26,7 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+
 def _rule_columns() -> list[tuple[str, pa.DataType, str]]:
     """One column per rule field (``rule_<field>``), typed as the field."""
     from dataclasses import fields
@@ -43,7 +44,7 @@ EPISODE_COLUMNS: list[tuple[str, pa.DataType, str]] = [
     ("version", pa.string(), "graphsparse-cli version"),
     ("pruner", pa.string(), "none | random | learned"),
     ("checkpoint", pa.string(), "checkpoint of a learned pruner, else null"),
-    ("density", pa.string(), "sparse | moderate | dense"),
+    ("density", pa.string(), "sparse | moderate | dense | open"),
     ("max_moves", pa.int64(), "lambda_M, the move budget"),
     ("max_growth_attempts", pa.int64(), "lambda_R, the growth-attempt budget"),
     ("prune_frac", pa.float64(), "lambda_f, fraction of each timestep's growth pruned"),

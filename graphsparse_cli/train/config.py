@@ -111,7 +111,9 @@ class TrainConfig:
     def to_dict(self) -> dict:
         run = asdict(self.run)
         run["density"] = self.run.density.value
-        return {"preset": self.preset, "agent": self.agent.to_dict(), "ppo": asdict(self.ppo), "run": run, "sim": asdict(self.sim)}
+        return {
+            "preset": self.preset, "agent": self.agent.to_dict(), "ppo": asdict(self.ppo), "run": run, "sim": asdict(self.sim),
+        }
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=2, sort_keys=True)
