@@ -1,9 +1,10 @@
 """Episode wall time per configuration, one core, kernels warm (JIT load excluded).
 
 Configs: sparse / moderate / dense at 100 moves, dense at 1000 and 2000 moves, each with the
-none and random pruners, lambda_M = lambda_R = moves, on world seeds 0..n-1 (paired).
+none and random pruners, under the ``--rules`` profile (default paper: lambda is the one budget
+counter; clean: lambda_M = lambda_R = moves), on world seeds 0..n-1 (paired).
 
-Run:  python benchmarks/bench_episodes.py [--episodes-100 10] [--episodes-long 3]
+Run:  python benchmarks/bench_episodes.py [--episodes-100 10] [--episodes-long 3] [--rules paper]
 Last line: ``dense_2000_unpruned_wall_s: <mean seconds>`` (target <= 15 s on one core).
 """
 
@@ -25,6 +26,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes-100", type=int, default=10)
     ap.add_argument("--episodes-long", type=int, default=3)
+    ap.add_argument("--rules", default="paper", choices=["paper", "clean"])
     args = ap.parse_args()
     warm_up()
     configs = [("sparse", 100), ("moderate", 100), ("dense", 100), ("dense", 1000), ("dense", 2000)]
@@ -33,7 +35,7 @@ def main() -> None:
     headline = float("nan")
     for density, moves in configs:
         n = args.episodes_100 if moves == 100 else args.episodes_long
-        config = make_sim_config(density, moves)
+        config = make_sim_config(density, moves, rules=args.rules)
         for name in ("none", "random"):
             rows = [run_episode(config, make_pruner(name), seed).row for seed in range(n)]
             wall = [r["wall_s"] for r in rows]

@@ -66,10 +66,13 @@ def eval_command(
     n_workers = min(workers or available_cores(), episodes * len(names))
     e = config.episode
     limit = f", time limit {e.time_limit_s:g} s" if e.time_limit_s else ""
+    if config.rules.budget == "counter":
+        budget = f"lambda {e.max_moves} (one counter of steps and growth attempts)"
+    else:
+        budget = f"lambda_M {e.max_moves}, lambda_R {e.max_growth_attempts}"
     learned = f"; learned pruner: {label}" if label else ""
     typer.echo(
-        f"rules {config.rules.label()}; {config.world.density.value} worlds, "
-        f"lambda_M {e.max_moves}, lambda_R {e.max_growth_attempts}, "
+        f"rules {config.rules.label()}; {config.world.density.value} worlds, {budget}, "
         f"lambda_f {e.prune_frac:g}{limit}; {episodes} episodes x {len(names)} pruners, "
         f"seeds {seed}..{seed + episodes - 1}, {n_workers} workers{learned}"
     )

@@ -664,8 +664,9 @@ def report_markdown(
         lines.append(f"`{GRAPH_SIZE}` not written: {skipped[GRAPH_SIZE]}.")
     else:
         lines += [f"![graph size]({GRAPH_SIZE})", "",
-                  "Mean alive nodes over episodes against moves made; an episode that ended early (most end on "
-                  "the growth-attempt budget before lambda_M moves) counts with its final graph size after it ended.",
+                  "Mean alive nodes over episodes against moves made; an episode that ended early (under the paper "
+                  "rules' one counter, growth attempts spend the budget too, so an episode makes about a third of "
+                  "lambda in moves) counts with its final graph size after it ended.",
                   ""]  # fmt: skip
     lines += ["Reduction = 1 - nodes_mean(pruner) / nodes_mean(none), nodes_mean being alive nodes averaged over "
               "an episode's timesteps, then over episodes.", ""]  # fmt: skip
