@@ -47,6 +47,7 @@ RULE_CHOICES: dict[str, tuple[str, ...]] = {
     "candidate_order": ("hash", "newest"),
     "corridor": ("authors", "2px"),
     "fallback_target": ("farthest", "nearest"),
+    "fallback_path": ("authors", "lca"),
     "travel": ("authors", "substep"),
     "budget": ("counter", "separate"),
     "random_scope": ("global", "patch"),
@@ -80,6 +81,9 @@ class Rules:
     ``visited_exclusion`` never choose a node the robot ended a move on; ``candidate_order``
     per-episode salted hash of the node id / newest first; ``corridor`` the authors' line of
     width 2 / a 2 px corridor; ``fallback_target`` farthest / nearest frontier node;
+    ``fallback_path`` the authors' path (half paths to the root kept where the line of sight
+    breaks, joined after their last common node: mostly via the root; a goto to every node) /
+    the tree path via the lowest common ancestor with corner cutting;
     ``travel`` the authors' 3 px tries with wiggle retries / 1 px sub-steps; ``walk_off`` the
     map border does not stop the robot.
     Episode (SPEC 5): ``budget`` one counter of 1 + attempts per step against lambda / moves and
@@ -107,6 +111,7 @@ class Rules:
     candidate_order: str = "hash"
     corridor: str = "authors"
     fallback_target: str = "farthest"
+    fallback_path: str = "authors"
     travel: str = "authors"
     walk_off: bool = True
     budget: str = "counter"
@@ -192,7 +197,7 @@ PROFILES["clean"] = Rules(
     start="random", start_clearing=40.0, ray="bresenham", known_obstacles="first_hit", initial_scan=False,
     reported_coverage="final", node_clearance=5, disks="euclidean", bounds="centres", first_step_skips_reach=False,
     invalidation="reparent", reanchor=False, visited_exclusion=False, candidate_order="newest", corridor="2px",
-    fallback_target="nearest", travel="substep", walk_off=False, budget="separate", random_scope="patch",
+    fallback_target="nearest", fallback_path="lca", travel="substep", walk_off=False, budget="separate", random_scope="patch",
     preloop_step=False, timeout_model=False,
 )  # fmt: skip
 

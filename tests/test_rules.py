@@ -27,7 +27,8 @@ def test_paper_profile_is_the_default_and_exactly_its_bundle():
         "start": "fixed", "start_clearing": 21.0, "ray": "authors", "known_obstacles": "touch", "initial_scan": True,
         "reported_coverage": "gain", "node_clearance": 2, "disks": "authors", "bounds": "authors",
         "first_step_skips_reach": True, "invalidation": "subtree", "reanchor": True, "visited_exclusion": True,
-        "candidate_order": "hash", "corridor": "authors", "fallback_target": "farthest", "travel": "authors",
+        "candidate_order": "hash", "corridor": "authors", "fallback_target": "farthest", "fallback_path": "authors",
+        "travel": "authors",
         "walk_off": True, "budget": "counter", "random_scope": "global", "preloop_step": True,
         "timeout_model": False,
     }  # fmt: skip

@@ -231,6 +231,86 @@ def follow_path_authors(km, tree, path, n, robot, fx, fy, walk_off, mode):
     return status, reached
 
 
+@njit(cache=True)
+def _half_path(tree, flags, mode, start, buf):
+    """The authors' half path from node ``start`` up to the root: a node is kept where the line
+    of sight from the last kept node breaks (their ``tp`` walk). Writes the kept ids into
+    ``buf`` from ``start`` upward (``buf[0] == start``, the last one the root); returns how many."""
+    n = 1
+    buf[0] = start
+    last = start
+    while True:
+        p = tree.parent[last]
+        if p == rrt.NONE:
+            if buf[n - 1] != last:
+                buf[n] = last
+                n += 1
+            return n
+        front = buf[n - 1]
+        fx = tree.xy[front, 0]
+        fy = tree.xy[front, 1]
+        if corridor_blocked(flags, mode, fx, fy, tree.xy[p, 0], tree.xy[p, 1]) and not corridor_blocked(
+            flags, mode, fx, fy, tree.xy[last, 0], tree.xy[last, 1]
+        ):
+            buf[n] = last
+            n += 1
+        last = p
+
+
+@njit(cache=True)
+def authors_fallback_path(tree, flags, mode, a, b, out):
+    """The authors' fallback path from node ``a`` to node ``b`` (SPEC 4 [paper], their
+    ``RrtInc::step``): both half paths to the root (:func:`_half_path`), read root first, are
+    joined after their last common entry (compared up to the first difference; the root at
+    least, since the kept nodes of the two walks rarely coincide), so the robot mostly travels
+    back through the root. Writes the node ids from ``a`` to ``b`` into ``out``; returns how many."""
+    depth = tree.meta[rrt.M_TOTAL] + 1  # no chain to the root is longer
+    hs = np.empty(depth, dtype=np.int32)
+    he = np.empty(depth, dtype=np.int32)
+    ns = _half_path(tree, flags, mode, a, hs)
+    ne = _half_path(tree, flags, mode, b, he)
+    com = 0
+    for i in range(1, min(ns, ne)):  # root-first index i is entry n - 1 - i
+        if hs[ns - 1 - i] != he[ne - 1 - i]:
+            break
+        com = i
+    k = 0
+    for i in range(ns - 1 - com + 1):  # a .. hs[root-first com]
+        out[k] = hs[i]
+        k += 1
+    for i in range(com + 1, ne):  # he[root-first com + 1 ..] .. b
+        out[k] = he[ne - 1 - i]
+        k += 1
+    return k
+
+
+@njit(cache=True)
+def follow_legs_authors(km, tree, path, n, robot, fx, fy, walk_off):
+    """The authors' path following: a goto to every node of ``path[:n]`` in turn, each from the
+    previous node's geometry (or the robot's position when it stopped off the tree), stopping
+    after a leg that fails (WEDGED or BLOCKED). Returns (outcome, the node the robot stands on
+    or NONE); nodes reached within 1.5 px are marked visited."""
+    status = ARRIVED
+    reached = rrt.NONE
+    for k in range(n):
+        node = path[k]
+        tx = tree.xy[node, 0]
+        ty = tree.xy[node, 1]
+        status = travel_authors(km, robot, fx, fy, tx, ty, walk_off)
+        if math.hypot(robot[R_X] - tx, robot[R_Y] - ty) > ARRIVAL_PX:
+            reached = rrt.NONE
+            fx = robot[R_X]
+            fy = robot[R_Y]
+        else:
+            reached = node
+            tree.visited[node] = 1
+            fx = tx
+            fy = ty
+        if status != ARRIVED:
+            break
+    return status, reached
+
+
 @dataclass
 class MoveResult:
     """What one explorer step did."""
@@ -367,7 +447,14 @@ class Explorer:
     def _follow(self, target: int, fx: float, fy: float) -> int:
         start = self.robot_node()
         path = self.tree.work
-        n = rrt.tree_path(self.tree, start, target, path)
+        if self.rules.fallback_path == "authors":
+            n = authors_fallback_path(self.tree, self.km.flags, self.km.mode, start, target, path)
+        else:
+            n = rrt.tree_path(self.tree, start, target, path)
+        if self.rules.travel == "authors" and self.rules.fallback_path == "authors":
+            outcome, reached = follow_legs_authors(self.km, self.tree, path, n, self.robot, fx, fy, self.rules.walk_off)
+            self.node = int(reached)
+            return int(outcome)
         if self.rules.travel == "authors":
             outcome, reached = follow_path_authors(
                 self.km, self.tree, path, n, self.robot, fx, fy, self.rules.walk_off, self.km.mode
