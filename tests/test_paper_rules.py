@@ -13,7 +13,7 @@ import pytest
 
 import graphsparse_cli.experiments.episode as episode_mod
 import graphsparse_cli.explore.explorer as explorer_mod
-from graphsparse_cli.config import Rules, WorldConfig, make_sim_config
+from graphsparse_cli.config import PROFILES, Rules, WorldConfig, make_sim_config
 from graphsparse_cli.experiments.episode import END_COUNTER, END_COVERAGE, END_GROWTH, Episode, run_episode
 from graphsparse_cli.explore import rrt
 from graphsparse_cli.explore.explorer import (
@@ -333,8 +333,10 @@ def test_counter_is_the_sum_of_one_plus_attempts_and_ends_the_episode(monkeypatc
     else:
         assert reason == END_COVERAGE and ex.coverage >= 0.95
     assert reason == END_COUNTER, "a 20-25 move episode of these seeds ends on the counter"
-    # the counter passes lambda at most by the attempts of the last timestep's steps
-    assert counter - (1 + log[-1][1].attempts) < moves
+    # the counter passes lambda only by the steps of the last timestep (a timestep may take more
+    # than one step when invalidation shrinks the tree): before them it was below lambda
+    before_last = after_timestep[-2][0] if len(after_timestep) > 1 else log[0][2]
+    assert before_last < moves and log[-1][2] == counter
 
 
 def test_run_episode_row_reports_the_counter(monkeypatch):
@@ -735,7 +737,7 @@ def test_another_salt_changes_the_destinations(monkeypatch):
 # --- 9. visited nodes are never destinations -----------------------------------------------------
 
 
-@pytest.mark.parametrize("density, seed, mark_half", [("dense", 0, False), ("sparse", 2, False), ("dense", 1, True)])
+@pytest.mark.parametrize("density, seed, mark_half", [("dense", 0, False), ("sparse", 1, False), ("dense", 1, True)])
 def test_visited_nodes_are_never_chosen(monkeypatch, density, seed, mark_half):
     """Destinations (direct and fallback) are never visited nodes nor the robot's node.
     ``mark_half``: before every search, every even node id is marked visited as well, so that
@@ -938,3 +940,39 @@ def test_random_pruner_scope_follows_the_rules(monkeypatch, profile, used):
     row = run_episode(config, RandomPruner(), 0).row
     assert row["nodes_pruned"] > 0
     assert calls[used] > 0 and sum(calls.values()) == calls[used]
+
+
+# --- the authors' fallback path ---------------------------------------------------------------
+
+
+def _chain_tree(points_parents):
+    tree = rrt.new_tree((10.0, 10.0), 250, 250, 5, 64)
+    tree = rrt.reserve(tree, len(points_parents))
+    flags = np.zeros((250, 250), dtype=np.uint8)
+    ids = [rrt.add_node(tree, flags, float(x), float(y), p) for (x, y), p in points_parents]
+    return tree, ids
+
+
+def test_authors_fallback_path_runs_through_the_root_not_the_lca():
+    from graphsparse_cli.explore.explorer import authors_fallback_path
+
+    # root (10, 10) -> a (40, 10) -> b (70, 10) -> c (100, 10); a -> d (40, 40) -> e (40, 70)
+    tree, (a, b, c, d, e) = _chain_tree([((40, 10), 0), ((70, 10), 1), ((100, 10), 2), ((40, 40), 1), ((40, 70), 4)])
+    km = new_known_map(np.zeros((250, 250), dtype=np.uint8), rules=Rules())
+    out = np.zeros(2 * tree.capacity, dtype=np.int32)
+    n = authors_fallback_path(tree, km.flags, km.mode, c, e, out)
+    # nothing blocks a line of sight: each half path keeps only its end and the root, so the
+    # two are joined at the root although the lowest common ancestor is a
+    assert out[:n].tolist() == [c, rrt.ROOT, e]
+    n_lca = rrt.tree_path(tree, c, e, out)
+    assert out[:n_lca].tolist() == [c, b, a, d, e]
+    # a known wall between the root and both c and e (but not between them and a): both half
+    # paths keep a, where their sight line breaks, so they are joined there, not at the root
+    for y in range(0, 40):
+        mark_obstacle(km, 25, y)
+    n = authors_fallback_path(tree, km.flags, km.mode, c, e, out)
+    assert out[:n].tolist() == [c, a, e]
+
+
+def test_fallback_path_is_a_rule_field():
+    assert Rules().fallback_path == "authors" and PROFILES["clean"].fallback_path == "lca"
