@@ -301,3 +301,10 @@ def test_report_with_an_ablation_dataset(dataset, tmp_path):
     assert "## Rule ablation" in (out / "report.md").read_text()
     with pytest.raises(ResultsError, match="no ablation rows"):
         build_report(dataset, tmp_path / "r2", dataset)  # no paper-profile variants there
+
+
+def test_tick_labels_keep_the_decimals_of_a_2_5_step():
+    from graphsparse_cli.experiments.figures import format_tick, nice_ticks
+
+    ticks = nice_ticks(-11.0, 0.5)
+    assert [format_tick(v, ticks) for v in ticks] == ["-10.0", "-7.5", "-5.0", "-2.5", "0"]

@@ -116,8 +116,8 @@ def format_tick(value: float, ticks: np.ndarray) -> str:
     if abs(value) >= 10_000 and step >= 1000:
         return f"{value / 1000:g}k"
     decimals = max(0, -math.floor(math.log10(step) + 1e-9)) if step > 0 else 0
-    if decimals and abs(step * 10**decimals - round(step * 10**decimals)) > 1e-6:
-        decimals += 1
+    while decimals < 6 and abs(step * 10**decimals - round(step * 10**decimals)) > 1e-6:
+        decimals += 1  # a step of 2.5 needs one decimal: -2.5, not -2
     text = f"{value:.{decimals}f}"
     return "0" if text.strip("-0.") == "" else text
 
