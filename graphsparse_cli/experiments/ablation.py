@@ -80,7 +80,9 @@ def ablation_markdown(frame: pl.DataFrame) -> str:
         pl.col("density").replace_strict(DENSITY_ORDER, default=9, return_dtype=pl.Int64).alias("_d")
     ).sort("_d", "max_moves")
     labels = [cell_label(r) for r in cells.iter_rows(named=True)]
-    ref = frame.group_by(*CELL_KEYS).agg(pl.col("paper_none").first(), pl.col("paper_gap").first(), pl.col("n").max())
+    # paper_none / paper_gap are means over each variant's pairs: the reference line takes those
+    # of the variant with the most pairs (all of the reference's seeds once the sweep is complete)
+    ref = frame.sort("n", descending=True).group_by(*CELL_KEYS, maintain_order=True).first()
     ref_cells = {cell_label(r): r for r in ref.iter_rows(named=True)}
     lines = [
         "# Rule ablation: leave one rule out of the paper profile",
@@ -103,9 +105,13 @@ def ablation_markdown(frame: pl.DataFrame) -> str:
         cells_text = []
         for c in labels:
             r = mine.get(c)
-            cells_text.append(
-                "-" if r is None else f"{r['none_pp']:+.1f} +- {r['none_se']:.1f} / {r['gap_pp']:+.1f} +- {r['gap_se']:.1f}"
-            )
+            if r is None:
+                cells_text.append("-")
+                continue
+            text = f"{r['none_pp']:+.1f} +- {r['none_se']:.1f} / {r['gap_pp']:+.1f} +- {r['gap_se']:.1f}"
+            if c in ref_cells and r["n"] != ref_cells[c]["n"]:
+                text += f" (n = {r['n']})"  # a partial sweep: fewer pairs than the reference
+            cells_text.append(text)
         lines.append(f"| `{variant_label(rules)}` | " + " | ".join(cells_text) + " |")
     return "\n".join(lines) + "\n"
 
