@@ -200,3 +200,22 @@ def test_config_overrides_and_errors(tmp_path):
             resolve("tiny", sets=bad)
     with pytest.raises(ConfigError, match="accepted: paper, cpu, tiny"):
         resolve("huge")
+
+
+def test_train_config_carries_the_rules_and_old_configs_read_as_clean():
+    from graphsparse_cli.config import PROFILES
+    from graphsparse_cli.train.config import ConfigError, TrainConfig, resolve
+    from graphsparse_cli.train.loop import sim_config_of
+
+    cfg = resolve("tiny", rules="clean", sets=["sim.node_clearance=3"])
+    assert cfg.sim == PROFILES["clean"].override({"node_clearance": 3})
+    assert sim_config_of(cfg).rules == cfg.sim
+    assert resolve("tiny").sim == PROFILES["paper"]
+    old = cfg.to_dict()
+    del old["sim"]  # a run saved before the rule profiles existed ran the v1 rules
+    assert TrainConfig.from_dict(old).sim == PROFILES["clean"]
+    assert TrainConfig.from_dict(cfg.to_dict()) == cfg
+    with pytest.raises(ConfigError, match="accepted: paper, clean"):
+        resolve("tiny", rules="fancy")
+    with pytest.raises(ConfigError, match="unknown setting sim.warp"):
+        resolve("tiny", sets=["sim.warp=1"])
