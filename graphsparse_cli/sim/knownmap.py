@@ -367,12 +367,12 @@ def _cast(
     return gained
 
 
-@njit(cache=True)
-def authors_line(ax, ay, bx, by, out):
-    """The authors' ``gen_line`` of width 1 from pixel (ax, ay) to (bx, by) (non-negative ints):
-    an f32 DDA along the major axis starting at the leftmost end (the lower one of a vertical
-    line), both ends included, the minor coordinate accumulated in f32 and truncated. Writes
-    (x, y) into ``out`` (int32[>= max(|dx|, |dy|) + 1, 2], mutated); returns how many."""
+@njit(cache=True, inline="always")
+def _authors_dda(ax, ay, bx, by):
+    """The set-up of the authors' ``gen_line``: (steep, vertical, first minor coordinate, f32
+    step of the minor coordinate per major step, major range lo..hi). The DDA runs from the
+    leftmost end (the lower one of a vertical line); a steep line whose right end is lower runs
+    from that end."""
     if ax > bx:
         px, py, qx, qy = bx, by, ax, ay
     else:
@@ -381,28 +381,29 @@ def authors_line(ax, ay, bx, by, out):
         px, py, qx, qy = qx, qy, px, py
     dx = qx - px
     dy = qy - py
-    n = 0
     if abs(dy) > abs(dx):
         step = np.float32(np.float32(dx) / np.float32(dy))
         if qy > py:
-            hz = np.float32(px)
-            lo, hi = py, qy
-        else:
-            hz = np.float32(qx)
-            lo, hi = qy, py
-        for i in range(lo, hi + 1):
-            out[n, 0] = int(hz) if hz > 0 else 0
-            out[n, 1] = i
-            n += 1
-            hz = np.float32(hz + step)
-    else:
-        step = np.float32(np.float32(dy) / np.float32(dx)) if dx != 0 else np.float32(0.0)
-        vt = np.float32(py)
-        for i in range(px, qx + 1):
-            out[n, 0] = i
-            out[n, 1] = int(vt) if vt > 0 else 0
-            n += 1
-            vt = np.float32(vt + step)
+            return True, dx == 0, np.float32(px), step, py, qy
+        return True, dx == 0, np.float32(qx), step, qy, py
+    step = np.float32(np.float32(dy) / np.float32(dx)) if dx != 0 else np.float32(0.0)
+    return False, dx == 0, np.float32(py), step, px, qx
+
+
+@njit(cache=True)
+def authors_line(ax, ay, bx, by, out):
+    """The authors' ``gen_line`` of width 1 from pixel (ax, ay) to (bx, by) (non-negative ints):
+    an f32 DDA along the major axis starting at the leftmost end (the lower one of a vertical
+    line), both ends included, the minor coordinate accumulated in f32 and truncated. Writes
+    (x, y) into ``out`` (int32[>= max(|dx|, |dy|) + 1, 2], mutated); returns how many."""
+    steep, _, minor, step, lo, hi = _authors_dda(ax, ay, bx, by)
+    n = 0
+    for i in range(lo, hi + 1):
+        m = int(minor) if minor > 0 else 0
+        out[n, 0] = m if steep else i
+        out[n, 1] = i if steep else m
+        n += 1
+        minor = np.float32(minor + step)
     return n
 
 
@@ -422,37 +423,16 @@ def _hit(flags, bit, x, y, vertical, width2):
 @njit(cache=True)
 def authors_line_blocked(flags, bit, ax, ay, bx, by, width2):
     """True if the authors' line between pixels (ax, ay) and (bx, by) (the cells of
-    :func:`authors_line`) touches a pixel with ``bit`` set. ``width2``: their width 2, which adds
-    the rows +-1 of a non-vertical line and the columns +-1 of a vertical one. Pixels outside the
-    map are skipped (our rule: their buffer index arithmetic aliases them)."""
-    if ax > bx:
-        px, py, qx, qy = bx, by, ax, ay
-    else:
-        px, py, qx, qy = ax, ay, bx, by
-    if qx == px and qy < py:
-        px, py, qx, qy = qx, qy, px, py
-    dx = qx - px
-    dy = qy - py
-    vertical = dx == 0
-    if abs(dy) > abs(dx):
-        step = np.float32(np.float32(dx) / np.float32(dy))
-        if qy > py:
-            hz = np.float32(px)
-            lo, hi = py, qy
-        else:
-            hz = np.float32(qx)
-            lo, hi = qy, py
-        for i in range(lo, hi + 1):
-            if _hit(flags, bit, int(hz) if hz > 0 else 0, i, vertical, width2):
-                return True
-            hz = np.float32(hz + step)
-    else:
-        step = np.float32(np.float32(dy) / np.float32(dx)) if dx != 0 else np.float32(0.0)
-        vt = np.float32(py)
-        for i in range(px, qx + 1):
-            if _hit(flags, bit, i, int(vt) if vt > 0 else 0, vertical, width2):
-                return True
-            vt = np.float32(vt + step)
+    :func:`authors_line`, walked without a buffer) touches a pixel with ``bit`` set. ``width2``:
+    their width 2, which adds the rows +-1 of a non-vertical line and the columns +-1 of a
+    vertical one. Pixels outside the map are skipped (our rule: their buffer index arithmetic
+    aliases them)."""
+    steep, vertical, minor, step, lo, hi = _authors_dda(ax, ay, bx, by)
+    for i in range(lo, hi + 1):
+        m = int(minor) if minor > 0 else 0
+        if _hit(flags, bit, m if steep else i, i if steep else m, vertical, width2):
+            return True
+        minor = np.float32(minor + step)
     return False
 
 
