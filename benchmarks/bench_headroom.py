@@ -15,15 +15,20 @@ random pruner on the same worlds:
 - ``frontier-gmm+jJ``: ``frontier-gmm`` with every mean moved by a Gaussian of J px std per axis
   (``--jitter``): how precisely a learned actor would have to place its components.
 - ``frontier-nodes``: not a GMM; each node scores the unknown pixels within 4 px of it (random
-  tie-break), so the nodes poking into unknown space are kept.
+  tie-break), so the nodes poking into unknown space are kept (from the frame).
+- ``frontier-own`` / ``frontier-anc`` / ``frontier-guard`` / ``frontier``: the package's
+  ``frontier`` pruner (:mod:`graphsparse_cli.prune.frontier`, reads the known map and the tree)
+  with only its frontier score, plus the ancestor lift, plus the re-parenting guard, and both.
+- ``none``: the unpruned ceiling of the same worlds.
 
 World seeds default to ``5000 .. 5000 + n - 1``: outside the reported range 0..n-1 of
 ``gsparse eval`` (n <= 5000), and far below the training (>= 2^40) and validation (2^36 + i)
 worlds. Nothing here is used by training.
 
 Run:  python benchmarks/bench_headroom.py [--densities moderate,dense] [--moves 100] [--episodes 100]
-      [--jitter 2,4,8]
-Last line: ``gmm_minus_random_pp: <density>:<pruner>=<mean>+-<SE> ...`` for the two GMM pruners.
+      [--rules paper] [--jitter 2,4,8] [--pruners random,none,...]
+Columns: coverage, paired difference to random and to none (pp +- SE). Last line:
+``gmm_minus_random_pp: <density>:<pruner>=<mean>+-<SE> ...`` for the two GMM pruners.
 """
 
 from __future__ import annotations
@@ -40,10 +45,11 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__)))) 
 
 from graphsparse_cli.agent.config import AgentConfig  # noqa: E402
 from graphsparse_cli.agent.gmm import MU, SIGMA, WEIGHT  # noqa: E402
-from graphsparse_cli.config import Density, make_sim_config  # noqa: E402
+from graphsparse_cli.config import PROFILES, Density, make_sim_config  # noqa: E402
 from graphsparse_cli.experiments.episode import run_episode  # noqa: E402
 from graphsparse_cli.experiments.summary import paired_difference  # noqa: E402
-from graphsparse_cli.prune.base import Pruner, PruneView, RandomPruner, patch_of  # noqa: E402
+from graphsparse_cli.prune.base import NonePruner, Pruner, PruneView, RandomPruner, patch_of  # noqa: E402
+from graphsparse_cli.prune.frontier import FrontierPruner  # noqa: E402
 from graphsparse_cli.prune.gmm import GMMScores  # noqa: E402
 from graphsparse_cli.sim.render import GRAPH, KNOWN_OBSTACLE  # noqa: E402
 
@@ -148,10 +154,24 @@ class FrontierNodes(RandomPruner):
         return count[xy[:, 1], xy[:, 0]].astype(np.float64) + 0.5 * self._rng.random(len(xy))
 
 
+FRONTIER_VARIANTS = {
+    "frontier-own": dict(ancestors=False, guard=False),
+    "frontier-anc": dict(ancestors=True, guard=False),
+    "frontier-guard": dict(ancestors=False, guard=True),
+    "frontier": dict(ancestors=True, guard=True),
+}
+DEFAULT_PRUNERS = ["random", "none", "frontier-gmm", "frontier-kmeans", "frontier-nodes", *FRONTIER_VARIANTS]
+
+
 def make(name: str) -> Pruner:
-    """``random``, ``frontier-gmm``, ``frontier-gmm+j<px>``, ``frontier-kmeans`` or ``frontier-nodes``."""
+    """``random``, ``none``, ``frontier-gmm``, ``frontier-gmm+j<px>``, ``frontier-kmeans``,
+    ``frontier-nodes`` or one of :data:`FRONTIER_VARIANTS`."""
     if name == "random":
         return RandomPruner()
+    if name == "none":
+        return NonePruner()
+    if name in FRONTIER_VARIANTS:
+        return FrontierPruner(**FRONTIER_VARIANTS[name])
     if name == "frontier-nodes":
         return FrontierNodes()
     if name == "frontier-kmeans":
@@ -172,9 +192,9 @@ def _jitters(text: str) -> list[str]:
     return [f"{v:g}" for v in values]
 
 
-def _coverage(args: tuple[str, int, str, int]) -> float:
-    density, moves, name, seed = args
-    return run_episode(make_sim_config(density, moves), make(name), seed).row["coverage_pct"]
+def _coverage(args: tuple[str, int, str, str, int]) -> float:
+    density, moves, rules, name, seed = args
+    return run_episode(make_sim_config(density, moves, rules=rules), make(name), seed).row["coverage_pct"]
 
 
 def main() -> None:
@@ -183,6 +203,8 @@ def main() -> None:
     ap.add_argument("--moves", type=int, default=100)
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--seed-base", type=int, default=5000)
+    ap.add_argument("--rules", default="paper", choices=sorted(PROFILES), help="rule profile (SPEC 0)")
+    ap.add_argument("--pruners", default=",".join(DEFAULT_PRUNERS), help="comma list; random and none are always run")
     ap.add_argument("--jitter", type=_jitters, default=[], help="comma list of px: extra frontier-gmm rows with jittered means")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     args = ap.parse_args()
@@ -192,16 +214,24 @@ def main() -> None:
     if args.episodes < 2 or args.moves < 1 or args.workers < 1:
         ap.error("--episodes takes an integer >= 2 (for an SE), --moves and --workers integers >= 1")
     seeds = range(args.seed_base, args.seed_base + args.episodes)
-    names = ["random", "frontier-gmm", "frontier-kmeans", "frontier-nodes"] + [f"frontier-gmm+j{j}" for j in args.jitter]
-    print(f"{'config':<14} {'pruner':<17} {'n':>4} {'coverage %':>10} {'minus random pp':>16} {'SE':>6}")
+    names = list(dict.fromkeys(["random", "none", *args.pruners.split(","), *(f"frontier-gmm+j{j}" for j in args.jitter)]))
+    for name in names:
+        try:
+            make(name)
+        except ValueError as err:
+            ap.error(str(err))
+    print(f"rules {args.rules}, world seeds {seeds.start}..{seeds.stop - 1}")
+    print(f"{'config':<14} {'pruner':<17} {'n':>4} {'coverage %':>10} {'- random pp':>12} {'SE':>5} {'- none pp':>10} {'SE':>5}")
     headline = []
     with mp.get_context("spawn").Pool(args.workers) as pool:
         for density in densities:
-            cov = {name: pool.map(_coverage, [(density, args.moves, name, s) for s in seeds]) for name in names}
+            cov = {name: pool.map(_coverage, [(density, args.moves, args.rules, name, s) for s in seeds]) for name in names}
             for name, values in cov.items():
                 mean, se, n = paired_difference(values, cov["random"])
+                to_none, se_none, _ = paired_difference(values, cov["none"])
                 print(
-                    f"{density + ' ' + str(args.moves):<14} {name:<17} {n:>4} {np.mean(values):>10.2f} {mean:>16.2f} {se:>6.2f}",
+                    f"{density + ' ' + str(args.moves):<14} {name:<17} {n:>4} {np.mean(values):>10.2f} "
+                    f"{mean:>12.2f} {se:>5.2f} {to_none:>10.2f} {se_none:>5.2f}",
                     flush=True,
                 )
                 if name in ("frontier-gmm", "frontier-kmeans"):

@@ -22,9 +22,9 @@ from graphsparse_cli.train.config import PRESETS
 TINY = PRESETS["tiny"].agent
 
 
-def frames(batch: int, seed: int = 0) -> torch.Tensor:
+def frames(batch: int, seed: int = 0, channels: int = TINY.channels) -> torch.Tensor:
     g = torch.Generator().manual_seed(seed)
-    return torch.randint(0, 256, (batch, 250, 250, 3), dtype=torch.uint8, generator=g)
+    return torch.randint(0, 256, (batch, 250, 250, channels), dtype=torch.uint8, generator=g)
 
 
 def test_shapes_through_every_stage_tiny():
@@ -33,7 +33,7 @@ def test_shapes_through_every_stage_tiny():
     b, c = 3, TINY
     x = frames(b)
     patches = patchify(x, c.patch_size)
-    assert patches.shape == (b, 100, 3 * 25 * 25)
+    assert patches.shape == (b, 100, 1 * 25 * 25)  # gray: one channel
     tokens = agent.tokenizer(x)
     assert tokens.shape == (b, 100, c.d_model)
     memory, valid = empty_memory(b, c)

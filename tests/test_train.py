@@ -44,7 +44,7 @@ def test_gae_equals_a_hand_computed_case():
 def _fixed_batch(agent: Agent, n: int = 32, seed: int = 0) -> Batch:
     g = torch.Generator().manual_seed(seed)
     c = agent.cfg
-    frames = torch.randint(0, 256, (n, 250, 250, 3), dtype=torch.uint8, generator=g)
+    frames = torch.randint(0, 256, (n, 250, 250, c.channels), dtype=torch.uint8, generator=g)
     memory, valid = empty_memory(n, c)
     with torch.no_grad():
         s = agent.get_action_and_value(frames, memory, valid)
@@ -74,7 +74,7 @@ def test_ppo_learns_to_put_gmm_mass_where_the_reward_is():
     ppo = TINY.ppo
     opt = torch.optim.Adam(agent.parameters(), lr=3e-3, eps=1e-5)
     target = np.array([[0.85 * 250, 0.15 * 250]])
-    frame = torch.zeros(1, 250, 250, 3, dtype=torch.uint8)
+    frame = torch.zeros(1, 250, 250, cfg.channels, dtype=torch.uint8)
     n = 64
 
     def reward(actions: np.ndarray) -> np.ndarray:
@@ -121,7 +121,7 @@ def test_env_reward_is_the_papers():
     sim = make_sim_config("dense", moves=15)
     env = PruneEnv(sim, TINY.agent, Reward(1.0, 0.05, 240.0))
     frame = env.reset(5)
-    assert frame.shape == (250, 250, 3) and frame.dtype == np.uint8
+    assert frame.shape == (250, 250, 1) and frame.dtype == np.uint8
     ref = Episode(sim, 5)
     scorer = GMMScores(TINY.agent)
     action = np.random.default_rng(1).normal(size=TINY.agent.action_dim)
@@ -133,7 +133,7 @@ def test_env_reward_is_the_papers():
         t = ref.advance()
         want = t.gain - 0.05 * t.mean_attempts + (240.0 * (np.exp(ref.coverage) - 1.0) if ref.done else 0.0)
         assert r == pytest.approx(want, abs=1e-12)
-        assert np.array_equal(frame, ref.frame())
+        assert np.array_equal(frame, ref.frame(state="gray"))
         done, steps = info.done, steps + 1
     assert ref.done and info.end_reason == ref.end_reason and steps > 2
     with pytest.raises(ValueError, match="non-finite"):

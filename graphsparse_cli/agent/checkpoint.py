@@ -21,6 +21,7 @@ from pathlib import Path
 import torch
 
 from graphsparse_cli.agent.config import AgentConfig
+from graphsparse_cli.config import PROFILES, Rules
 from graphsparse_cli.agent.policy import Agent
 
 FORMAT = "graphsparse-checkpoint"
@@ -66,14 +67,31 @@ def read_checkpoint(path: Path, map_location: str | torch.device = "cpu") -> dic
     try:
         ckpt["config"] = json.loads(ckpt["config"])
         ckpt["meta"] = json.loads(ckpt["meta"])
-        AgentConfig(**ckpt["config"]["agent"])
+        AgentConfig.from_dict(ckpt["config"]["agent"])
     except (KeyError, TypeError, ValueError) as err:
         raise CheckpointError(f"checkpoint {path} has a broken config ({err})") from None
     return ckpt
 
 
+def rules_of(ckpt: dict) -> Rules:
+    """The simulation rules the checkpoint was trained under; configs saved before the rule
+    profiles existed were trained under the v1 rules, ``clean``."""
+    sim = ckpt["config"].get("sim")
+    return PROFILES["clean"] if sim is None else Rules(**sim)
+
+
+def rules_warning(label: str, trained: Rules, used: Rules) -> str | None:
+    """The one-line warning when a checkpoint runs under other rules than it learned, else None."""
+    if trained == used:
+        return None
+    return (
+        f"warning: checkpoint {label} was trained under rules {trained.label()}, this run uses {used.label()}; "
+        "its learned rows are flagged (rules_mismatch, checkpoint_rules)"
+    )
+
+
 def agent_config_of(ckpt: dict) -> AgentConfig:
-    return AgentConfig(**ckpt["config"]["agent"])
+    return AgentConfig.from_dict(ckpt["config"]["agent"])
 
 
 def load_weights(agent: Agent, ckpt: dict, path: Path) -> None:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
+from graphsparse_cli.sim.render import STATES, state_channels
+
 
 def require_positive_fields(obj: object, section: str, names: tuple[str, ...]) -> None:
     """ValueError naming ``section.field`` for the first of ``names`` that is not a positive integer."""
@@ -16,7 +18,10 @@ def require_positive_fields(obj: object, section: str, names: tuple[str, ...]) -
 class AgentConfig:
     """Architecture of the pruning agent; the defaults are the paper's (Table II).
 
-    image_size, patch_size : the state is ``3 x image_size x image_size``, cut into
+    state : the state image, ``gray`` (one channel at the SPEC 6 levels, the authors' later
+        revision: the default) or ``rgb`` (three channels, their first upload; checkpoints saved
+        before this field existed are ``rgb``).
+    image_size, patch_size : the state is ``channels x image_size x image_size``, cut into
         ``(image_size / patch_size)^2`` tokens (250 / 25 -> 100).
     d_model, layers, heads, head_dim, ff_dim : the GTrXL encoder.
     mem_len : hidden states (tokens) remembered per layer across the timesteps of an episode;
@@ -28,6 +33,7 @@ class AgentConfig:
     init_log_std : initial state-independent log-std of the Gaussian policy over GMM parameters.
     """
 
+    state: str = "gray"
     image_size: int = 250
     patch_size: int = 25
     d_model: int = 1024
@@ -48,6 +54,8 @@ class AgentConfig:
         object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
         positive = ("image_size", "patch_size", "d_model", "layers", "heads", "head_dim", "ff_dim", "d_comp", "components")
         require_positive_fields(self, "agent", positive)
+        if self.state not in STATES:
+            raise ValueError(f"agent.state takes one of {', '.join(STATES)}, got {self.state!r}")
         if self.image_size % self.patch_size:
             raise ValueError(f"agent.patch_size {self.patch_size} must divide agent.image_size {self.image_size}")
         if self.mem_len < 0:
@@ -68,8 +76,12 @@ class AgentConfig:
         return self.patches_per_side**2
 
     @property
+    def channels(self) -> int:
+        return state_channels(self.state)
+
+    @property
     def patch_dim(self) -> int:
-        return 3 * self.patch_size**2
+        return self.channels * self.patch_size**2
 
     @property
     def features(self) -> int:
@@ -79,6 +91,11 @@ class AgentConfig:
     def action_dim(self) -> int:
         """Per component: mean (2), std (2), mixing weight (1)."""
         return 5 * self.components
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "AgentConfig":
+        """From :meth:`to_dict`; a dict saved before ``state`` existed is an RGB agent."""
+        return cls(**{"state": "rgb", **d})
 
     def to_dict(self) -> dict:
         d = asdict(self)

@@ -71,7 +71,7 @@ class Agent(nn.Module):
         self.log_std = nn.Parameter(torch.full((cfg.action_dim,), cfg.init_log_std))
 
     def encode(self, frames: torch.Tensor, memory: torch.Tensor, valid: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """uint8[B, H, W, 3], [B, L, M, d], bool[B, M] -> (features [B, T * d_comp], entered [B, L, T, d])."""
+        """uint8[B, H, W, C], [B, L, M, d], bool[B, M] -> (features [B, T * d_comp], entered [B, L, T, d])."""
         h, entered = self.encoder(self.tokenizer(frames), memory, valid)
         return self.compress(h).flatten(1), entered
 

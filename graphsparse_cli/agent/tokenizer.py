@@ -10,7 +10,7 @@ from graphsparse_cli.agent.config import AgentConfig
 
 
 def patchify(frames: torch.Tensor, patch_size: int) -> torch.Tensor:
-    """uint8[B, H, W, 3] frames -> float32[B, T, 3 * p * p] patches in [0, 1], row-major
+    """uint8[B, H, W, C] frames -> float32[B, T, C * p * p] patches in [0, 1], row-major
     patch order (token ``row * per_side + col``, the pruning rule's patch index)."""
     b, h, w, c = frames.shape
     p = patch_size
@@ -27,5 +27,5 @@ class PatchTokenizer(nn.Module):
         nn.init.trunc_normal_(self.position, std=0.02)
 
     def forward(self, frames: torch.Tensor) -> torch.Tensor:
-        """uint8[B, H, W, 3] -> float32[B, T, d_model]."""
+        """uint8[B, H, W, C] -> float32[B, T, d_model]."""
         return self.project(patchify(frames, self.patch_size)) + self.position

@@ -60,6 +60,19 @@ def resolve_checkpoint(pruners: list[str], checkpoint: Path | None) -> str | Non
     return label
 
 
+def warn_rules_mismatch(label: str | None, used: list[Rules]) -> None:
+    """One warning line on stderr per rule set of the run that the checkpoint did not learn."""
+    if label is None:
+        return
+    from graphsparse_cli.agent.checkpoint import read_checkpoint, rules_of, rules_warning
+    from graphsparse_cli.prune.shipped import checkpoint_path
+
+    trained = rules_of(read_checkpoint(checkpoint_path(label)))
+    for rules in dict.fromkeys(used):
+        if (line := rules_warning(label, trained, rules)) is not None:
+            typer.echo(line, err=True)
+
+
 #: ``--rules`` and ``--set`` of eval, render, sweep (and train's ``--rules``).
 RulesOption = Annotated[
     str, typer.Option(help=f"Rule profile (SPEC v2): {', '.join(PROFILES)}; paper = the authors' later revision.")

@@ -19,6 +19,7 @@ from graphsparse_cli.cli.common import (
     require_positive,
     require_seeds,
     resolve_checkpoint,
+    warn_rules_mismatch,
     run_exit_code,
 )  # fmt: skip
 from graphsparse_cli.config import Density
@@ -39,7 +40,7 @@ def eval_command(
         Optional[int], typer.Option(help="Growth-attempt budget lambda_R of the clean rules [default: = --moves].")
     ] = None,
     episodes: Annotated[int, typer.Option(help="Episodes per pruner (episode i on world seed + i).")] = 200,
-    pruner: Annotated[str, typer.Option(help="Comma list of pruners: none, random, learned.")] = "none,random,learned",
+    pruner: Annotated[str, typer.Option(help="Comma list of pruners: none, random, frontier, learned.")] = "none,random,learned",
     checkpoint: CheckpointOption = None,
     rules: RulesOption = "paper",
     set_: SetOption = None,
@@ -62,6 +63,7 @@ def eval_command(
     names = parse_pruners(pruner)
     config = build_config(density.value, moves, growth_budget, prune_frac, time_limit, build_rules(rules, set_))
     label = resolve_checkpoint(names, checkpoint)
+    warn_rules_mismatch(label, [config.rules])
     out = output_dir(out)
     n_workers = min(workers or available_cores(), episodes * len(names))
     e = config.episode

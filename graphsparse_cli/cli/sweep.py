@@ -15,6 +15,7 @@ from graphsparse_cli.cli.common import (
     build_rules,
     output_dir,
     resolve_checkpoint,
+    warn_rules_mismatch,
     run_exit_code,
     usage_error,
 )
@@ -56,6 +57,7 @@ def sweep_command(
         units, missing = plan(spec, episodes_scale, time_limit, label, sim_rules)
     except (GridError, ValueError) as err:
         raise usage_error(str(err)) from None
+    warn_rules_mismatch(label, [u.config.rules for u in units if u.pruner == "learned"])
     out = output_dir(out)
     n_workers = max(1, min(workers or available_cores(), len(units)))
     if missing:

@@ -28,7 +28,7 @@ from graphsparse_cli import __version__
 from graphsparse_cli.config import SimConfig
 from graphsparse_cli.explore import rrt
 from graphsparse_cli.explore.explorer import R_HEADING, R_X, R_Y, Explorer
-from graphsparse_cli.prune.base import Pruner, PruneView, prune_budget, select_global, select_prune
+from graphsparse_cli.prune.base import MapGraph, Pruner, PruneView, prune_budget, select_global, select_prune
 from graphsparse_cli.sim.knownmap import C_FREE_TOTAL, C_OBSERVED_FREE
 from graphsparse_cli.sim.render import render_frame
 from graphsparse_cli.sim.world import make_world
@@ -83,6 +83,7 @@ class Episode:
         self.peak_nodes = self.explorer.tree.n_alive
         self.sim_s = 0.0
         self.pruner_s = 0.0
+        self.decide_s = 0.0
         self._ids = np.empty(0, dtype=np.int32)
         if config.rules.preloop_step:
             t0 = time.perf_counter()
@@ -104,14 +105,15 @@ class Episode:
     def coverage(self) -> float:
         return self.explorer.coverage
 
-    def frame(self, out: np.ndarray | None = None) -> np.ndarray:
-        """The rendered state: known map, graph, field of view, robot (uint8[H, W, 3])."""
+    def frame(self, out: np.ndarray | None = None, state: str = "rgb") -> np.ndarray:
+        """The rendered state: known map, graph, field of view, robot (uint8[H, W, 3] for
+        ``rgb``, uint8[H, W, 1] for ``gray``: :func:`~graphsparse_cli.sim.render.render_frame`)."""
         r = self.explorer.robot
         tree = self.tree
         if self._ids.shape[0] < tree.capacity:
             self._ids = np.empty(tree.capacity, dtype=np.int32)
         n = rrt.alive_nodes(tree, self._ids)
-        return render_frame(self.explorer.km, tree.xy, tree.parent, self._ids[:n], (r[R_X], r[R_Y]), r[R_HEADING], out)
+        return render_frame(self.explorer.km, tree.xy, tree.parent, self._ids[:n], (r[R_X], r[R_Y]), r[R_HEADING], out, state)
 
     def prunable_nodes(self) -> tuple[np.ndarray, np.ndarray]:
         """(ids int64[n] ascending, xy float64[n, 2]) of every alive node but the root and the
@@ -142,8 +144,13 @@ class Episode:
                 budget = self.prune_budget(len(ids))
             else:
                 ids, xy = np.empty(0, dtype=np.int64), np.empty((0, 2))
-            view = PruneView(ids, xy, (size, size), budget, self.frame)
+            t = self.tree
+            km = self.explorer.km
+            graph = MapGraph(km.flags, km.mode, t.xy, t.parent, t.first_child, t.next_sibling)
+            view = PruneView(ids, xy, (size, size), budget, self.frame, graph)
+            t1 = time.perf_counter()
             pruner.observe(view)
+            self.decide_s += time.perf_counter() - t1
             if budget > 0:
                 scores = pruner.retention_scores(view)
                 if pruner.follows_random_scope and self.config.rules.random_scope == "global":
@@ -248,6 +255,8 @@ def run_episode(
     row = {
         "pruner": pruner.name,
         "checkpoint": pruner.checkpoint,
+        "checkpoint_rules": None if pruner.trained_rules is None else pruner.trained_rules.label(),
+        "rules_mismatch": pruner.trained_rules is not None and pruner.trained_rules != config.rules,
         "density": config.world.density.value,
         "max_moves": e.max_moves,
         "max_growth_attempts": e.max_growth_attempts,
@@ -280,6 +289,7 @@ def run_episode(
         "wall_s": wall,
         "sim_s": ep.sim_s,
         "pruner_s": ep.pruner_s,
+        "decide_s": ep.decide_s,
         "version": __version__,
         **config.rule_columns(),
     }

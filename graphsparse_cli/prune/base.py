@@ -21,7 +21,26 @@ from typing import Callable
 
 import numpy as np
 
+from graphsparse_cli.config import Rules
 from graphsparse_cli.sim.world import STREAM_PRUNER, episode_streams
+
+
+@dataclass(frozen=True)
+class MapGraph:
+    """The known map and the tree as arrays, for pruners that read them (``frontier``); the
+    learned pruner sees only the frame.
+
+    flags : uint8[H, W]   known-map bit flags (:mod:`graphsparse_cli.sim.knownmap`)
+    mode : int64[3]       the known map's ray / touch / corridor rule (``km.mode``)
+    xy : float64[cap, 2]; parent, first_child, next_sibling : int32[cap]   the tree, by node id
+    """
+
+    flags: np.ndarray
+    mode: np.ndarray
+    xy: np.ndarray
+    parent: np.ndarray
+    first_child: np.ndarray
+    next_sibling: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -32,15 +51,18 @@ class PruneView:
     node_xy : float64[n, 2]  their positions (x, y) in px
     map_size : (width, height) in px
     budget : int             how many of them will be pruned
-    frame : () -> uint8[H, W, 3]   the rendered known map with the graph (the agent's state);
-                                   rendered on demand, so pruners that do not look pay nothing
+    frame : (state="rgb") -> uint8[H, W, C]   the rendered known map with the graph (the agent's
+                             state, RGB or gray: :func:`~graphsparse_cli.sim.render.render_frame`);
+                             rendered on demand, so pruners that do not look pay nothing
+    graph : MapGraph | None  the known map and the tree (None in hand-made views without them)
     """
 
     node_ids: np.ndarray
     node_xy: np.ndarray
     map_size: tuple[int, int]
     budget: int
-    frame: Callable[[], np.ndarray]
+    frame: Callable[..., np.ndarray]
+    graph: MapGraph | None = None
 
 
 class Pruner(ABC):
@@ -49,6 +71,8 @@ class Pruner(ABC):
     name: str = "pruner"
     #: Recorded in result rows (e.g. a checkpoint path); None when not applicable.
     checkpoint: str | None = None
+    #: The rules a trained pruner learned under (rows record it and flag a mismatch); None if untrained.
+    trained_rules: Rules | None = None
     #: False for the unpruned baseline: its budget is zero and it is never asked to score.
     prunes: bool = True
     #: True for the random pruner: the ``random_scope`` rule decides whether its lowest scores

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from graphsparse_cli.agent.checkpoint import load_agent
+from graphsparse_cli.agent.checkpoint import load_agent, rules_of
 from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
 from graphsparse_cli.agent.policy import check_finite
 from graphsparse_cli.prune.base import PruneView
@@ -36,6 +36,7 @@ class LearnedPruner(GMMScores):
         self.device = torch.device(device)
         self.checkpoint = checkpoint_label(checkpoint)
         self.trained = ckpt["meta"]
+        self.trained_rules = rules_of(ckpt)
         if mp.parent_process() is not None:
             torch.set_num_threads(1)  # one per worker process: the pool already uses every core
         self.reset(0)
@@ -54,4 +55,4 @@ class LearnedPruner(GMMScores):
 
     def observe(self, view: PruneView) -> None:
         """Every timestep: the agent decides (and remembers); the scores then use its GMM."""
-        self.action = self.gmm_action(view.frame())
+        self.action = self.gmm_action(view.frame(state=self.cfg.state))

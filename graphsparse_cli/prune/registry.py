@@ -6,6 +6,7 @@ from __future__ import annotations
 from typing import Callable
 
 from graphsparse_cli.prune.base import NonePruner, Pruner, RandomPruner
+from graphsparse_cli.prune.frontier import FrontierPruner
 
 
 def _learned(checkpoint: str | None) -> Pruner:
@@ -19,6 +20,7 @@ def _learned(checkpoint: str | None) -> Pruner:
 PRUNERS: dict[str, Callable[[str | None], Pruner]] = {
     "none": lambda checkpoint=None: NonePruner(),
     "random": lambda checkpoint=None: RandomPruner(),
+    "frontier": lambda checkpoint=None: FrontierPruner(),
     "learned": _learned,
 }
 

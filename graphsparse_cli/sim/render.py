@@ -3,7 +3,9 @@
 One renderer serves both the learned pruner's state and what people look at (PNG panels, MP4).
 The frame is ``uint8[H, W, 3]`` in RGB: unknown black, observed free gray, known obstacle
 magenta, the current field of view yellow, tree edges and nodes blue, the robot red (a disk of
-radius 2 px, drawn last).
+radius 2 px, drawn last). The agent's state of the authors' later revision is one grayscale
+channel, ``uint8[H, W, 1]`` (``state="gray"``): unknown 0, edge 40, node 80, explored 120, field
+of view 160, known obstacle 200, robot 255 (SPEC 6); one kernel draws both through a palette.
 """
 
 from __future__ import annotations
@@ -22,27 +24,48 @@ ROBOT = (255, 0, 0)
 ROBOT_RADIUS = 2
 
 
+#: The grayscale state of the authors' later revision (SPEC 6), one channel.
+GRAY_UNKNOWN, GRAY_EDGE, GRAY_NODE, GRAY_FREE, GRAY_FOV, GRAY_OBSTACLE, GRAY_ROBOT = 0, 40, 80, 120, 160, 200, 255
+GRAY_LEVELS = (GRAY_UNKNOWN, GRAY_EDGE, GRAY_NODE, GRAY_FREE, GRAY_FOV, GRAY_OBSTACLE, GRAY_ROBOT)
+
+# Palette rows (what is drawn), one column per channel.
+P_UNKNOWN, P_FREE, P_OBSTACLE, P_FOV, P_EDGE, P_NODE, P_ROBOT = range(7)
+PALETTES = {
+    "rgb": np.array([UNKNOWN, FREE, KNOWN_OBSTACLE, FOV, GRAPH, GRAPH, ROBOT], dtype=np.uint8),
+    "gray": np.array(
+        [[GRAY_UNKNOWN], [GRAY_FREE], [GRAY_OBSTACLE], [GRAY_FOV], [GRAY_EDGE], [GRAY_NODE], [GRAY_ROBOT]], dtype=np.uint8
+    ),
+}
+STATES = tuple(PALETTES)
+
+
+def state_channels(state: str) -> int:
+    """Channels of a state format: 3 for ``rgb`` (the first upload), 1 for ``gray`` (SPEC 6)."""
+    if state not in PALETTES:
+        raise ValueError(f"unknown state format {state!r}; accepted: {', '.join(STATES)}")
+    return PALETTES[state].shape[1]
+
+
 @njit(cache=True, inline="always")
-def _put(out, x, y, color):
+def _put(out, x, y, palette, k):
     h, w = out.shape[0], out.shape[1]
     if 0 <= x < w and 0 <= y < h:
-        out[y, x, 0] = color[0]
-        out[y, x, 1] = color[1]
-        out[y, x, 2] = color[2]
+        for c in range(out.shape[2]):
+            out[y, x, c] = palette[k, c]
 
 
 @njit(cache=True)
-def _line(out, cells, x0, y0, x1, y1):
-    """Draw a line in the graph colour; ``cells`` is scratch for its pixels."""
+def _line(out, cells, x0, y0, x1, y1, palette):
+    """Draw a tree edge; ``cells`` is scratch for its pixels."""
     for k in range(line_cells(x0, y0, x1, y1, cells)):
-        _put(out, cells[k, 0], cells[k, 1], GRAPH)
+        _put(out, cells[k, 0], cells[k, 1], palette, P_EDGE)
 
 
 NO_PARENT = -1
 
 
 @njit(cache=True)
-def _draw(km, xy, parent, ids, rx, ry, heading, out):
+def _draw(km, xy, parent, ids, rx, ry, heading, palette, out):
     flags = km.flags
     h, w = flags.shape
     km.fov_buf[:] = 0
@@ -51,47 +74,49 @@ def _draw(km, xy, parent, ids, rx, ry, heading, out):
         for x in range(w):
             f = flags[y, x]
             if f & OBSTACLE_KNOWN:
-                _put(out, x, y, KNOWN_OBSTACLE)
+                _put(out, x, y, palette, P_OBSTACLE)
             elif km.fov_buf[y, x]:
-                _put(out, x, y, FOV)
+                _put(out, x, y, palette, P_FOV)
             elif f & FREE_SEEN:
-                _put(out, x, y, FREE)
+                _put(out, x, y, palette, P_FREE)
             else:
-                _put(out, x, y, UNKNOWN)
-    # The graph: the given (alive) node ids only, no scan of dead ids.
+                _put(out, x, y, palette, P_UNKNOWN)
+    # The graph: the given (alive) node ids only, no scan of dead ids; edges first, then the
+    # nodes over them (one colour for both in RGB, two levels in gray).
     cells = np.empty((h + w + 1, 2), dtype=np.int32)
     for k in range(ids.shape[0]):
         i = ids[k]
         p = parent[i]
-        xi = pixel_of(xy[i, 0])
-        yi = pixel_of(xy[i, 1])
         if p != NO_PARENT:
-            _line(out, cells, xi, yi, pixel_of(xy[p, 0]), pixel_of(xy[p, 1]))
-        else:
-            _put(out, xi, yi, GRAPH)
+            _line(out, cells, pixel_of(xy[i, 0]), pixel_of(xy[i, 1]), pixel_of(xy[p, 0]), pixel_of(xy[p, 1]), palette)
+    for k in range(ids.shape[0]):
+        i = ids[k]
+        _put(out, pixel_of(xy[i, 0]), pixel_of(xy[i, 1]), palette, P_NODE)
     px = pixel_of(rx)
     py = pixel_of(ry)
     for oy in range(-ROBOT_RADIUS, ROBOT_RADIUS + 1):
         for ox in range(-ROBOT_RADIUS, ROBOT_RADIUS + 1):
             if ox * ox + oy * oy <= ROBOT_RADIUS * ROBOT_RADIUS:
-                _put(out, px + ox, py + oy, ROBOT)
+                _put(out, px + ox, py + oy, palette, P_ROBOT)
 
 
 def render_frame(
     km: KnownMap, node_xy: np.ndarray, node_parent: np.ndarray, node_ids: np.ndarray,
-    robot_xy: tuple[float, float], heading: float, out: np.ndarray | None = None,
+    robot_xy: tuple[float, float], heading: float, out: np.ndarray | None = None, state: str = "rgb",
 ) -> np.ndarray:
-    """Render the known map, the graph and the robot into ``out`` (uint8[H, W, 3], RGB).
+    """Render the known map, the graph and the robot into ``out``: uint8[H, W, 3] in RGB, or
+    uint8[H, W, 1] in the grayscale levels of SPEC 6 with ``state="gray"``.
 
     The graph comes as arrays (the renderer knows no tree type): ``node_xy`` float64[cap, 2]
     and ``node_parent`` int32[cap] indexed by node id (-1: no parent), ``node_ids`` int32[n] the
     ids to draw, each with the edge to its parent."""
     h, w = km.flags.shape
+    c = state_channels(state)
     if out is None:
-        out = np.empty((h, w, 3), dtype=np.uint8)
-    elif out.shape != (h, w, 3) or out.dtype != np.uint8:
-        raise ValueError(f"frame buffer must be uint8[{h}, {w}, 3], got {out.dtype}{list(out.shape)}")
-    _draw(km, node_xy, node_parent, node_ids, float(robot_xy[0]), float(robot_xy[1]), float(heading), out)
+        out = np.empty((h, w, c), dtype=np.uint8)
+    elif out.shape != (h, w, c) or out.dtype != np.uint8:
+        raise ValueError(f"{state} frame buffer must be uint8[{h}, {w}, {c}], got {out.dtype}{list(out.shape)}")
+    _draw(km, node_xy, node_parent, node_ids, float(robot_xy[0]), float(robot_xy[1]), float(heading), PALETTES[state], out)
     return out
 
 

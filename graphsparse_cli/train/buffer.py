@@ -13,7 +13,7 @@ from graphsparse_cli.train.gae import compute_gae
 class Batch(NamedTuple):
     """One minibatch (or the whole flattened rollout), B rows."""
 
-    frames: torch.Tensor  # uint8[B, H, W, 3]
+    frames: torch.Tensor  # uint8[B, H, W, C]
     memory: torch.Tensor  # [B, L, M, d] the GTrXL memory the action was taken with
     valid: torch.Tensor  # bool[B, M]
     actions: torch.Tensor  # [B, 5K]
@@ -27,7 +27,7 @@ class RolloutBuffer:
     def __init__(self, steps: int, envs: int, cfg: AgentConfig, device: torch.device) -> None:
         s, n = steps, envs
         self.steps, self.envs = steps, envs
-        self.frames = torch.zeros(s, n, cfg.image_size, cfg.image_size, 3, dtype=torch.uint8, device=device)
+        self.frames = torch.zeros(s, n, cfg.image_size, cfg.image_size, cfg.channels, dtype=torch.uint8, device=device)
         self.memory = torch.zeros(s, n, cfg.layers, cfg.mem_len, cfg.d_model, device=device)
         self.valid = torch.zeros(s, n, cfg.mem_len, dtype=torch.bool, device=device)
         self.actions = torch.zeros(s, n, cfg.action_dim, device=device)

@@ -121,7 +121,7 @@ class TrainConfig:
     @classmethod
     def from_dict(cls, d: dict) -> "TrainConfig":
         sim = Rules(**d["sim"]) if "sim" in d else PROFILES["clean"]  # runs before the profiles: v1 rules
-        return cls(d["preset"], AgentConfig(**d["agent"]), PPOConfig(**d["ppo"]), RunConfig(**d["run"]), sim)
+        return cls(d["preset"], AgentConfig.from_dict(d["agent"]), PPOConfig(**d["ppo"]), RunConfig(**d["run"]), sim)
 
 
 PRESETS: dict[str, TrainConfig] = {

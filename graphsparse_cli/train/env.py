@@ -55,12 +55,13 @@ class PruneEnv:
         self.reward = reward
         self.scorer = GMMScores(agent)
         self.episode: Episode | None = None
-        self._frame = np.zeros((sim.world.size, sim.world.size, 3), dtype=np.uint8)
+        self.state = agent.state
+        self._frame = np.zeros((sim.world.size, sim.world.size, agent.channels), dtype=np.uint8)
 
     def reset(self, seed: int) -> np.ndarray:
         self.episode = Episode(self.sim, seed)
         self.scorer.reset(seed)
-        return self.episode.frame(self._frame).copy()
+        return self.episode.frame(self._frame, self.state).copy()
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, StepInfo]:
         ep = self.episode
@@ -72,14 +73,14 @@ class PruneEnv:
         reward = r.gain_coef * info.gain - r.lambda_a * info.mean_attempts
         if ep.done:
             reward += r.lambda_b * (math.exp(ep.coverage) - 1.0)
-        return ep.frame(self._frame).copy(), reward, StepInfo(ep.coverage, ep.done, ep.end_reason)
+        return ep.frame(self._frame, self.state).copy(), reward, StepInfo(ep.coverage, ep.done, ep.end_reason)
 
     def get_state(self) -> bytes:
         return pickle.dumps((self.episode, self.scorer.rng), protocol=pickle.HIGHEST_PROTOCOL)
 
     def set_state(self, state: bytes) -> np.ndarray:
         self.episode, self.scorer.rng = pickle.loads(state)
-        return self.episode.frame(self._frame).copy()
+        return self.episode.frame(self._frame, self.state).copy()
 
 
 def _worker(conn_in, conn_out, sim: SimConfig, agent: AgentConfig, reward: Reward) -> None:

@@ -1,0 +1,130 @@
+"""The ``frontier`` pruner: a zero-training rule that keeps the nodes the explorer still needs.
+
+Neither the paper nor the authors' code has one; it is what the headroom study
+(``benchmarks/bench_headroom.py``, README "Headroom under the paper rules") found best among
+rules with no learned parameter. Under the patch-wise rule (SPEC 5) a pruner only chooses
+*which* nodes of a patch go, so the score ranks nodes inside a patch:
+
+1. **frontier**: the node's unknown pixels, counted in the (2 r + 1)^2 box around its pixel
+   (r = 4 px; outside the map counts as known). A node poking into unknown space is where the
+   next frontier target and the next growth come from.
+2. **ancestors** (``ancestors=True``): every node scores at least the frontier score of its best
+   descendant, so the tree paths that lead to the frontier survive (the explorer's fallback walks
+   them, and under subtree invalidation a cut ancestor costs the whole branch).
+3. **guard** (``guard=True``): a node is kept first (score + ``GUARD``) when deleting it would
+   re-parent a child across a known obstacle (the corridor test of SPEC 3 between the node's
+   parent and the child): the explorer would invalidate that child, with its subtree under the
+   ``subtree`` rule, at its next step.
+
+Ties (e.g. a patch with no frontier at all) break at random from the episode seed's pruner
+stream, so in such a patch the rule is the random pruner. It reads the known map and the tree
+(:class:`~graphsparse_cli.prune.base.MapGraph`), not the rendered frame, so it works the same
+with RGB or grayscale states.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from graphsparse_cli.prune.base import Pruner, PruneView
+from graphsparse_cli.sim.knownmap import FREE_SEEN, OBSTACLE_KNOWN, corridor_blocked, pixel_of
+from graphsparse_cli.sim.world import STREAM_PRUNER, episode_streams
+
+#: Added to the score of a node whose deletion would re-parent a child across a known obstacle:
+#: above any frontier count ((2 r + 1)^2 <= 81 for r = 4).
+GUARD = 1.0e4
+KNOWN = FREE_SEEN | OBSTACLE_KNOWN
+NO_PARENT = -1
+
+
+@njit(cache=True)
+def unknown_near(flags, xy, ids, radius):
+    """float64[n]: unknown pixels in the (2 radius + 1)^2 box around each node's pixel."""
+    h, w = flags.shape
+    out = np.zeros(ids.shape[0])
+    for k in range(ids.shape[0]):
+        cx = pixel_of(xy[ids[k], 0])
+        cy = pixel_of(xy[ids[k], 1])
+        c = 0
+        for y in range(max(cy - radius, 0), min(cy + radius + 1, h)):
+            for x in range(max(cx - radius, 0), min(cx + radius + 1, w)):
+                if flags[y, x] & KNOWN == 0:
+                    c += 1
+        out[k] = c
+    return out
+
+
+@njit(cache=True)
+def lift_to_ancestors(parent, ids, own, value):
+    """``value`` (float64[cap], scratch indexed by node id) := max of ``own`` over each node's
+    subtree, restricted to the nodes of ``ids``; returns it gathered at ``ids``. Each upward walk
+    stops at the first ancestor already as high, so the work is bounded by the tree size times
+    the number of distinct levels, not nodes x depth."""
+    for k in range(ids.shape[0]):
+        value[ids[k]] = own[k]
+    for k in range(ids.shape[0]):
+        v = own[k]
+        if v <= 0.0:
+            continue
+        p = parent[ids[k]]
+        while p != NO_PARENT and value[p] < v:
+            value[p] = v
+            p = parent[p]
+    out = np.empty(ids.shape[0])
+    for k in range(ids.shape[0]):
+        out[k] = value[ids[k]]
+    return out
+
+
+@njit(cache=True)
+def reparent_blocked(parent, first_child, next_sibling, xy, flags, mode, ids):
+    """bool[n]: deleting node ``ids[k]`` would hang one of its children on its parent across a
+    known obstacle (the corridor rule of ``mode``)."""
+    out = np.zeros(ids.shape[0], dtype=np.bool_)
+    for k in range(ids.shape[0]):
+        i = ids[k]
+        p = parent[i]
+        if p == NO_PARENT:
+            continue
+        c = first_child[i]
+        while c != NO_PARENT:
+            if corridor_blocked(flags, mode, xy[p, 0], xy[p, 1], xy[c, 0], xy[c, 1]):
+                out[k] = True
+                break
+            c = next_sibling[c]
+    return out
+
+
+class FrontierPruner(Pruner):
+    """Keep the nodes that border unknown space, their ancestors, and the nodes whose deletion
+    would cut a child off across a known obstacle (module docstring)."""
+
+    name = "frontier"
+
+    def __init__(self, radius: int = 4, ancestors: bool = True, guard: bool = True) -> None:
+        if radius < 1:
+            raise ValueError(f"frontier radius must be >= 1 px, got {radius}")
+        self.radius = radius
+        self.ancestors = ancestors
+        self.guard = guard
+        self._rng = np.random.default_rng(0)
+        self._value = np.zeros(0)
+
+    def reset(self, seed: int) -> None:
+        self._rng = np.random.default_rng(episode_streams(seed)[STREAM_PRUNER])
+
+    def retention_scores(self, view: PruneView) -> np.ndarray:
+        g = view.graph
+        if g is None:
+            raise ValueError("the frontier pruner needs the known map and the tree (PruneView.graph)")
+        ids = np.asarray(view.node_ids, dtype=np.int64)
+        score = unknown_near(g.flags, g.xy, ids, self.radius)
+        if self.ancestors:
+            if self._value.shape[0] < g.parent.shape[0]:
+                self._value = np.zeros(g.parent.shape[0])
+            score = lift_to_ancestors(g.parent, ids, score, self._value)
+        if self.guard:
+            blocked = reparent_blocked(g.parent, g.first_child, g.next_sibling, g.xy, g.flags, g.mode, ids)
+            score = score + GUARD * blocked
+        return score + 0.5 * self._rng.random(len(ids))
