@@ -13,7 +13,7 @@ from graphsparse_cli.prune.base import MapGraph, PruneView
 from graphsparse_cli.prune.frontier import GUARD, FrontierPruner
 from graphsparse_cli.prune.registry import make_pruner
 from graphsparse_cli.sim.knownmap import CORRIDOR_AUTHORS, FREE_SEEN, MODE_CORRIDOR, N_MODES, OBSTACLE_KNOWN
-from graphsparse_cli.sim.render import GRAY_LEVELS, PALETTES, P_EDGE, P_NODE, P_ROBOT
+from graphsparse_cli.sim.render import GRAY_LEVELS, P_EDGE, P_NODE, P_ROBOT, PALETTES
 
 NONE = -1
 

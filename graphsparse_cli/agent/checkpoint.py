@@ -21,8 +21,8 @@ from pathlib import Path
 import torch
 
 from graphsparse_cli.agent.config import AgentConfig
-from graphsparse_cli.config import PROFILES, Rules
 from graphsparse_cli.agent.policy import Agent
+from graphsparse_cli.config import PROFILES, Rules
 
 FORMAT = "graphsparse-checkpoint"
 VERSION = 1

@@ -19,8 +19,8 @@ from graphsparse_cli.cli.common import (
     require_positive,
     require_seeds,
     resolve_checkpoint,
-    warn_rules_mismatch,
     run_exit_code,
+    warn_rules_mismatch,
 )  # fmt: skip
 from graphsparse_cli.config import Density
 from graphsparse_cli.experiments.evaluate import available_cores, evaluate

@@ -15,9 +15,9 @@ from graphsparse_cli.cli.common import (
     build_rules,
     output_dir,
     resolve_checkpoint,
-    warn_rules_mismatch,
     run_exit_code,
     usage_error,
+    warn_rules_mismatch,
 )
 from graphsparse_cli.experiments.evaluate import LocalPool, available_cores
 from graphsparse_cli.experiments.sweep import GRIDS, GridError, load_grid, plan, run_sweep
