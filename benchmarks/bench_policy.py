@@ -31,12 +31,16 @@ from graphsparse_cli.train.config import PRESETS, resolve  # noqa: E402
 from graphsparse_cli.train.loop import train  # noqa: E402
 
 
-def decision_ms(agent: Agent, frame: torch.Tensor, batch: int, device: torch.device, repeats: int) -> float:
+def decision_ms(
+    agent: Agent, frame: torch.Tensor, batch: int, device: torch.device, repeats: int, mode: str = "inference"
+) -> float:
+    """ms per forward at ``batch``; ``mode`` ``no_grad`` or ``inference`` (torch.inference_mode,
+    what the learned pruner uses)."""
     cfg = agent.cfg
     x = frame.expand(batch, -1, -1, -1).contiguous().to(device)
     memory = torch.randn(batch, cfg.layers, cfg.mem_len, cfg.d_model, device=device)
     valid = torch.ones(batch, cfg.mem_len, dtype=torch.bool, device=device)
-    with torch.no_grad():
+    with torch.no_grad() if mode == "no_grad" else torch.inference_mode():
         for _ in range(2):
             agent.get_action_and_value(x, memory, valid, deterministic=True)
         if device.type == "cuda":
@@ -62,16 +66,24 @@ def main() -> None:
     ep = Episode(make_sim_config("dense", 100), seed=3)
     for _ in range(20):
         ep.advance()
-    frame = torch.from_numpy(ep.frame()).unsqueeze(0)
-    print(f"device {device}, torch threads {torch.get_num_threads()}")
-    print(f"{'preset':<7} {'parameters':>12} {'ms/decision b=1':>16} {f'ms/decision b={args.batch}':>17} {'ms/env b=N':>11}")
+    frames = {s: torch.from_numpy(ep.frame(state=s)).unsqueeze(0) for s in ("rgb", "gray")}
+    threads = torch.get_num_threads()
+    print(f"device {device}, torch threads {threads}; ms per decision (b = batch; 1t = one torch thread, as in a pool worker)")
+    print(f"{'preset':<7} {'state':<5} {'parameters':>12} {'b=1 no_grad':>12} {'b=1 infer':>10} {'b=1 infer 1t':>13} "
+          f"{f'b={args.batch} infer':>11} {'per env':>8}")  # fmt: skip
     for name in args.presets.split(","):
         torch.manual_seed(0)
         agent = Agent(PRESETS[name].agent).to(device).eval()
+        frame = frames[agent.cfg.state]
         reps = max(2, args.repeats // (10 if name == "paper" and device.type == "cpu" else 1))
+        plain = decision_ms(agent, frame, 1, device, reps, "no_grad")
         one = decision_ms(agent, frame, 1, device, reps)
+        torch.set_num_threads(1)
+        single = decision_ms(agent, frame, 1, device, reps)
+        torch.set_num_threads(threads)
         many = decision_ms(agent, frame, args.batch, device, reps)
-        print(f"{name:<7} {parameter_count(agent):>12,} {one:>16.2f} {many:>17.2f} {many / args.batch:>11.2f}")
+        print(f"{name:<7} {agent.cfg.state:<5} {parameter_count(agent):>12,} {plain:>12.2f} {one:>10.2f} {single:>13.2f} "
+              f"{many:>11.2f} {many / args.batch:>8.2f}")  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
         cfg = resolve("tiny", sets=[f"run.timesteps={args.tiny_timesteps}"])
         t0 = time.perf_counter()

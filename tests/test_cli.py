@@ -13,7 +13,7 @@ import polars as pl
 import pytest
 
 from graphsparse_cli.cli.app import main
-from graphsparse_cli.experiments.results import EPISODE_SCHEMA, TRACE_SCHEMA
+from graphsparse_cli.experiments.results import EPISODE_SCHEMA, TIMING_COLUMNS, TRACE_SCHEMA
 
 
 def run(argv, capsys):
@@ -83,7 +83,7 @@ def test_eval_writes_episodes_and_traces_and_never_overwrites(tmp_path, capsys):
     assert len(after) > len(before) and all(after[p] == b for p, b in before.items())
     both = pl.read_parquet(_files(out, "episodes"))
     assert both.height == 12 and both["run_id"].n_unique() == 2
-    timing = {"wall_s", "sim_s", "pruner_s", "run_id", "timestamp"}
+    timing = {*TIMING_COLUMNS, "run_id", "timestamp"}
     first, second = (both.filter(pl.col("run_id") == r).drop(timing).sort("pruner", "seed") for r in both["run_id"].unique())
     assert first.equals(second)  # same seed, same config: same rows
 

@@ -6,10 +6,11 @@ import pytest
 from graphsparse_cli.config import make_sim_config
 from graphsparse_cli.experiments.episode import END_COVERAGE, END_GROWTH, END_MOVES, END_TIME, run_episode
 from graphsparse_cli.experiments.evaluate import plan_units
+from graphsparse_cli.experiments.results import TIMING_COLUMNS
 from graphsparse_cli.prune.base import NonePruner, RandomPruner
 from graphsparse_cli.prune.registry import make_pruner
 
-TIMINGS = {"wall_s", "sim_s", "pruner_s"}
+TIMINGS = set(TIMING_COLUMNS)
 
 
 def _strip(row):

@@ -15,6 +15,7 @@ import graphsparse_cli.experiments.episode as episode_mod
 import graphsparse_cli.explore.explorer as explorer_mod
 from graphsparse_cli.config import PROFILES, Rules, WorldConfig, make_sim_config
 from graphsparse_cli.experiments.episode import END_COUNTER, END_COVERAGE, END_GROWTH, Episode, run_episode
+from graphsparse_cli.experiments.results import TIMING_COLUMNS
 from graphsparse_cli.explore import rrt
 from graphsparse_cli.explore.explorer import (
     BLOCKED,
@@ -50,7 +51,6 @@ SIZE = 250
 PAPER = Rules()
 CLEAN = make_sim_config("dense", rules="clean").rules
 # timing columns differ between two runs of the same episode
-TIMING_COLUMNS = {"wall_s", "sim_s", "pruner_s"}
 
 
 # --- references ----------------------------------------------------------------------------------

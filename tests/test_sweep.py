@@ -7,11 +7,12 @@ import polars as pl
 import pytest
 
 from graphsparse_cli.experiments.evaluate import LocalPool
+from graphsparse_cli.experiments.results import TIMING_COLUMNS
 from graphsparse_cli.experiments.sweep import Cell, Grid, GridError, load_grid, plan, run_sweep
 from graphsparse_cli.prune.registry import PRUNERS
 
 GRID = Grid("tiny", (Cell("sparse", 8, 3), Cell("dense", 12, 2)), ("none", "random"), seed=40)
-VOLATILE = ["run_id", "timestamp", "wall_s", "sim_s", "pruner_s"]
+VOLATILE = ["run_id", "timestamp", *TIMING_COLUMNS]
 
 
 class InterruptAfter:

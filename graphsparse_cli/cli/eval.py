@@ -63,8 +63,8 @@ def eval_command(
     names = parse_pruners(pruner)
     config = build_config(density.value, moves, growth_budget, prune_frac, time_limit, build_rules(rules, set_))
     label = resolve_checkpoint(names, checkpoint)
-    warn_rules_mismatch(label, [config.rules])
     out = output_dir(out)
+    warn_rules_mismatch(label, [config.rules])  # after every check: bad input stays one line
     n_workers = min(workers or available_cores(), episodes * len(names))
     e = config.episode
     limit = f", time limit {e.time_limit_s:g} s" if e.time_limit_s else ""

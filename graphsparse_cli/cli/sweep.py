@@ -57,8 +57,8 @@ def sweep_command(
         units, missing = plan(spec, episodes_scale, time_limit, label, sim_rules)
     except (GridError, ValueError) as err:
         raise usage_error(str(err)) from None
-    warn_rules_mismatch(label, [u.config.rules for u in units if u.pruner == "learned"])
     out = output_dir(out)
+    warn_rules_mismatch(label, [u.config.rules for u in units if u.pruner == "learned"])  # after every check
     n_workers = max(1, min(workers or available_cores(), len(units)))
     if missing:
         typer.echo(f"pruners not available in this installation (no checkpoint), left out: {', '.join(missing)}")

@@ -323,6 +323,64 @@ def bar_chart(
     return img
 
 
+def stacked_bars(
+    bars: Sequence[str],
+    values: np.ndarray,
+    colors: Sequence[Color],
+    *,
+    title: str,
+    y_label: str,
+    size: tuple[int, int] = (420, 380),
+    total_fmt: str = "{:.2f}",
+) -> np.ndarray:
+    """One panel of stacked bars: bar ``b`` stacks ``values[b, 0], values[b, 1], ...`` bottom up
+    in ``colors``, its total written above it.
+
+    Parameters
+    ----------
+    bars : sequence of str, length B
+        Labels under the bars.
+    values : np.ndarray, shape (B, P), float >= 0
+        Segment heights; a bar with a NaN is not drawn.
+    colors : sequence of BGR colours, length P
+    title, y_label : str
+    size : (width, height) in pixels
+    total_fmt : str
+        Format of the total above each bar.
+
+    Returns
+    -------
+    np.ndarray, shape (height, width, 3), uint8, BGR.
+    """
+    values = np.asarray(values, dtype=float).reshape(len(bars), len(colors))
+    width, height = size
+    img = canvas(width, height)
+    top = draw_title(img, title, font=0.8)
+    totals = values.sum(axis=1)
+    finite = totals[np.isfinite(totals)]
+    y_hi = float(finite.max()) * 1.18 if finite.size and finite.max() > 0 else 1.0
+    ticks = nice_ticks(0.0, y_hi, 5)
+    frame = Frame(80, top + 20, width - 15, height - 50, -0.5, len(bars) - 0.5, 0.0, y_hi)
+    draw_y_axis(img, frame, ticks, y_label, font=0.9)
+    cv2.line(img, (frame.left, frame.bottom), (frame.right, frame.bottom), DARK, 1, cv2.LINE_AA)
+    bar_px = min((frame.right - frame.left) / max(1, len(bars)) * 0.7, 80.0)
+    label_scale = fit_scale(list(bars), int(bar_px / 0.7) - 4, LABEL_SCALE * 0.9)
+    for b, label in enumerate(bars):
+        cx = frame.x_px(b)
+        put_text(img, label, cx, frame.bottom + 10, label_scale, BLACK, align="center", valign="top")
+        if not np.isfinite(totals[b]):
+            continue
+        x0, x1 = int(round(cx - bar_px / 2)), int(round(cx + bar_px / 2))
+        base = 0.0
+        for k, color in enumerate(colors):
+            v = max(0.0, values[b, k])
+            if v > 0:
+                cv2.rectangle(img, (x0, frame.y_px(base + v)), (x1, frame.y_px(base)), color, -1)
+            base += v
+        put_text(img, total_fmt.format(totals[b]), cx, frame.y_px(base) - 6, TICK_SCALE, DARK, align="center")
+    return img
+
+
 def heat_map(
     values: np.ndarray,
     row_labels: Sequence[str],
@@ -504,8 +562,11 @@ def panel_grid(
     title: str,
     legend: Sequence[tuple[str, Color]] = (),
     gap: int = 10,
+    legend_kind: str = "line",
+    subtitle: str = "",
 ) -> np.ndarray:
-    """Tile equally sized ``panels`` row by row under a title and a shared line legend.
+    """Tile equally sized ``panels`` row by row under a title and a shared legend
+    (``legend_kind`` as :func:`draw_legend`'s ``kind``).
 
     Parameters
     ----------
@@ -529,9 +590,9 @@ def panel_grid(
     rows = math.ceil(len(panels) / cols)
     width = cols * w + (cols + 1) * gap
     header = canvas(width, 200)
-    below = draw_title(header, title)
+    below = draw_title(header, title, subtitle=subtitle)
     if legend:
-        below = draw_legend(header, legend, width // 2, below + 4, kind="line")
+        below = draw_legend(header, legend, width // 2, below + 4, kind=legend_kind)
     img = canvas(width, below + rows * (h + gap) + gap)
     img[:below] = header[:below]
     for i, p in enumerate(panels):

@@ -11,6 +11,9 @@ never overwrites:
 - ``fig4_speedup.png``: wall-clock speedup mean ``wall_s`` of none / of learned, densities x
   horizons (the paper's Fig. 4); not written when the dataset has no learned rows;
 - ``graph_size.png``: mean alive nodes against moves made, one panel per config;
+- ``time_split.png``: the time of a timestep split into simulation (explorer steps), the pruner's
+  decision (rendering the state and the policy, for learned) and the prune itself (scoring,
+  selection, deletion), per pruner, one panel per config: why Fig. 4 says what it says;
 - ``report.md``: the machine, versions, checkpoints, n, the wall-clock limit, missing pruners and
   the graph-size reduction, tying the files together.
 
@@ -71,9 +74,11 @@ PAPER_PRUNE_FRAC = 0.96
 PAPER_N = {100: 500, 1000: 100, 2000: 100}
 
 BASELINE = "none"
-PRUNER_ORDER = ("none", "random", "learned")
+PRUNER_ORDER = ("none", "random", "frontier", "learned")
 DENSITY_ORDER = ("sparse", "moderate", "dense")
-PRUNER_COLORS: dict[str, figures.Color] = {"none": (70, 70, 70), "random": (14, 127, 255), "learned": (180, 119, 31)}
+PRUNER_COLORS: dict[str, figures.Color] = {
+    "none": (70, 70, 70), "random": (14, 127, 255), "frontier": (44, 160, 44), "learned": (180, 119, 31),
+}  # fmt: skip
 MIN_EPISODES = 2  # a std (and an SE) needs two episodes
 
 EPISODE_REQUIRED = [
@@ -91,11 +96,12 @@ TABLE_CSV = "table1.csv"
 FIG3 = "fig3_pp_difference.png"
 FIG4 = "fig4_speedup.png"
 GRAPH_SIZE = "graph_size.png"
+TIME_SPLIT = "time_split.png"
 REPORT_MD = "report.md"
 ABLATION_MD = "ablation.md"
 ABLATION_NONE = "ablation_none.png"
 ABLATION_GAP = "ablation_gap.png"
-TARGETS = (TABLE_MD, TABLE_CSV, FIG3, FIG4, GRAPH_SIZE, REPORT_MD, ABLATION_MD, ABLATION_NONE, ABLATION_GAP)
+TARGETS = (TABLE_MD, TABLE_CSV, FIG3, FIG4, GRAPH_SIZE, TIME_SPLIT, REPORT_MD, ABLATION_MD, ABLATION_NONE, ABLATION_GAP)
 
 
 @dataclass(frozen=True)
@@ -433,6 +439,47 @@ def figure4(grid: SpeedupGrid) -> np.ndarray:
     )  # fmt: skip
 
 
+# ------------------------------------------------------------------------------------ time split
+
+#: Parts of a timestep's time (ms), bottom up in ``time_split.png``, with their colours (BGR).
+TIME_PARTS = (
+    ("simulation", (180, 119, 31)),
+    ("decision (state + policy)", (40, 39, 214)),
+    ("prune (score, select, delete)", (14, 127, 255)),
+)
+
+
+def time_split_frame(episodes: pl.DataFrame, configs: pl.DataFrame) -> pl.DataFrame:
+    """Per config and pruner: ms per timestep of simulation, decision and prune (sums over
+    episodes / summed timesteps), and wall s per episode. Rows written before ``decide_s``
+    existed count their decision (none for none and random) in the prune."""
+    decide = pl.col("decide_s").fill_null(0.0) if "decide_s" in episodes.columns else pl.lit(0.0)
+    rows = with_rules(episodes).with_columns(decide.alias("_decide"))
+    per = rows.group_by([*CONFIG_KEYS, "pruner"]).agg(
+        (pl.col("sim_s").sum() / pl.col("timesteps").sum() * 1e3).alias("sim_ms"),
+        (pl.col("_decide").sum() / pl.col("timesteps").sum() * 1e3).alias("decide_ms"),
+        ((pl.col("pruner_s") - pl.col("_decide")).sum() / pl.col("timesteps").sum() * 1e3).alias("prune_ms"),
+        pl.col("timesteps").mean().alias("timesteps"),
+        pl.col("wall_s").mean().alias("wall_s"),
+        pl.len().alias("n"),
+    )
+    return per.join(configs.select([*CONFIG_KEYS, "config"]).with_row_index("_c"), on=CONFIG_KEYS, nulls_equal=True)
+
+
+def time_split_figure(split: pl.DataFrame, pruners: list[str]) -> np.ndarray:
+    panels = []
+    for (label,), part in split.sort("_c").group_by("config", maintain_order=True):
+        order = [p for p in pruners if p in part["pruner"].to_list()]
+        values = np.array([[part.filter(pl.col("pruner") == p)[c].item() for c in ("sim_ms", "decide_ms", "prune_ms")]
+                           for p in order])  # fmt: skip
+        panels.append(figures.stacked_bars(order, values, [c for _, c in TIME_PARTS], title=label, y_label="ms per timestep"))
+    return figures.panel_grid(
+        panels, 3, "Time of a timestep: simulation and pruner",
+        legend=[(n, c) for n, c in TIME_PARTS], legend_kind="box",
+        subtitle="summed over episodes / summed timesteps; total above each bar",
+    )  # fmt: skip
+
+
 # ------------------------------------------------------------------------------------ graph size
 
 
@@ -549,6 +596,19 @@ def checkpoints_text(episodes: pl.DataFrame) -> str:
     return "; ".join(f"{r['pruner']}: `{r['checkpoint']}` ({r['len']} episodes)" for r in rows.iter_rows(named=True))
 
 
+def rules_of_checkpoints(episodes: pl.DataFrame) -> str:
+    """Which rules each checkpoint of the dataset was trained under, from the rows (rows written
+    before ``checkpoint_rules`` existed used ``learned-dense-cpu.pt``, trained under ``clean``)."""
+    learned = episodes.filter(pl.col("checkpoint").is_not_null())
+    if learned.height == 0:
+        return ""
+    col = pl.col("checkpoint_rules") if "checkpoint_rules" in learned.columns else pl.lit(None, pl.String)
+    pairs = learned.select("checkpoint", col.fill_null("clean").alias("trained")).unique().sort("checkpoint")
+    text = "; ".join(f"`{r['checkpoint']}` trained under `{r['trained']}`" for r in pairs.iter_rows(named=True))
+    flagged = int(learned["rules_mismatch"].fill_null(False).sum()) if "rules_mismatch" in learned.columns else 0
+    return f" Checkpoints: {text}" + (f"; {flagged} learned rows run under other rules (rules_mismatch)." if flagged else ".")
+
+
 def time_limit_text(episodes: pl.DataFrame) -> str:
     """Whether a wall-clock limit was on (``time_limit_s`` non-null), and which."""
     limits = episodes["time_limit_s"]
@@ -587,8 +647,10 @@ def report_markdown(
     written: list[str],
     skipped: dict[str, str],
     dropped: int = 0,
+    split: pl.DataFrame | None = None,
 ) -> str:
-    """The text of ``report.md``; ``dropped`` repeated rows are mentioned."""
+    """The text of ``report.md``; ``dropped`` repeated rows are mentioned; ``split`` is
+    :func:`time_split_frame`'s table (the time-split section)."""
     m = machine_info()
     versions = ", ".join(sorted(episodes["version"].drop_nulls().unique().to_list())) or "unknown"
     n_cells = table.filter(pl.col("n") > 0)["n"]
@@ -606,7 +668,7 @@ def report_markdown(
         f"- Package version: report by graphsparse-cli {graphsparse_cli.__version__}; rows written by {versions}.",
         f"- Checkpoints: {checkpoints_text(episodes)}.",
         f"- Rules: {', '.join(sorted(episodes['rules'].unique().to_list()))} (SPEC v2; `paper` is the default). "
-        "The shipped checkpoint `learned-dense-cpu.pt` was trained under `clean` (the v1 rules).",
+        + rules_of_checkpoints(episodes),
         f"- Wall-clock limit: {time_limit_text(episodes)}.",
         f"- Episodes per cell: n = {n_cells.min()} to {n_cells.max()} (each cell below gives its n); "
         f"the paper used n = 500 at 100 moves and n = 100 at 1000 and 2000 moves.",
@@ -674,6 +736,15 @@ def report_markdown(
                           [[r["config"], r["pruner"], str(r["n"]), f"{r['nodes_mean']:.0f}", f"{r['nodes_end']:.0f}",
                             "-" if r["reduction_pct"] is None or r["pruner"] == BASELINE else f"{r['reduction_pct']:.1f} %"]
                            for r in reduction.iter_rows(named=True)]))  # fmt: skip
+    if split is not None and split.height:
+        lines += ["", "## Time of a timestep", "", f"![time split]({TIME_SPLIT})", "",
+                  "Milliseconds per timestep (sums over episodes / summed timesteps); wall s per episode (mean):", ""]
+        order = {p: i for i, p in enumerate(ordered_pruners(split["pruner"].unique().to_list()))}
+        ranked = split.with_columns(pl.col("pruner").replace_strict(order, return_dtype=pl.Int64).alias("_p")).sort("_c", "_p")
+        lines.append(md_table(["config", "pruner", "n", "simulation", "decision", "prune", "timesteps", "wall s / episode"],
+                              [[r["config"], r["pruner"], str(r["n"]), f"{r['sim_ms']:.2f}", f"{r['decide_ms']:.2f}",
+                                f"{r['prune_ms']:.2f}", f"{r['timesteps']:.0f}", f"{r['wall_s']:.2f}"]
+                               for r in ranked.iter_rows(named=True)]))  # fmt: skip
     lines += ["", "## Files", ""] + [f"- `{name}`" for name in written]
     lines += [f"- `{name}`: not written ({why})" for name, why in skipped.items()]
     return "\n".join(lines) + "\n"
@@ -749,6 +820,9 @@ def build_report(results_dir: Path, out_dir: Path, ablation_dir: Path | None = N
     else:
         images[GRAPH_SIZE] = graph_size_figure(curves, configs, pruners)
 
+    split = time_split_frame(episodes, configs)
+    images[TIME_SPLIT] = time_split_figure(split, pruners)
+
     ablation_text = None
     if ablation_dir is not None:
         ablation_rows, _ = drop_repeats(read_kind(Path(ablation_dir), "episodes", EPISODE_REQUIRED))
@@ -758,14 +832,14 @@ def build_report(results_dir: Path, out_dir: Path, ablation_dir: Path | None = N
         ablation_text = ablation_markdown(frame)
         images[ABLATION_NONE] = ablation_figure(frame, "none_pp", "Rule ablation: unpruned (none) coverage shift")
         images[ABLATION_GAP] = ablation_figure(frame, "gap_pp", "Rule ablation: shift of the random - none gap")
-    figures = (FIG3, FIG4, GRAPH_SIZE, ABLATION_NONE, ABLATION_GAP)
+    figures = (FIG3, FIG4, GRAPH_SIZE, TIME_SPLIT, ABLATION_NONE, ABLATION_GAP)
     written = [TABLE_MD, TABLE_CSV, *[n for n in figures if n in images], REPORT_MD]
     if ablation_text is not None:
         written.insert(-1, ABLATION_MD)
     texts = {
         TABLE_MD: "# Table I: final explored area (%, mean +- std)\n\n" + table1_markdown(table) + "\n",
         TABLE_CSV: table.write_csv(),
-        REPORT_MD: report_markdown(results_dir, episodes, table, reduction, grid, written, skipped, dropped),
+        REPORT_MD: report_markdown(results_dir, episodes, table, reduction, grid, written, skipped, dropped, split),
     }
     if ablation_text is not None:
         texts[ABLATION_MD] = ablation_text

@@ -42,11 +42,11 @@ EPISODE_COLUMNS: list[tuple[str, pa.DataType, str]] = [
     ("run_id", pa.string(), "id of the run that wrote the row: UTC time, config hash, random suffix"),
     ("timestamp", pa.string(), "UTC time the run started, ISO 8601"),
     ("version", pa.string(), "graphsparse-cli version"),
-    ("pruner", pa.string(), "none | random | frontier | learned"),
+    ("pruner", pa.string(), "none, random, frontier or learned"),
     ("checkpoint", pa.string(), "checkpoint of a learned pruner, else null"),
     ("checkpoint_rules", pa.string(), "rules label the learned pruner's checkpoint was trained under, else null"),
     ("rules_mismatch", pa.bool_(), "true when the checkpoint was trained under other rules than the row's (a warning)"),
-    ("density", pa.string(), "sparse | moderate | dense | open"),
+    ("density", pa.string(), "sparse, moderate, dense or open"),
     ("max_moves", pa.int64(), "lambda_M, the move budget"),
     ("max_growth_attempts", pa.int64(), "lambda_R, the growth-attempt budget"),
     ("prune_frac", pa.float64(), "lambda_f, fraction of each timestep's growth pruned"),
@@ -62,7 +62,7 @@ EPISODE_COLUMNS: list[tuple[str, pa.DataType, str]] = [
     ("growth_attempts", pa.int64(), "growth attempts used"),
     ("timesteps", pa.int64(), "pruning decisions (timesteps)"),
     ("budget_counter", pa.int64(), "the one-counter budget: 1 + growth attempts summed over explorer steps"),
-    ("end_reason", pa.string(), "coverage | moves | growth_attempts | counter | time_limit | timeout_model"),
+    ("end_reason", pa.string(), "coverage, moves, growth_attempts, counter, time_limit or timeout_model"),
     ("nodes_end", pa.int64(), "alive tree nodes at the end"),
     ("nodes_peak", pa.int64(), "most alive nodes after any move"),
     ("nodes_mean", pa.float64(), "alive nodes averaged over timesteps"),
@@ -98,6 +98,10 @@ TRACE_COLUMNS: list[tuple[str, pa.DataType, str]] = [
     ("nodes", pa.int64(), "alive nodes at the end of the timestep"),
     ("pruned", pa.int64(), "nodes pruned at the start of the timestep"),
 ]
+
+#: Columns that measure time: they differ between two runs of the same episodes, nothing else does
+#: (besides ``run_id`` and ``timestamp``).
+TIMING_COLUMNS = ("wall_s", "sim_s", "pruner_s", "decide_s")
 
 EPISODE_SCHEMA = pa.schema([(n, t) for n, t, _ in EPISODE_COLUMNS])
 TRACE_SCHEMA = pa.schema([(n, t) for n, t, _ in TRACE_COLUMNS])

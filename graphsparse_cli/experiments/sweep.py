@@ -15,8 +15,9 @@ file keeps a second sweep out of a folder while one is writing to it.
 Grids (SPEC 7):
 
 - ``table1``: sparse / moderate / dense at 100 moves with n = 500, dense at 1000 and 2000 moves
-  with n = 100; pruners none, random, learned.
-- ``speedup``: sparse / moderate / dense x 100, 500, 1000, 2000 moves, n = 20; none, learned.
+  with n = 100; pruners none, random, frontier, learned.
+- ``speedup``: sparse / moderate / dense x 100, 500, 1000, 2000 moves, n = 20; none, random,
+  frontier, learned (Fig. 4 is none / learned; the others show what pruning alone saves).
 - ``ablation`` (beyond the paper): the ``paper`` profile and, for every rule field, the
   profile with that one field set to its ``clean`` value (leave-one-out), on sparse / moderate /
   dense at 100 moves (n = 100) and dense at 1000 moves (n = 30), none and random, paired.
@@ -87,12 +88,12 @@ GRIDS: dict[str, Grid] = {
             Cell("dense", 1000, 100),
             Cell("dense", 2000, 100),
         ),
-        ("none", "random", "learned"),
+        ("none", "random", "frontier", "learned"),
     ),
     "speedup": Grid(
         "speedup",
         tuple(Cell(d, m, 20) for d in ("sparse", "moderate", "dense") for m in (100, 500, 1000, 2000)),
-        ("none", "learned"),
+        ("none", "random", "frontier", "learned"),
     ),
 }
 
@@ -112,7 +113,6 @@ def _ablation() -> Grid:
 GRIDS["ablation"] = _ablation()
 
 #: Pruners a grid may name; those not installed yet (``learned`` before its issue) are left out.
-KNOWN_PRUNERS = ("none", "random", "learned")
 _CELL_KEYS = {"density": str, "moves": int, "episodes": int, "growth_budget": int, "rules": str, "set": dict}
 MAX_SEED = 2**63 - 1
 
@@ -143,8 +143,8 @@ def load_grid(spec: str) -> Grid:
     if unknown:
         raise GridError(f"grid file {path}: unknown keys {sorted(unknown)}; accepted: pruners, seed, config")
     pruners = data.get("pruners")
-    if not isinstance(pruners, list) or not pruners or any(p not in KNOWN_PRUNERS for p in pruners):
-        raise GridError(f"grid file {path}: pruners must be a non-empty list of {', '.join(KNOWN_PRUNERS)}")
+    if not isinstance(pruners, list) or not pruners or any(p not in PRUNERS for p in pruners):
+        raise GridError(f"grid file {path}: pruners must be a non-empty list of {', '.join(PRUNERS)}")
     seed = _typed(data.get("seed", 0), int, f"grid file {path}: seed")
     configs = data.get("config")
     if not isinstance(configs, list) or not configs:

@@ -45,7 +45,7 @@ class LearnedPruner(GMMScores):
         super().reset(seed)
         self.memory, self.valid = empty_memory(1, self.cfg, self.device)
 
-    @torch.no_grad()
+    @torch.inference_mode()  # no autograd bookkeeping at all (cheaper than no_grad)
     def gmm_action(self, frame: np.ndarray) -> np.ndarray:
         """The raw GMM parameter vector float64[5K] for one rendered state; updates the memory."""
         fr = torch.from_numpy(np.ascontiguousarray(frame)).unsqueeze(0).to(self.device)
