@@ -16,9 +16,12 @@ random pruner on the same worlds:
   (``--jitter``): how precisely a learned actor would have to place its components.
 - ``frontier-nodes``: not a GMM; each node scores the unknown pixels within 4 px of it (random
   tie-break), so the nodes poking into unknown space are kept (from the frame).
-- ``frontier-own`` / ``frontier-anc`` / ``frontier-guard`` / ``frontier``: the package's
-  ``frontier`` pruner (:mod:`graphsparse_cli.prune.frontier`, reads the known map and the tree)
-  with only its frontier score, plus the ancestor lift, plus the re-parenting guard, and both.
+- ``frontier-own`` / ``frontier-anc`` / ``frontier`` / ``frontier+anc``: the package's frontier
+  rule (:mod:`graphsparse_cli.prune.frontier`, reads the known map and the tree) with only its
+  frontier score, plus the ancestor lift, plus the re-parenting guard (the package's default
+  ``frontier``), and both.
+- ``frontier-nodes`` subclasses the random pruner, so under ``paper`` (``random_scope=global``)
+  it ranks the whole tree, not patch-wise: it shows what a global frontier ranking costs.
 - ``none``: the unpruned ceiling of the same worlds.
 
 World seeds default to ``5000 .. 5000 + n - 1``: outside the reported range 0..n-1 of
@@ -157,8 +160,8 @@ class FrontierNodes(RandomPruner):
 FRONTIER_VARIANTS = {
     "frontier-own": dict(ancestors=False, guard=False),
     "frontier-anc": dict(ancestors=True, guard=False),
-    "frontier-guard": dict(ancestors=False, guard=True),
-    "frontier": dict(ancestors=True, guard=True),
+    "frontier": dict(ancestors=False, guard=True),  # the package's default
+    "frontier+anc": dict(ancestors=True, guard=True),
 }
 DEFAULT_PRUNERS = ["random", "none", "frontier-gmm", "frontier-kmeans", "frontier-nodes", *FRONTIER_VARIANTS]
 

@@ -84,11 +84,13 @@ def eval_command(
         order = {name: i for i, name in enumerate(names)}
         summary = summary.sort(pl.col("pruner").replace_strict(order, return_dtype=pl.Int64))
         typer.echo(format_table(summary))
-        if {"learned", "random"} <= set(names):
-            vs = summarize(pl.DataFrame(outcome.rows), baseline="random").filter(pl.col("pruner") == "learned")
-            for r in vs.iter_rows(named=True):
-                if r["diff_pp"] is not None and r["diff_se"] is not None:
-                    d, se, n = r["diff_pp"], r["diff_se"], r["n_paired"]
-                    typer.echo(f"learned vs random (paired): {d:+.2f} +- {se:.2f} pp (SE), n = {n}")
+        rows = pl.DataFrame(outcome.rows)
+        for subject in [p for p in ("frontier", "learned") if p in names]:
+            for base in [p for p in names if p != subject and not (subject == "frontier" and p == "learned")]:
+                vs = summarize(rows, baseline=base).filter(pl.col("pruner") == subject)
+                for r in vs.iter_rows(named=True):
+                    if r["diff_pp"] is not None and r["diff_se"] is not None:
+                        d, se, n = r["diff_pp"], r["diff_se"], r["n_paired"]
+                        typer.echo(f"{subject} vs {base} (paired): {d:+.2f} +- {se:.2f} pp (SE), n = {n}")
     saved = f"{len(outcome.rows)} episodes in {out}/ (run {outcome.run_id})"
     return run_exit_code(outcome.wall_s, outcome.interrupted, saved, "rerun to start a new run")

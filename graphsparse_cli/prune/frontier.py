@@ -8,13 +8,14 @@ rules with no learned parameter. Under the patch-wise rule (SPEC 5) a pruner onl
 1. **frontier**: the node's unknown pixels, counted in the (2 r + 1)^2 box around its pixel
    (r = 4 px; outside the map counts as known). A node poking into unknown space is where the
    next frontier target and the next growth come from.
-2. **ancestors** (``ancestors=True``): every node scores at least the frontier score of its best
-   descendant, so the tree paths that lead to the frontier survive (the explorer's fallback walks
-   them, and under subtree invalidation a cut ancestor costs the whole branch).
-3. **guard** (``guard=True``): a node is kept first (score + ``GUARD``) when deleting it would
-   re-parent a child across a known obstacle (the corridor test of SPEC 3 between the node's
-   parent and the child): the explorer would invalidate that child, with its subtree under the
-   ``subtree`` rule, at its next step.
+2. **guard** (``guard=True``, on): a node is kept first (score + ``GUARD``) when deleting it
+   would re-parent a child across a known obstacle (the corridor test of SPEC 3 between the
+   node's parent and the child): the explorer would invalidate that child, with its subtree under
+   the ``subtree`` rule, at its next step.
+3. **ancestors** (``ancestors=True``, off): every node scores at least the frontier score of its
+   best descendant, so the tree paths that lead to the frontier survive. Off by default: on the
+   headroom study's scratch worlds (paper rules) it added nothing to the guard at moderate and
+   dense 100 and cost 2.8 pp at dense 1000 (README, "Headroom under the paper rules").
 
 Ties (e.g. a patch with no frontier at all) break at random from the episode seed's pruner
 stream, so in such a patch the rule is the random pruner. It reads the known map and the tree
@@ -97,12 +98,12 @@ def reparent_blocked(parent, first_child, next_sibling, xy, flags, mode, ids):
 
 
 class FrontierPruner(Pruner):
-    """Keep the nodes that border unknown space, their ancestors, and the nodes whose deletion
-    would cut a child off across a known obstacle (module docstring)."""
+    """Keep the nodes whose deletion would cut a child off across a known obstacle, then the nodes
+    that border unknown space (and, with ``ancestors``, their ancestors): module docstring."""
 
     name = "frontier"
 
-    def __init__(self, radius: int = 4, ancestors: bool = True, guard: bool = True) -> None:
+    def __init__(self, radius: int = 4, ancestors: bool = False, guard: bool = True) -> None:
         if radius < 1:
             raise ValueError(f"frontier radius must be >= 1 px, got {radius}")
         self.radius = radius
