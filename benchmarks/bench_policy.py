@@ -34,20 +34,27 @@ from graphsparse_cli.train.loop import train  # noqa: E402
 def decision_ms(
     agent: Agent, frame: torch.Tensor, batch: int, device: torch.device, repeats: int, mode: str = "inference"
 ) -> float:
-    """ms per forward at ``batch``; ``mode`` ``no_grad`` or ``inference`` (torch.inference_mode,
-    what the learned pruner uses)."""
+    """ms per forward at ``batch``; ``mode``: ``no_grad`` (actor, critic and log-prob under
+    torch.no_grad), ``inference`` (the same under torch.inference_mode) or ``act`` (inference
+    mode, the actor only: what the learned pruner runs)."""
     cfg = agent.cfg
     x = frame.expand(batch, -1, -1, -1).contiguous().to(device)
     memory = torch.randn(batch, cfg.layers, cfg.mem_len, cfg.d_model, device=device)
     valid = torch.ones(batch, cfg.mem_len, dtype=torch.bool, device=device)
+    def forward():
+        if mode == "act":
+            agent.act(x, memory, valid)
+        else:
+            agent.get_action_and_value(x, memory, valid, deterministic=True)
+
     with torch.no_grad() if mode == "no_grad" else torch.inference_mode():
         for _ in range(2):
-            agent.get_action_and_value(x, memory, valid, deterministic=True)
+            forward()
         if device.type == "cuda":
             torch.cuda.synchronize()
         t0 = time.perf_counter()
         for _ in range(repeats):
-            agent.get_action_and_value(x, memory, valid, deterministic=True)
+            forward()
         if device.type == "cuda":
             torch.cuda.synchronize()
     return 1e3 * (time.perf_counter() - t0) / repeats
@@ -68,9 +75,10 @@ def main() -> None:
         ep.advance()
     frames = {s: torch.from_numpy(ep.frame(state=s)).unsqueeze(0) for s in ("rgb", "gray")}
     threads = torch.get_num_threads()
-    print(f"device {device}, torch threads {threads}; ms per decision (b = batch; 1t = one torch thread, as in a pool worker)")
-    print(f"{'preset':<7} {'state':<5} {'parameters':>12} {'b=1 no_grad':>12} {'b=1 infer':>10} {'b=1 infer 1t':>13} "
-          f"{f'b={args.batch} infer':>11} {'per env':>8}")  # fmt: skip
+    print(f"device {device}, torch threads {threads}; ms per decision (b = batch; act = actor only, what the learned "
+          "pruner runs; 1t = one torch thread, as in a pool worker)")
+    print(f"{'preset':<7} {'state':<5} {'parameters':>12} {'b=1 no_grad':>12} {'b=1 infer':>10} {'b=1 act':>8} "
+          f"{'b=1 act 1t':>11} {f'b={args.batch} infer':>11} {'per env':>8}")  # fmt: skip
     for name in args.presets.split(","):
         torch.manual_seed(0)
         agent = Agent(PRESETS[name].agent).to(device).eval()
@@ -78,12 +86,13 @@ def main() -> None:
         reps = max(2, args.repeats // (10 if name == "paper" and device.type == "cpu" else 1))
         plain = decision_ms(agent, frame, 1, device, reps, "no_grad")
         one = decision_ms(agent, frame, 1, device, reps)
+        act = decision_ms(agent, frame, 1, device, reps, "act")
         torch.set_num_threads(1)
-        single = decision_ms(agent, frame, 1, device, reps)
+        single = decision_ms(agent, frame, 1, device, reps, "act")
         torch.set_num_threads(threads)
         many = decision_ms(agent, frame, args.batch, device, reps)
-        print(f"{name:<7} {agent.cfg.state:<5} {parameter_count(agent):>12,} {plain:>12.2f} {one:>10.2f} {single:>13.2f} "
-              f"{many:>11.2f} {many / args.batch:>8.2f}")  # fmt: skip
+        print(f"{name:<7} {agent.cfg.state:<5} {parameter_count(agent):>12,} {plain:>12.2f} {one:>10.2f} {act:>8.2f} "
+              f"{single:>11.2f} {many:>11.2f} {many / args.batch:>8.2f}")  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
         cfg = resolve("tiny", sets=[f"run.timesteps={args.tiny_timesteps}"])
         t0 = time.perf_counter()

@@ -188,6 +188,17 @@ def test_sampled_and_rescored_log_probs_agree():
     assert torch.all(d.log_prob > s.log_prob)  # the mean is the mode
 
 
+def test_act_is_the_deterministic_action_and_memory():
+    torch.manual_seed(8)
+    agent = Agent(TINY)
+    x = frames(2)
+    memory, valid = empty_memory(2, TINY)
+    with torch.inference_mode():
+        action, entered = agent.act(x, memory, valid)
+        d = agent.get_action_and_value(x, memory, valid, deterministic=True)
+    assert torch.equal(action, d.action) and torch.equal(entered, d.entered)
+
+
 def _save_tiny(path, seed=7):
     torch.manual_seed(seed)
     agent = Agent(TINY)

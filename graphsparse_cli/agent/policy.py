@@ -75,6 +75,12 @@ class Agent(nn.Module):
         h, entered = self.encoder(self.tokenizer(frames), memory, valid)
         return self.compress(h).flatten(1), entered
 
+    def act(self, frames: torch.Tensor, memory: torch.Tensor, valid: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The mean action and the memory entries, nothing else (no critic, no log-prob): what a
+        pruning decision in evaluation needs. Equals ``get_action_and_value(..., deterministic=True)``."""
+        features, entered = self.encode(frames, memory, valid)
+        return self.actor(features), entered
+
     def get_value(self, frames: torch.Tensor, memory: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
         return self.critic(self.encode(frames, memory, valid)[0]).squeeze(-1)
 

@@ -49,9 +49,9 @@ class LearnedPruner(GMMScores):
     def gmm_action(self, frame: np.ndarray) -> np.ndarray:
         """The raw GMM parameter vector float64[5K] for one rendered state; updates the memory."""
         fr = torch.from_numpy(np.ascontiguousarray(frame)).unsqueeze(0).to(self.device)
-        step = self.agent.get_action_and_value(fr, self.memory, self.valid, deterministic=True)
-        self.memory, self.valid = roll_memory(self.memory, self.valid, step.entered)
-        return check_finite(step.action)[0]
+        action, entered = self.agent.act(fr, self.memory, self.valid)  # the mean action; no critic
+        self.memory, self.valid = roll_memory(self.memory, self.valid, entered)
+        return check_finite(action)[0]
 
     def observe(self, view: PruneView) -> None:
         """Every timestep: the agent decides (and remembers); the scores then use its GMM."""
