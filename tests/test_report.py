@@ -308,3 +308,35 @@ def test_tick_labels_keep_the_decimals_of_a_2_5_step():
 
     ticks = nice_ticks(-11.0, 0.5)
     assert [format_tick(v, ticks) for v in ticks] == ["-10.0", "-7.5", "-5.0", "-2.5", "0"]
+
+
+def test_time_split_is_ms_per_timestep_of_each_part(tmp_path):
+    rows = synthetic_rows()
+    for r in rows:
+        if r["pruner"] == "learned":
+            r["pruner_s"], r["decide_s"] = 0.5, 0.4  # 0.4 s deciding, 0.1 s pruning, over 10 timesteps
+    folder = write_dataset(tmp_path / "data", rows)
+    episodes, _ = rep.load_dataset(folder)
+    split = rep.time_split_frame(episodes, rep.config_frame(episodes))
+    learned = split.filter((pl.col("pruner") == "learned") & (pl.col("density") == "dense") & (pl.col("max_moves") == 100))
+    assert learned["sim_ms"].item() == pytest.approx(300.0)  # sim_s 3.0 s / 10 timesteps
+    assert learned["decide_ms"].item() == pytest.approx(40.0) and learned["prune_ms"].item() == pytest.approx(10.0)
+    none = split.filter((pl.col("pruner") == "none") & (pl.col("density") == "dense") & (pl.col("max_moves") == 100))
+    assert none["decide_ms"].item() == 0.0 and none["prune_ms"].item() == 0.0  # a null decide_s counts as 0
+    out = tmp_path / "rep"
+    outcome = build_report(folder, out)
+    assert (out / rep.TIME_SPLIT) in outcome.files
+    image = cv2.imread(str(out / rep.TIME_SPLIT))
+    assert image is not None and image.shape[0] > 300 and image.shape[1] > 600
+    assert "## Time of a timestep" in (out / rep.REPORT_MD).read_text()
+
+
+def test_pairs_table_has_every_pair_with_rows(tmp_path):
+    folder = write_dataset(tmp_path / "data", synthetic_rows())
+    episodes, _ = rep.load_dataset(folder)
+    pairs = rep.pairs_frame(episodes, rep.config_frame(episodes))
+    assert set(pairs["pair"]) == {"learned - none", "learned - random"}  # no frontier rows
+    d = pairs.filter((pl.col("pair") == "learned - random") & (pl.col("density") == "sparse"))
+    assert d["diff_pp"].item() == pytest.approx(5.0) and d["n_paired"].item() == 4  # -3 - (-8); seed terms cancel
+    d = pairs.filter((pl.col("pair") == "learned - none") & (pl.col("density") == "sparse"))
+    assert d["diff_pp"].item() == pytest.approx(-3.0 + 0.5 * 1.5)  # plus 0.5 * mean seed

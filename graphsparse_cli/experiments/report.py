@@ -439,6 +439,26 @@ def figure4(grid: SpeedupGrid) -> np.ndarray:
     )  # fmt: skip
 
 
+# ------------------------------------------------------------------------------------ pairs
+
+#: (pruner, baseline) pairs of the paired-differences table, when both have rows.
+PAIRS = (("frontier", "none"), ("frontier", "random"), ("learned", "none"), ("learned", "random"), ("learned", "frontier"))
+
+
+def pairs_frame(episodes: pl.DataFrame, configs: pl.DataFrame) -> pl.DataFrame:
+    """Paired coverage differences (pp, SE, pairs) of :data:`PAIRS` per config, config order."""
+    parts = []
+    for subject, base in PAIRS:
+        d = summarize(episodes.filter(pl.col("pruner").is_in([subject, base])), baseline=base)
+        d = d.filter((pl.col("pruner") == subject) & pl.col("diff_pp").is_not_null())
+        parts.append(d.select([*CONFIG_KEYS, pl.lit(f"{subject} - {base}").alias("pair"), "diff_pp", "diff_se", "n_paired"]))
+    frame = pl.concat(parts) if parts else pl.DataFrame()
+    if frame.height == 0:
+        return frame
+    order = configs.select([*CONFIG_KEYS, "config"]).with_row_index("_c")
+    return frame.join(order, on=CONFIG_KEYS, nulls_equal=True).sort("_c", maintain_order=True)
+
+
 # ------------------------------------------------------------------------------------ time split
 
 #: Parts of a timestep's time (ms), bottom up in ``time_split.png``, with their colours (BGR).
@@ -648,6 +668,7 @@ def report_markdown(
     skipped: dict[str, str],
     dropped: int = 0,
     split: pl.DataFrame | None = None,
+    pairs: pl.DataFrame | None = None,
 ) -> str:
     """The text of ``report.md``; ``dropped`` repeated rows are mentioned; ``split`` is
     :func:`time_split_frame`'s table (the time-split section)."""
@@ -712,6 +733,11 @@ def report_markdown(
         lines.append(md_table(["config", "pruner", "difference (pp)", "pairs"],
                               [[r["config"], r["pruner"], signed(r["diff_pp"], r["diff_se"]), str(r["n_paired"] or 0)]
                                for r in diffs.iter_rows(named=True)]))  # fmt: skip
+    if pairs is not None and pairs.height:
+        lines += ["", "Paired differences between pruners (pp +- 1 SE, pairs):", ""]
+        lines.append(md_table(["config", "pair", "difference (pp)", "pairs"],
+                              [[r["config"], r["pair"], signed(r["diff_pp"], r["diff_se"]), str(r["n_paired"])]
+                               for r in pairs.iter_rows(named=True)]))  # fmt: skip
     lines += ["", "## Fig. 4: wall-clock speedup", ""]
     if FIG4 in skipped or grid is None:
         lines.append(f"`{FIG4}` not written: {skipped.get(FIG4, 'no speedup to show')}.")
@@ -839,7 +865,9 @@ def build_report(results_dir: Path, out_dir: Path, ablation_dir: Path | None = N
     texts = {
         TABLE_MD: "# Table I: final explored area (%, mean +- std)\n\n" + table1_markdown(table) + "\n",
         TABLE_CSV: table.write_csv(),
-        REPORT_MD: report_markdown(results_dir, episodes, table, reduction, grid, written, skipped, dropped, split),
+        REPORT_MD: report_markdown(
+            results_dir, episodes, table, reduction, grid, written, skipped, dropped, split, pairs_frame(episodes, configs)
+        ),
     }
     if ablation_text is not None:
         texts[ABLATION_MD] = ablation_text
