@@ -120,7 +120,7 @@ def test_env_reward_is_the_papers():
 
     sim = make_sim_config("dense", moves=15)
     env = PruneEnv(sim, TINY.agent, Reward(1.0, 0.05, 240.0))
-    frame = env.reset(5)
+    frame, _ = env.reset(seed=5)
     assert frame.shape == (250, 250, 1) and frame.dtype == np.uint8
     ref = Episode(sim, 5)
     scorer = GMMScores(TINY.agent)
@@ -128,16 +128,17 @@ def test_env_reward_is_the_papers():
     scorer.action = action
     done, steps = False, 0
     while not done:
-        frame, r, info = env.step(action)
+        frame, r, terminated, truncated, info = env.step(action)
         ref.prune(scorer)
         t = ref.advance()
         want = t.gain - 0.05 * t.mean_attempts + (240.0 * (np.exp(ref.coverage) - 1.0) if ref.done else 0.0)
         assert r == pytest.approx(want, abs=1e-12)
         assert np.array_equal(frame, ref.frame(state="gray"))
-        done, steps = info.done, steps + 1
-    assert ref.done and info.end_reason == ref.end_reason and steps > 2
+        assert truncated is False and terminated == ref.done and info["coverage"] == ref.coverage
+        done, steps = terminated, steps + 1
+    assert ref.done and info["end_reason"] == ref.end_reason and steps > 2
     with pytest.raises(ValueError, match="non-finite"):
-        env.reset(5)
+        env.reset(seed=5)
         env.step(np.full(TINY.agent.action_dim, np.nan))
 
 

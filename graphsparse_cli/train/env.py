@@ -1,14 +1,24 @@
-"""The pruning MDP (SPEC 5-6), in process, in the shape of a Gymnasium environment.
+"""The pruning MDP (SPEC 5-6): one class, :class:`PruneEnv`, with the Gymnasium API.
 
-``reset(seed) -> frame`` starts an episode on world ``seed``; ``step(action) -> (frame, reward,
-done, info)`` decodes the raw GMM action, prunes with the patch-wise rule, runs the explorer to
-the next timestep and returns the paper's reward::
+``reset(seed=s) -> (frame, info)`` starts an episode on world ``s`` (the world ``gsparse eval``
+runs as episode ``s - seed``; without a seed, a training world is drawn from the env's own
+generator); ``step(action) -> (frame, reward, terminated, truncated, info)`` decodes the raw GMM
+action (float[5K]), prunes with the patch-wise rule, runs the explorer to the next timestep and
+returns the paper's reward::
 
     R_t = gain_coef * gain - lambda_A * N_a             (+ lambda_B * (e^C - 1) at the end)
 
 ``gain`` is the fraction of free space newly observed during the timestep, ``N_a`` the growth
-attempts averaged over its moves, ``C`` the final coverage fraction. Every episode end is a
-termination (the budgets are part of the task), so there is no truncation.
+attempts averaged over its moves, ``C`` the final coverage fraction. Every episode end (SPEC 5:
+the budget, the coverage goal, a step that gave up) is a termination: the budgets are part of the
+task, so ``truncated`` is always False. ``info``: ``coverage`` (fraction), ``nodes`` (alive),
+``pruned`` (this timestep), ``growth_attempts`` (episode total), ``end_reason``.
+
+With the optional ``[gym]`` extra installed, :class:`PruneEnv` *is* a ``gymnasium.Env`` (its
+base class), with ``observation_space`` a uint8 Box of the state image (H, W, channels of the
+agent's ``state``) and ``action_space`` an unbounded float32 Box of the GMM parameter vector;
+``gymnasium.make("graphsparse/Prune-v0", ...)`` builds it (:mod:`graphsparse_cli.gym`). Without
+the extra it is the same class on ``object``; ``gsparse train`` steps it either way.
 
 :class:`VecEnv` steps several environments together, each in its own worker process when asked
 (``processes=True``) or in this process; both give the same results. Workers talk to the
@@ -30,7 +40,17 @@ from graphsparse_cli.config import SimConfig
 from graphsparse_cli.experiments.episode import Episode
 from graphsparse_cli.prune.gmm import GMMScores
 
+try:  # the optional [gym] extra
+    import gymnasium
+    from gymnasium import spaces
+except ImportError:  # pragma: no cover - exercised by installs without the extra
+    gymnasium = None
+    spaces = None
+
 __all__ = ["GMMScores", "PruneEnv", "Reward", "StepInfo", "VecEnv"]
+
+#: Worlds of unseeded resets: the training range (``train.config.TRAIN_SEED_BASE`` and up).
+UNSEEDED_WORLDS = (1 << 40, 1 << 62)
 
 
 @dataclass(frozen=True)
@@ -47,8 +67,12 @@ class StepInfo:
     end_reason: str | None
 
 
-class PruneEnv:
-    def __init__(self, sim: SimConfig, agent: AgentConfig, reward: Reward) -> None:
+class PruneEnv(gymnasium.Env if gymnasium is not None else object):
+    """The pruning MDP on one simulation config (module docstring)."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, sim: SimConfig, agent: AgentConfig, reward: Reward = Reward()) -> None:
         if sim.world.size != agent.image_size:
             raise ValueError(f"agent.image_size {agent.image_size} must equal the world size {sim.world.size}")
         self.sim = sim
@@ -57,23 +81,45 @@ class PruneEnv:
         self.episode: Episode | None = None
         self.state = agent.state
         self._frame = np.zeros((sim.world.size, sim.world.size, agent.channels), dtype=np.uint8)
+        self._worlds = np.random.default_rng()
+        if spaces is not None:
+            self.observation_space = spaces.Box(0, 255, self._frame.shape, np.uint8)
+            self.action_space = spaces.Box(-np.inf, np.inf, (agent.action_dim,), np.float32)
 
-    def reset(self, seed: int) -> np.ndarray:
-        self.episode = Episode(self.sim, seed)
-        self.scorer.reset(seed)
-        return self.episode.frame(self._frame, self.state).copy()
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        """Start an episode on world ``seed`` (None: a training world from the env's generator,
+        itself seeded by the first seeded reset, as Gymnasium asks)."""
+        if gymnasium is not None:
+            super().reset(seed=seed)
+        if seed is None:
+            world = int(self._worlds.integers(*UNSEEDED_WORLDS))
+        else:
+            world = int(seed)
+            self._worlds = np.random.default_rng([world, 0x9E37])
+        self.episode = Episode(self.sim, world)
+        self.scorer.reset(world)
+        return self.episode.frame(self._frame, self.state).copy(), self._info(0)
 
-    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, StepInfo]:
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         ep = self.episode
-        assert ep is not None and not ep.done, "reset() before step()"
-        self.scorer.action = require_finite(action)
-        ep.prune(self.scorer)
+        if ep is None or ep.done:
+            raise RuntimeError("reset() before step(): the episode has ended")
+        self.scorer.action = require_finite(np.asarray(action, dtype=np.float64))
+        _, pruned = ep.prune(self.scorer)
         info = ep.advance()
         r = self.reward
         reward = r.gain_coef * info.gain - r.lambda_a * info.mean_attempts
         if ep.done:
             reward += r.lambda_b * (math.exp(ep.coverage) - 1.0)
-        return ep.frame(self._frame, self.state).copy(), reward, StepInfo(ep.coverage, ep.done, ep.end_reason)
+        return ep.frame(self._frame, self.state).copy(), float(reward), ep.done, False, self._info(pruned)
+
+    def _info(self, pruned: int) -> dict:
+        ep = self.episode
+        ex = ep.explorer
+        return {
+            "coverage": float(ep.coverage), "nodes": int(ex.tree.n_alive), "pruned": int(pruned),
+            "growth_attempts": int(ex.growth_attempts), "end_reason": ep.end_reason, "world": ep.seed,
+        }  # fmt: skip
 
     def get_state(self) -> bytes:
         return pickle.dumps((self.episode, self.scorer.rng), protocol=pickle.HIGHEST_PROTOCOL)
@@ -81,6 +127,24 @@ class PruneEnv:
     def set_state(self, state: bytes) -> np.ndarray:
         self.episode, self.scorer.rng = pickle.loads(state)
         return self.episode.frame(self._frame, self.state).copy()
+
+
+def step_info(info: dict, terminated: bool) -> StepInfo:
+    """The trainer's view of a step's ``info``."""
+    return StepInfo(info["coverage"], terminated, info["end_reason"])
+
+
+def _reset(env: PruneEnv, seed: int) -> np.ndarray:
+    return env.reset(seed=seed)[0]
+
+
+def _step(env: PruneEnv, action: np.ndarray) -> tuple[np.ndarray, float, StepInfo]:
+    frame, reward, terminated, _, info = env.step(action)
+    return frame, reward, step_info(info, terminated)
+
+
+#: What the trainer asks of an environment, by name (the same in a worker and in process).
+_COMMANDS = {"reset": _reset, "step": _step, "get_state": PruneEnv.get_state, "set_state": PruneEnv.set_state}
 
 
 def _worker(conn_in, conn_out, sim: SimConfig, agent: AgentConfig, reward: Reward) -> None:
@@ -94,7 +158,7 @@ def _worker(conn_in, conn_out, sim: SimConfig, agent: AgentConfig, reward: Rewar
             conn_out.send(("ok", None))
             return
         try:
-            conn_out.send(("ok", getattr(env, cmd)(*args)))  # reset, step, get_state, set_state
+            conn_out.send(("ok", _COMMANDS[cmd](env, *args)))
         except Exception as err:  # noqa: BLE001 - re-raised in the trainer
             conn_out.send(("error", f"{type(err).__name__}: {err}"))
 
@@ -131,14 +195,14 @@ class VecEnv:
     def _call(self, cmd: str, args: list[tuple]) -> list:
         """``cmd`` on every environment (all workers first, then every answer)."""
         if not self.processes:
-            return [getattr(env, cmd)(*a) for env, a in zip(self.envs, args)]
+            return [_COMMANDS[cmd](env, *a) for env, a in zip(self.envs, args)]
         for i, a in enumerate(args):
             self._send(i, cmd, a)
         return [self._receive(i) for i in range(self.n)]
 
     def call_one(self, i: int, cmd: str, *args):
         if not self.processes:
-            return getattr(self.envs[i], cmd)(*args)
+            return _COMMANDS[cmd](self.envs[i], *args)
         self._send(i, cmd, args)
         return self._receive(i)
 

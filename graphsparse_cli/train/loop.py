@@ -136,7 +136,7 @@ def play_episodes(
     returns (coverage fractions, returns)."""
     cfg = agent.cfg
     envs = [PruneEnv(sim, cfg, reward) for _ in seeds]
-    frames = [env.reset(s) for env, s in zip(envs, seeds)]
+    frames = [env.reset(seed=s)[0] for env, s in zip(envs, seeds)]
     memory, valid = empty_memory(len(seeds), cfg, device)
     returns = [0.0] * len(seeds)
     coverage = [0.0] * len(seeds)
@@ -150,10 +150,10 @@ def play_episodes(
         actions = check_finite(step.action)
         still = []
         for row, i in enumerate(active):
-            frames[i], r, info = envs[i].step(actions[row])
+            frames[i], r, terminated, _, info = envs[i].step(actions[row])
             returns[i] += r
-            if info.done:
-                coverage[i] = info.coverage
+            if terminated:
+                coverage[i] = info["coverage"]
             else:
                 still.append(i)
         active = still

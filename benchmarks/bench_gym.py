@@ -1,0 +1,105 @@
+"""Steps/s of the pruning MDP: through ``gymnasium.make`` vs the class directly, and vectorised
+by ``gymnasium.vector.AsyncVectorEnv`` vs our ``VecEnv`` (worker processes, the trainer's).
+
+Every variant steps the same fixed random GMM action on ``--density`` / ``--moves`` episodes of
+training-range worlds (reset on termination) for ``--steps`` steps after a warm-up; the vector
+variants run ``--envs`` environments, one process each.
+
+Run:  python benchmarks/bench_gym.py [--density dense] [--moves 100] [--steps 600] [--envs 2]
+Last line: ``steps_per_s: make=<> direct=<> gym_async=<> vecenv=<>``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # repo root
+
+import gymnasium  # noqa: E402
+import numpy as np  # noqa: E402
+
+from graphsparse_cli.agent.config import AgentConfig  # noqa: E402
+from graphsparse_cli.config import make_sim_config  # noqa: E402
+from graphsparse_cli.gym import ENV_ID, make_prune_env  # noqa: E402
+from graphsparse_cli.train.env import Reward, VecEnv  # noqa: E402
+
+WORLD0 = 1 << 40
+
+
+def single(env, action: np.ndarray, steps: int) -> float:
+    world = WORLD0
+    env.reset(seed=world)
+    for _ in range(20):  # warm-up: kernels loaded, first frames drawn
+        if env.step(action)[2]:
+            world += 1
+            env.reset(seed=world)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        if env.step(action)[2]:
+            world += 1
+            env.reset(seed=world)
+    return steps / (time.perf_counter() - t0)
+
+
+def gym_async(args, action: np.ndarray) -> float:
+    fns = [lambda: make_prune_env(args.density, args.moves) for _ in range(args.envs)]
+    env = gymnasium.vector.AsyncVectorEnv(fns, autoreset_mode=gymnasium.vector.AutoresetMode.SAME_STEP)
+    actions = np.stack([action] * args.envs)
+    env.reset(seed=[WORLD0 + i for i in range(args.envs)])
+    for _ in range(20):
+        env.step(actions)
+    t0 = time.perf_counter()
+    for _ in range(args.steps // args.envs):
+        env.step(actions)
+    wall = time.perf_counter() - t0
+    env.close()
+    return args.envs * (args.steps // args.envs) / wall
+
+
+def vecenv(args, action: np.ndarray) -> float:
+    env = VecEnv(args.envs, make_sim_config(args.density, args.moves), AgentConfig(), Reward(), processes=True)
+    actions = np.stack([action] * args.envs)
+    worlds = [WORLD0 + i for i in range(args.envs)]
+    for i in range(args.envs):
+        env.call_one(i, "reset", worlds[i])
+
+    def run(n: int) -> None:
+        for _ in range(n):
+            for i, (_, _, info) in enumerate(env.step(actions)):
+                if info.done:
+                    worlds[i] += args.envs
+                    env.call_one(i, "reset", worlds[i])
+
+    run(20)
+    t0 = time.perf_counter()
+    run(args.steps // args.envs)
+    wall = time.perf_counter() - t0
+    env.close()
+    return args.envs * (args.steps // args.envs) / wall
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--density", default="dense")
+    ap.add_argument("--moves", type=int, default=100)
+    ap.add_argument("--steps", type=int, default=600)
+    ap.add_argument("--envs", type=int, default=2)
+    args = ap.parse_args()
+    action = np.random.default_rng(0).normal(size=AgentConfig().action_dim).astype(np.float32)
+    made = single(gymnasium.make(ENV_ID, density=args.density, moves=args.moves), action, args.steps)
+    direct = single(make_prune_env(args.density, args.moves), action, args.steps)
+    a = gym_async(args, action)
+    v = vecenv(args, action)
+    print(f"{args.density} {args.moves}, {args.steps} steps each; vectorised with {args.envs} processes")
+    print(f"gymnasium.make (checker + order wrappers): {made:8.1f} steps/s")
+    print(f"PruneEnv directly:                         {direct:8.1f} steps/s")
+    print(f"gymnasium.vector.AsyncVectorEnv:           {a:8.1f} steps/s")
+    print(f"our VecEnv (the trainer's):                {v:8.1f} steps/s")
+    print(f"steps_per_s: make={made:.1f} direct={direct:.1f} gym_async={a:.1f} vecenv={v:.1f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,63 @@
+"""``graphsparse/Prune-v0``: the pruning MDP for Gymnasium (the optional ``[gym]`` extra).
+
+The environment is :class:`graphsparse_cli.train.env.PruneEnv`, the class ``gsparse train``
+steps; this module only builds it from plain keyword arguments and registers the id::
+
+    import gymnasium
+    env = gymnasium.make("graphsparse_cli.gym:graphsparse/Prune-v0", density="dense", moves=100)
+    # or, once graphsparse_cli.gym is imported:  gymnasium.make("graphsparse/Prune-v0", ...)
+    frame, info = env.reset(seed=3)      # world 3: episode 0 of `gsparse eval --seed 3`
+
+Gymnasium 1.x has no plugin entry points (``gymnasium.make`` imports the module named before
+the colon), so the id is registered when this module is imported; the ``module:id`` form above
+does that by itself.
+
+Keyword arguments: ``density`` (sparse, moderate, dense, open), ``moves`` (lambda, SPEC 5),
+``rules`` (profile name, default ``paper``), ``sets`` (``["sim.FIELD=VALUE", ...]``), ``state``
+(``gray`` or ``rgb``), ``components`` (K), ``prune_frac`` and the reward's ``gain_coef``,
+``lambda_a``, ``lambda_b``. The episode ends (``terminated``) by SPEC 5; Gymnasium's
+``max_episode_steps`` is not set, since the budget ends every episode.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import gymnasium
+
+from graphsparse_cli.agent.config import AgentConfig
+from graphsparse_cli.config import make_rules, make_sim_config, parse_sim_sets
+from graphsparse_cli.train.env import PruneEnv, Reward
+
+ENV_ID = "graphsparse/Prune-v0"
+
+
+def make_prune_env(
+    density: str = "dense",
+    moves: int = 100,
+    rules: str = "paper",
+    sets: list[str] | None = None,
+    state: str = "gray",
+    components: int = 32,
+    prune_frac: float = 0.96,
+    gain_coef: float = 1.0,
+    lambda_a: float = 0.05,
+    lambda_b: float = 240.0,
+    render_mode: str | None = None,
+) -> PruneEnv:
+    """The pruning environment for one config; bad values raise ValueError naming what is accepted."""
+    if render_mode is not None:
+        raise ValueError(f"Prune-v0 renders nothing itself (the observation is the frame); got render_mode={render_mode!r}")
+    sim_rules = make_rules(rules, parse_sim_sets(sets or []))
+    sim = make_sim_config(density, moves, prune_frac=prune_frac, rules=sim_rules)
+    agent = replace(AgentConfig(), state=state, components=components)
+    return PruneEnv(sim, agent, Reward(gain_coef, lambda_a, lambda_b))
+
+
+def register() -> None:
+    """Register :data:`ENV_ID` (again harmlessly)."""
+    if ENV_ID not in gymnasium.registry:
+        gymnasium.register(id=ENV_ID, entry_point=make_prune_env, disable_env_checker=False)
+
+
+register()

@@ -1,0 +1,80 @@
+"""graphsparse/Prune-v0: the pruning MDP through Gymnasium is the one gsparse train steps."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+gymnasium = pytest.importorskip("gymnasium")
+
+from gymnasium.utils.env_checker import check_env  # noqa: E402
+
+from graphsparse_cli.agent.config import AgentConfig  # noqa: E402
+from graphsparse_cli.config import make_sim_config  # noqa: E402
+from graphsparse_cli.experiments.episode import run_episode  # noqa: E402
+from graphsparse_cli.gym import ENV_ID, make_prune_env  # noqa: E402
+from graphsparse_cli.prune.base import PruneView  # noqa: E402
+from graphsparse_cli.prune.gmm import GMMScores  # noqa: E402
+from graphsparse_cli.train.env import UNSEEDED_WORLDS, PruneEnv  # noqa: E402
+
+
+def test_check_env_passes():
+    env = gymnasium.make(ENV_ID, density="dense", moves=10)
+    check_env(env.unwrapped, skip_render_check=True)
+    env.close()
+
+
+def test_the_gymnasium_env_is_the_class_the_trainer_steps():
+    env = gymnasium.make("graphsparse_cli.gym:graphsparse/Prune-v0", moves=10)  # module:id imports it
+    assert type(env.unwrapped) is PruneEnv and isinstance(env.unwrapped, gymnasium.Env)
+    assert env.observation_space == gymnasium.spaces.Box(0, 255, (250, 250, 1), np.uint8)
+    assert env.action_space.shape == (160,) and env.action_space.dtype == np.float32
+    rgb = gymnasium.make(ENV_ID, state="rgb", components=4)
+    assert rgb.observation_space.shape == (250, 250, 3) and rgb.action_space.shape == (20,)
+
+
+class FixedAction(GMMScores):
+    """The learned pruner's scoring with one fixed GMM action every timestep."""
+
+    def __init__(self, action: np.ndarray) -> None:
+        super().__init__(AgentConfig())
+        self.fixed = action
+
+    def observe(self, view: PruneView) -> None:
+        self.action = self.fixed
+
+
+@pytest.mark.parametrize("density, moves, seed", [("dense", 100, 4), ("moderate", 100, 11)])
+def test_an_episode_through_gymnasium_make_gives_the_eval_row(density, moves, seed):
+    action = np.random.default_rng(seed).normal(size=160).astype(np.float32)
+    env = gymnasium.make(ENV_ID, density=density, moves=moves)
+    frame, info = env.reset(seed=seed)
+    assert env.observation_space.contains(frame) and info["world"] == seed
+    steps, pruned, terminated = 0, 0, False
+    while not terminated:
+        frame, reward, terminated, truncated, info = env.step(action)
+        assert not truncated and np.isfinite(reward)
+        steps, pruned = steps + 1, pruned + info["pruned"]
+    row = run_episode(make_sim_config(density, moves), FixedAction(action.astype(np.float64)), seed).row
+    assert 100.0 * info["coverage"] == pytest.approx(row["coverage_final_pct"], abs=1e-12)
+    assert (steps, pruned, info["nodes"], info["growth_attempts"], info["end_reason"]) == (
+        row["timesteps"], row["nodes_pruned"], row["nodes_end"], row["growth_attempts"], row["end_reason"]
+    )
+    with pytest.raises(RuntimeError, match="reset"):
+        env.unwrapped.step(action)
+
+
+def test_same_seed_same_world_and_unseeded_resets_draw_training_worlds():
+    env = make_prune_env(moves=10)
+    a, _ = env.reset(seed=7)
+    b, _ = env.reset(seed=7)
+    assert np.array_equal(a, b)
+    _, info = env.reset()
+    assert UNSEEDED_WORLDS[0] <= info["world"] < UNSEEDED_WORLDS[1]
+
+
+def test_bad_arguments_say_what_is_accepted():
+    with pytest.raises(ValueError, match="accepted"):
+        make_prune_env(rules="fancy")
+    with pytest.raises(ValueError, match="state"):
+        make_prune_env(state="hsv")
