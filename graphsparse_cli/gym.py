@@ -54,6 +54,49 @@ def make_prune_env(
     return PruneEnv(sim, agent, Reward(gain_coef, lambda_a, lambda_b))
 
 
+class LearnedPolicy:
+    """A trained checkpoint as a policy for other libraries' loops: ``predict(obs, state,
+    episode_start, deterministic)`` as Stable-Baselines3 calls it (``evaluate_policy``), batched
+    over environments, the GTrXL memory carried in ``state`` and emptied where ``episode_start``.
+    ``deterministic=True`` is the mean action, as ``gsparse eval`` takes it. Loads torch."""
+
+    def __init__(self, checkpoint: str | None = None) -> None:
+        from graphsparse_cli.agent.checkpoint import load_agent
+        from graphsparse_cli.prune.shipped import checkpoint_path
+
+        self.agent, _ = load_agent(checkpoint_path(checkpoint))
+        self.cfg = self.agent.cfg
+
+    @property
+    def env_kwargs(self) -> dict:
+        """What ``make_prune_env`` needs to match this policy's state and action."""
+        return {"state": self.cfg.state, "components": self.cfg.components}
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        import numpy as np
+        import torch
+
+        from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
+
+        frames = torch.from_numpy(np.ascontiguousarray(observation))
+        if frames.dim() == 3:
+            frames = frames.unsqueeze(0)
+        n = frames.shape[0]
+        memory, valid = state if state is not None else empty_memory(n, self.cfg)
+        if episode_start is not None:
+            fresh = torch.as_tensor(np.asarray(episode_start, dtype=bool).reshape(n))
+            memory, valid = memory.clone(), valid.clone()
+            memory[fresh], valid[fresh] = 0.0, False
+        with torch.inference_mode():
+            if deterministic:
+                action, entered = self.agent.act(frames, memory, valid)
+            else:
+                step = self.agent.get_action_and_value(frames, memory, valid)
+                action, entered = step.action, step.entered
+        memory, valid = roll_memory(memory, valid, entered)
+        return action.numpy().astype(np.float32), (memory, valid)
+
+
 def register() -> None:
     """Register :data:`ENV_ID` (again harmlessly)."""
     if ENV_ID not in gymnasium.registry:

@@ -78,3 +78,21 @@ def test_bad_arguments_say_what_is_accepted():
         make_prune_env(rules="fancy")
     with pytest.raises(ValueError, match="state"):
         make_prune_env(state="hsv")
+
+
+def test_learned_policy_acts_as_the_learned_pruner_with_memory_across_steps():
+    from graphsparse_cli.gym import LearnedPolicy
+    from graphsparse_cli.prune.learned import LearnedPruner
+
+    policy = LearnedPolicy()
+    pruner = LearnedPruner()
+    env = make_prune_env(moves=30, **policy.env_kwargs)
+    frame, _ = env.reset(seed=2)
+    pruner.reset(2)
+    state, start, terminated, steps = None, np.array([True]), False, 0
+    while not terminated and steps < 8:
+        action, state = policy.predict(frame[None], state, start, deterministic=True)
+        np.testing.assert_allclose(action[0], pruner.gmm_action(frame), rtol=1e-5, atol=1e-5)
+        frame, _, terminated, _, _ = env.step(action[0])
+        start, steps = np.array([False]), steps + 1
+    assert steps >= 3
