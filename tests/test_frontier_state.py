@@ -126,22 +126,21 @@ def run(argv, capsys):
     return exit_info.value.code, out, err
 
 
-@pytest.mark.parametrize("rules", ["paper", "clean"])  # one of the two is not the shipped checkpoint's
+@pytest.mark.parametrize("rules", ["paper", "clean"])
 def test_a_checkpoint_used_under_other_rules_warns_in_the_output_and_the_rows(tmp_path, capsys, rules):
-    from graphsparse_cli.prune.shipped import SHIPPED_CHECKPOINT
-
+    """The v1 checkpoint (kept in the package) was trained under clean: run under paper it warns."""
     out = tmp_path / "res"
     args = ["eval", "--density", "dense", "--moves", "10", "--episodes", "1", "--workers", "1", "--pruner", "random,learned"]
-    code, stdout, err = run([*args, "--rules", rules, "--out", str(out), "--no-progress"], capsys)
+    v1 = "shipped:learned-dense-cpu.pt"
+    code, stdout, err = run([*args, "--checkpoint", v1, "--rules", rules, "--out", str(out), "--no-progress"], capsys)
     assert code == 0
     rows = pl.read_parquet(out / "episodes-*.parquet")
     learned = rows.filter(pl.col("pruner") == "learned")
-    trained = "paper" if "paper" in SHIPPED_CHECKPOINT.name else "clean"
-    mismatch = rules != trained
-    assert learned["checkpoint_rules"].to_list() == [trained]
+    mismatch = rules != "clean"
+    assert learned["checkpoint"].to_list() == [v1] and learned["checkpoint_rules"].to_list() == ["clean"]
     assert learned["rules_mismatch"].to_list() == [mismatch]
-    assert rows.filter(pl.col("pruner") == "random")["rules_mismatch"].to_list() == [False]
-    assert rows.filter(pl.col("pruner") == "random")["checkpoint_rules"].to_list() == [None]
+    random = rows.filter(pl.col("pruner") == "random")
+    assert random["rules_mismatch"].to_list() == [False] and random["checkpoint_rules"].to_list() == [None]
     said = [line for line in err.splitlines() if line.startswith("warning: checkpoint")]
     assert len(said) == int(mismatch)
-    assert not said or f"trained under rules {trained}, this run uses {rules}" in said[0]
+    assert not said or f"{v1} was trained under rules clean, this run uses paper" in said[0]

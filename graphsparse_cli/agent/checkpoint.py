@@ -68,6 +68,7 @@ def read_checkpoint(path: Path, map_location: str | torch.device = "cpu") -> dic
         ckpt["config"] = json.loads(ckpt["config"])
         ckpt["meta"] = json.loads(ckpt["meta"])
         AgentConfig.from_dict(ckpt["config"]["agent"])
+        rules_of(ckpt)
     except (KeyError, TypeError, ValueError) as err:
         raise CheckpointError(f"checkpoint {path} has a broken config ({err})") from None
     return ckpt

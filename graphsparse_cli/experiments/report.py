@@ -626,7 +626,7 @@ def rules_of_checkpoints(episodes: pl.DataFrame) -> str:
     pairs = learned.select("checkpoint", col.fill_null("clean").alias("trained")).unique().sort("checkpoint")
     text = "; ".join(f"`{r['checkpoint']}` trained under `{r['trained']}`" for r in pairs.iter_rows(named=True))
     flagged = int(learned["rules_mismatch"].fill_null(False).sum()) if "rules_mismatch" in learned.columns else 0
-    return f" Checkpoints: {text}" + (f"; {flagged} learned rows run under other rules (rules_mismatch)." if flagged else ".")
+    return f"Trained under: {text}" + (f"; {flagged} learned rows run under other rules (rules_mismatch)." if flagged else ".")
 
 
 def time_limit_text(episodes: pl.DataFrame) -> str:

@@ -11,7 +11,8 @@ rules with no learned parameter. Under the patch-wise rule (SPEC 5) a pruner onl
 2. **guard** (``guard=True``, on): a node is kept first (score + ``GUARD``) when deleting it
    would re-parent a child across a known obstacle (the corridor test of SPEC 3 between the
    node's parent and the child): the explorer would invalidate that child, with its subtree under
-   the ``subtree`` rule, at its next step.
+   the ``subtree`` rule, at its next step. The test takes one deletion at a time (the node's
+   own parent), as if the node went alone; a parent pruned in the same timestep is not foreseen.
 3. **ancestors** (``ancestors=True``, off): every node scores at least the frontier score of its
    best descendant, so the tree paths that lead to the frontier survive. Off by default: on the
    headroom study's scratch worlds (paper rules) it added nothing to the guard at moderate and
@@ -58,10 +59,11 @@ def unknown_near(flags, xy, ids, radius):
 
 @njit(cache=True)
 def lift_to_ancestors(parent, ids, own, value):
-    """``value`` (float64[cap], scratch indexed by node id) := max of ``own`` over each node's
-    subtree, restricted to the nodes of ``ids``; returns it gathered at ``ids``. Each upward walk
-    stops at the first ancestor already as high, so the work is bounded by the tree size times
-    the number of distinct levels, not nodes x depth."""
+    """``value`` (float64[cap], scratch indexed by node id, cleared here) := max of ``own`` over
+    each node's subtree, restricted to the nodes of ``ids``; returns it gathered at ``ids``. Each
+    upward walk stops at the first ancestor already as high, so the work is bounded by the tree
+    size times the number of distinct levels, not nodes x depth."""
+    value[:] = 0.0  # nodes outside ``ids`` (root, robot node) must not stop a walk with old values
     for k in range(ids.shape[0]):
         value[ids[k]] = own[k]
     for k in range(ids.shape[0]):
@@ -90,7 +92,7 @@ def reparent_blocked(parent, first_child, next_sibling, xy, flags, mode, ids):
             continue
         c = first_child[i]
         while c != NO_PARENT:
-            if corridor_blocked(flags, mode, xy[p, 0], xy[p, 1], xy[c, 0], xy[c, 1]):
+            if corridor_blocked(flags, mode, xy[c, 0], xy[c, 1], xy[p, 0], xy[p, 1]):  # as node_invalid
                 out[k] = True
                 break
             c = next_sibling[c]

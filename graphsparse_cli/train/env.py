@@ -10,9 +10,10 @@ returns the paper's reward::
 
 ``gain`` is the fraction of free space newly observed during the timestep, ``N_a`` the growth
 attempts averaged over its moves, ``C`` the final coverage fraction. Every episode end (SPEC 5:
-the budget, the coverage goal, a step that gave up) is a termination: the budgets are part of the
-task, so ``truncated`` is always False. ``info``: ``coverage`` (fraction), ``nodes`` (alive),
-``pruned`` (this timestep), ``growth_attempts`` (episode total), ``end_reason``.
+the budget, the coverage goal, a step that gave up) is a termination: the budgets are part of
+the task; only the opt-in wall-clock limit (``time_limit_s``) ends an episode as ``truncated``.
+``info``: ``coverage`` (fraction), ``nodes`` (alive), ``pruned`` (this timestep),
+``growth_attempts`` (episode total), ``end_reason``, ``world``.
 
 With the optional ``[gym]`` extra installed, :class:`PruneEnv` *is* a ``gymnasium.Env`` (its
 base class), with ``observation_space`` a uint8 Box of the state image (H, W, channels of the
@@ -37,7 +38,7 @@ import numpy as np
 from graphsparse_cli.agent.config import AgentConfig
 from graphsparse_cli.agent.gmm import require_finite
 from graphsparse_cli.config import SimConfig
-from graphsparse_cli.experiments.episode import Episode
+from graphsparse_cli.experiments.episode import END_TIME, Episode
 from graphsparse_cli.prune.gmm import GMMScores
 
 try:  # the optional [gym] extra
@@ -111,7 +112,9 @@ class PruneEnv(gymnasium.Env if gymnasium is not None else object):
         reward = r.gain_coef * info.gain - r.lambda_a * info.mean_attempts
         if ep.done:
             reward += r.lambda_b * (math.exp(ep.coverage) - 1.0)
-        return ep.frame(self._frame, self.state).copy(), float(reward), ep.done, False, self._info(pruned)
+        # A wall-clock limit (opt-in, time_limit_s) cuts the task short: truncated; every other end is the task's.
+        cut = ep.end_reason == END_TIME
+        return ep.frame(self._frame, self.state).copy(), float(reward), ep.done and not cut, cut, self._info(pruned)
 
     def _info(self, pruned: int) -> dict:
         ep = self.episode
@@ -129,9 +132,9 @@ class PruneEnv(gymnasium.Env if gymnasium is not None else object):
         return self.episode.frame(self._frame, self.state).copy()
 
 
-def step_info(info: dict, terminated: bool) -> StepInfo:
-    """The trainer's view of a step's ``info``."""
-    return StepInfo(info["coverage"], terminated, info["end_reason"])
+def step_info(info: dict, done: bool) -> StepInfo:
+    """The trainer's view of a step's ``info`` (``done``: terminated or truncated)."""
+    return StepInfo(info["coverage"], done, info["end_reason"])
 
 
 def _reset(env: PruneEnv, seed: int) -> np.ndarray:
@@ -139,8 +142,8 @@ def _reset(env: PruneEnv, seed: int) -> np.ndarray:
 
 
 def _step(env: PruneEnv, action: np.ndarray) -> tuple[np.ndarray, float, StepInfo]:
-    frame, reward, terminated, _, info = env.step(action)
-    return frame, reward, step_info(info, terminated)
+    frame, reward, terminated, truncated, info = env.step(action)
+    return frame, reward, step_info(info, terminated or truncated)
 
 
 #: What the trainer asks of an environment, by name (the same in a worker and in process).

@@ -47,6 +47,7 @@ from tqdm import tqdm
 
 from graphsparse_cli import __version__
 from graphsparse_cli.agent.checkpoint import CheckpointError, load_weights, model_checkpoint, read_checkpoint, save_atomic
+from graphsparse_cli.agent.config import AgentConfig
 from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
 from graphsparse_cli.agent.policy import Agent, check_finite
 from graphsparse_cli.config import SimConfig, make_sim_config
@@ -150,9 +151,9 @@ def play_episodes(
         actions = check_finite(step.action)
         still = []
         for row, i in enumerate(active):
-            frames[i], r, terminated, _, info = envs[i].step(actions[row])
+            frames[i], r, terminated, truncated, info = envs[i].step(actions[row])
             returns[i] += r
-            if terminated:
+            if terminated or truncated:
                 coverage[i] = info["coverage"]
             else:
                 still.append(i)
@@ -250,11 +251,13 @@ def _check_resumable(saved: dict, cfg: TrainConfig, path: Path) -> None:
     """The saved run's config must equal ``cfg`` but for run.timesteps (which may be raised)."""
     old = saved["config"]
     new = cfg.to_dict()
-    if old["agent"] != new["agent"]:
-        diff = [k for k in new["agent"] if old["agent"].get(k) != new["agent"][k]]
+    old_agent = AgentConfig.from_dict(old["agent"]).to_dict()  # runs from before agent.state were rgb
+    if old_agent != new["agent"]:
+        diff = [k for k in new["agent"] if old_agent.get(k) != new["agent"][k]]
+        hint = " (--set agent.state=rgb for a run saved before the grayscale state)" if "state" in diff else ""
         raise CheckpointError(
             f"checkpoint {path} was trained with preset {old.get('preset')!r}, whose agent differs in {', '.join(diff)}; "
-            f"resume with --preset {old.get('preset')} and the same agent settings"
+            f"resume with --preset {old.get('preset')} and the same agent settings{hint}"
         )
     for section in ("ppo", "run"):
         a = dict(old[section])
