@@ -9,7 +9,9 @@ from __future__ import annotations
 from pathlib import Path
 
 CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints"
-SHIPPED_CHECKPOINT = CHECKPOINT_DIR / "learned-dense-cpu.pt"
+SHIPPED_CHECKPOINT = CHECKPOINT_DIR / "learned-dense-paper-cpu.pt"
+#: The v1 checkpoint (``clean`` rules, RGB state), kept so rows of old runs stay rerunnable.
+V1_CHECKPOINT = CHECKPOINT_DIR / "learned-dense-cpu.pt"
 SHIPPED_PREFIX = "shipped:"
 SHIPPED_LABEL = SHIPPED_PREFIX + SHIPPED_CHECKPOINT.name
 
