@@ -16,7 +16,7 @@ rules with no learned parameter. Under the patch-wise rule (SPEC 5) a pruner onl
 3. **ancestors** (``ancestors=True``, off): every node scores at least the frontier score of its
    best descendant, so the tree paths that lead to the frontier survive. Off by default: on the
    headroom study's scratch worlds (paper rules) it added nothing to the guard at moderate and
-   dense 100 and cost 2.8 pp at dense 1000 (README, "Headroom under the paper rules").
+   dense 100 and cost 3.1 pp at dense 1000 (README, "Headroom under the paper rules").
 
 Ties (e.g. a patch with no frontier at all) break at random from the episode seed's pruner
 stream, so in such a patch the rule is the random pruner. It reads the known map and the tree
