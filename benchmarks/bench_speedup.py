@@ -3,8 +3,8 @@
 For each config (default dense 1000 and dense 2000 under the ``paper`` rules) the episodes of
 every pruner run on world seeds ``seed-base .. seed-base + n - 1``, pruner after pruner for each
 seed (interleaved, so a slow phase of the machine hits them alike), in this one process with
-one torch thread (as in a ``gsparse sweep`` worker). Kernels and the checkpoint are loaded
-before the clock starts.
+one torch thread (as in a ``gsparse sweep`` worker). Kernels (each pruner's too, by a short
+unmeasured episode) and the checkpoint are loaded before the clock starts.
 
 Columns: mean wall s per episode, speedup = mean wall of none / mean wall of the pruner, and the
 time of a timestep split into simulation, decision (state rendering + policy) and prune, in ms.
@@ -54,6 +54,8 @@ def main() -> None:
     torch.set_num_threads(1)
     warm_up()
     pruners = {n: make_pruner(n, args.checkpoint if n == "learned" else None) for n in names}
+    for n in names:  # one short unmeasured episode each: every pruner's own kernels loaded too
+        run_episode(make_sim_config("dense", 10, rules=args.rules), pruners[n], 0)
     print(f"rules {args.rules}; seeds {args.seed_base}..{args.seed_base + args.episodes - 1}; one core, torch threads 1")
     print(f"{'config':<12} {'pruner':<9} {'n':>3} {'wall s':>8} {'speedup':>8} {'timesteps':>9} "
           f"{'sim ms':>7} {'decide ms':>9} {'prune ms':>8}")  # fmt: skip
