@@ -30,17 +30,18 @@ WORLD0 = 1 << 40
 
 
 def single(env, action: np.ndarray, steps: int) -> float:
-    world = WORLD0
-    env.reset(seed=world)
-    for _ in range(20):  # warm-up: kernels loaded, first frames drawn
-        if env.step(action)[2]:
-            world += 1
-            env.reset(seed=world)
+    world = [WORLD0]
+    env.reset(seed=world[0])
+
+    def run(n: int) -> None:
+        for _ in range(n):
+            if env.step(action)[2]:
+                world[0] += 1
+                env.reset(seed=world[0])
+
+    run(20)  # warm-up: kernels loaded, first frames drawn
     t0 = time.perf_counter()
-    for _ in range(steps):
-        if env.step(action)[2]:
-            world += 1
-            env.reset(seed=world)
+    run(steps)
     return steps / (time.perf_counter() - t0)
 
 

@@ -4,6 +4,7 @@ The environment is :class:`graphsparse_cli.train.env.PruneEnv`, the class ``gspa
 steps; this module only builds it from plain keyword arguments and registers the id::
 
     import gymnasium
+import numpy as np
     env = gymnasium.make("graphsparse_cli.gym:graphsparse/Prune-v0", density="dense", moves=100)
     # or, once graphsparse_cli.gym is imported:  gymnasium.make("graphsparse/Prune-v0", ...)
     frame, info = env.reset(seed=3)      # world 3: episode 0 of `gsparse eval --seed 3`
@@ -24,6 +25,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 import gymnasium
+import numpy as np
 
 from graphsparse_cli.agent.config import AgentConfig
 from graphsparse_cli.config import make_rules, make_sim_config, parse_sim_sets
@@ -61,9 +63,13 @@ class LearnedPolicy:
     ``deterministic=True`` is the mean action, as ``gsparse eval`` takes it. Loads torch."""
 
     def __init__(self, checkpoint: str | None = None) -> None:
+        import torch  # here, not at module level: registering the env needs no torch
+
         from graphsparse_cli.agent.checkpoint import load_agent
+        from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
         from graphsparse_cli.prune.shipped import checkpoint_path
 
+        self._torch, self._empty_memory, self._roll_memory = torch, empty_memory, roll_memory
         self.agent, _ = load_agent(checkpoint_path(checkpoint))
         self.cfg = self.agent.cfg
 
@@ -73,16 +79,12 @@ class LearnedPolicy:
         return {"state": self.cfg.state, "components": self.cfg.components}
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
-        import numpy as np
-        import torch
-
-        from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
-
+        torch = self._torch
         frames = torch.from_numpy(np.ascontiguousarray(observation))
         if frames.dim() == 3:
             frames = frames.unsqueeze(0)
         n = frames.shape[0]
-        memory, valid = state if state is not None else empty_memory(n, self.cfg)
+        memory, valid = state if state is not None else self._empty_memory(n, self.cfg)
         if episode_start is not None:
             fresh = torch.as_tensor(np.asarray(episode_start, dtype=bool).reshape(n))
             memory, valid = memory.clone(), valid.clone()
@@ -93,7 +95,7 @@ class LearnedPolicy:
             else:
                 step = self.agent.get_action_and_value(frames, memory, valid)
                 action, entered = step.action, step.entered
-        memory, valid = roll_memory(memory, valid, entered)
+        memory, valid = self._roll_memory(memory, valid, entered)
         return action.numpy().astype(np.float32), (memory, valid)
 
 

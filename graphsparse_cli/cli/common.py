@@ -42,32 +42,31 @@ CheckpointOption = Annotated[
 ]
 
 
-def resolve_checkpoint(pruners: list[str], checkpoint: Path | None) -> str | None:
-    """The checkpoint label for the learned pruner (None when it is not asked for), checked by
-    loading it: a missing, corrupt or mismatched checkpoint is a usage error."""
+def resolve_checkpoint(pruners: list[str], checkpoint: Path | None) -> tuple[str | None, Rules | None]:
+    """(label, rules it was trained under) of the learned pruner's checkpoint, (None, None) when
+    it is not asked for; checked by loading it: a missing, corrupt or mismatched checkpoint is a
+    usage error."""
     if "learned" not in pruners:
         if checkpoint is not None:
             raise usage_error("--checkpoint applies to the learned pruner; add learned to --pruner")
-        return None
-    from graphsparse_cli.agent.checkpoint import CheckpointError, load_agent
+        return None, None
+    from graphsparse_cli.agent.checkpoint import CheckpointError, load_agent, rules_of
     from graphsparse_cli.prune.shipped import checkpoint_label, checkpoint_path
 
     label = checkpoint_label(checkpoint)
     try:
-        load_agent(checkpoint_path(label))
+        _, ckpt = load_agent(checkpoint_path(label))
     except CheckpointError as err:
         raise usage_error(str(err)) from None
-    return label
+    return label, rules_of(ckpt)
 
 
-def warn_rules_mismatch(label: str | None, used: list[Rules]) -> None:
+def warn_rules_mismatch(label: str | None, trained: Rules | None, used: list[Rules]) -> None:
     """One warning line on stderr per rule set of the run that the checkpoint did not learn."""
-    if label is None:
+    if label is None or trained is None:
         return
-    from graphsparse_cli.agent.checkpoint import read_checkpoint, rules_of, rules_warning
-    from graphsparse_cli.prune.shipped import checkpoint_path
+    from graphsparse_cli.agent.checkpoint import rules_warning
 
-    trained = rules_of(read_checkpoint(checkpoint_path(label)))
     for rules in dict.fromkeys(used):
         if (line := rules_warning(label, trained, rules)) is not None:
             typer.echo(line, err=True)

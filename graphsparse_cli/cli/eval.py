@@ -62,9 +62,9 @@ def eval_command(
         raise typer.BadParameter(f"must be >= 0 (0 = all cores), got {workers}", param_hint="--workers")
     names = parse_pruners(pruner)
     config = build_config(density.value, moves, growth_budget, prune_frac, time_limit, build_rules(rules, set_))
-    label = resolve_checkpoint(names, checkpoint)
+    label, trained = resolve_checkpoint(names, checkpoint)
     out = output_dir(out)
-    warn_rules_mismatch(label, [config.rules])  # after every check: bad input stays one line
+    warn_rules_mismatch(label, trained, [config.rules])  # after every check: bad input stays one line
     n_workers = min(workers or available_cores(), episodes * len(names))
     e = config.episode
     limit = f", time limit {e.time_limit_s:g} s" if e.time_limit_s else ""
@@ -85,10 +85,11 @@ def eval_command(
         summary = summary.sort(pl.col("pruner").replace_strict(order, return_dtype=pl.Int64))
         typer.echo(format_table(summary))
         rows = pl.DataFrame(outcome.rows)
-        for subject in [p for p in ("frontier", "learned") if p in names]:
+        subjects = [p for p in ("frontier", "learned") if p in names]
+        by_base = {base: summarize(rows, baseline=base) for base in names if subjects}  # one summary per baseline
+        for subject in subjects:
             for base in [p for p in names if p != subject and not (subject == "frontier" and p == "learned")]:
-                vs = summarize(rows, baseline=base).filter(pl.col("pruner") == subject)
-                for r in vs.iter_rows(named=True):
+                for r in by_base[base].filter(pl.col("pruner") == subject).iter_rows(named=True):
                     if r["diff_pp"] is not None and r["diff_se"] is not None:
                         d, se, n = r["diff_pp"], r["diff_se"], r["n_paired"]
                         typer.echo(f"{subject} vs {base} (paired): {d:+.2f} +- {se:.2f} pp (SE), n = {n}")

@@ -48,9 +48,9 @@ def sweep_command(
         spec = load_grid(grid)
     except GridError as err:
         raise usage_error(str(err)) from None
-    label = None
+    label, trained = None, None
     if "learned" in spec.pruners and (checkpoint is not None or SHIPPED_CHECKPOINT.is_file()):
-        label = resolve_checkpoint(["learned"], checkpoint)
+        label, trained = resolve_checkpoint(["learned"], checkpoint)
     elif checkpoint is not None:
         raise usage_error(f"--checkpoint applies to the learned pruner, which grid {spec.name} does not run")
     try:
@@ -58,7 +58,7 @@ def sweep_command(
     except (GridError, ValueError) as err:
         raise usage_error(str(err)) from None
     out = output_dir(out)
-    warn_rules_mismatch(label, [u.config.rules for u in units if u.pruner == "learned"])  # after every check
+    warn_rules_mismatch(label, trained, [u.config.rules for u in units if u.pruner == "learned"])  # after every check
     n_workers = max(1, min(workers or available_cores(), len(units)))
     if missing:
         typer.echo(f"pruners not available in this installation (no checkpoint), left out: {', '.join(missing)}")

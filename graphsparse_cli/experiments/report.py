@@ -441,6 +441,13 @@ def figure4(grid: SpeedupGrid) -> np.ndarray:
 
 # ------------------------------------------------------------------------------------ pairs
 
+
+def with_config_order(frame: pl.DataFrame, configs: pl.DataFrame) -> pl.DataFrame:
+    """``frame`` (keyed by :data:`CONFIG_KEYS`) with each config's label and its rank ``_c`` in
+    :func:`config_frame`'s order."""
+    return frame.join(configs.select([*CONFIG_KEYS, "config"]).with_row_index("_c"), on=CONFIG_KEYS, nulls_equal=True)
+
+
 #: (pruner, baseline) pairs of the paired-differences table, when both have rows.
 PAIRS = (("frontier", "none"), ("frontier", "random"), ("learned", "none"), ("learned", "random"), ("learned", "frontier"))
 
@@ -455,8 +462,7 @@ def pairs_frame(episodes: pl.DataFrame, configs: pl.DataFrame) -> pl.DataFrame:
     frame = pl.concat(parts) if parts else pl.DataFrame()
     if frame.height == 0:
         return frame
-    order = configs.select([*CONFIG_KEYS, "config"]).with_row_index("_c")
-    return frame.join(order, on=CONFIG_KEYS, nulls_equal=True).sort("_c", maintain_order=True)
+    return with_config_order(frame, configs).sort("_c", maintain_order=True)
 
 
 # ------------------------------------------------------------------------------------ time split
@@ -483,7 +489,7 @@ def time_split_frame(episodes: pl.DataFrame, configs: pl.DataFrame) -> pl.DataFr
         pl.col("wall_s").mean().alias("wall_s"),
         pl.len().alias("n"),
     )
-    return per.join(configs.select([*CONFIG_KEYS, "config"]).with_row_index("_c"), on=CONFIG_KEYS, nulls_equal=True)
+    return with_config_order(per, configs)
 
 
 def time_split_figure(split: pl.DataFrame, pruners: list[str]) -> np.ndarray:
