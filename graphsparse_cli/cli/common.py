@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated, Iterator, Optional
 
 import typer
 from typer import Abort
@@ -16,6 +17,8 @@ except ImportError:  # pragma: no cover - older typer on real click
 __all__ = ["Abort", "ClickException", "UsageError"]
 
 from graphsparse_cli.config import PROFILES, Rules, SimConfig, make_rules, make_sim_config, parse_sim_sets
+from graphsparse_cli.experiments.evaluate import Executor, LocalPool, available_cores
+from graphsparse_cli.experiments.ray_pool import AddressError, ClusterError, RayPool, check_address, ray_available
 from graphsparse_cli.experiments.results import ResultsError, prepare_output_dir
 from graphsparse_cli.prune.registry import PRUNERS
 
@@ -89,6 +92,61 @@ def build_rules(profile: str, sets: list[str] | None) -> Rules:
         return make_rules(profile, parse_sim_sets(sets or []))
     except ValueError as err:
         raise usage_error(str(err)) from None
+
+
+#: ``--executor``, ``--ray-address`` and ``--workers`` of eval and sweep.
+EXECUTORS = ("local", "ray")
+ExecutorOption = Annotated[
+    str, typer.Option(help="Where episodes run: local (a process pool) or ray (Ray tasks; see --ray-address).")
+]
+RayAddressOption = Annotated[
+    Optional[str],
+    typer.Option(
+        help="With --executor ray: a running cluster, HOST:PORT of its head or ray://HOST:PORT (Ray Client) "
+        "[default: start a local Ray runtime].",
+        show_default=False,
+    ),
+]
+WorkersOption = Annotated[
+    int, typer.Option(help="Worker processes (local pool or local Ray runtime) [default: all cores].", show_default=False)
+]
+
+
+def build_executor(kind: str, address: str | None, workers: int, units: int) -> tuple[Executor, str]:
+    """(executor, a few words saying where the episodes run) for the options, checked: a bad
+    kind, a missing Ray, or an unreachable address is a usage error (one line, exit 2)."""
+    if kind not in EXECUTORS:
+        raise usage_error(f"--executor must be one of {', '.join(EXECUTORS)}; got {kind!r}")
+    if workers < 0:
+        raise usage_error(f"--workers must be >= 0 (0 = all cores), got {workers}")
+    if kind == "local":
+        if address is not None:
+            raise usage_error("--ray-address applies to --executor ray")
+        n = max(1, min(workers or available_cores(), units))
+        return LocalPool(n), f"{n} workers"
+    if not ray_available():
+        raise usage_error("--executor ray needs Ray, which is not installed: pip install 'graphsparse-cli[ray]'")
+    if address is None:
+        n = workers or available_cores()
+        return RayPool(workers=n), f"a local Ray runtime of {n} CPUs"
+    if workers:
+        raise usage_error("--workers sizes the local pool or a local Ray runtime; a cluster's tasks use all its CPUs")
+    pool = RayPool(address=address)
+    try:
+        check_address(address)
+        pool.connect()  # joined before anything is written
+    except AddressError as err:
+        raise usage_error(str(err)) from None
+    return pool, f"the Ray cluster at {address}"
+
+
+@contextmanager
+def cluster_errors() -> Iterator[None]:
+    """A unit the cluster could not run ends the command in one line, exit 1 (rows so far saved)."""
+    try:
+        yield
+    except ClusterError as err:
+        raise ClickException(str(err)) from None
 
 
 def build_config(

@@ -10,10 +10,15 @@ import typer
 
 from graphsparse_cli.cli.common import (
     CheckpointOption,
+    ExecutorOption,
+    RayAddressOption,
     RulesOption,
     SetOption,
+    WorkersOption,
     build_config,
+    build_executor,
     build_rules,
+    cluster_errors,
     output_dir,
     parse_pruners,
     require_positive,
@@ -23,7 +28,7 @@ from graphsparse_cli.cli.common import (
     warn_rules_mismatch,
 )  # fmt: skip
 from graphsparse_cli.config import Density
-from graphsparse_cli.experiments.evaluate import available_cores, evaluate
+from graphsparse_cli.experiments.evaluate import evaluate
 from graphsparse_cli.experiments.summary import format_table, summarize
 
 DEFAULT_OUT = Path("results") / "eval"
@@ -45,9 +50,9 @@ def eval_command(
     rules: RulesOption = "paper",
     set_: SetOption = None,
     seed: Annotated[int, typer.Option(help="Base world seed.")] = 0,
-    workers: Annotated[
-        int, typer.Option(help="Worker processes [default: all cores].", show_default=False)
-    ] = 0,
+    workers: WorkersOption = 0,
+    executor: ExecutorOption = "local",
+    ray_address: RayAddressOption = None,
     prune_frac: Annotated[float, typer.Option(help="lambda_f: fraction of growth pruned, in [0, 1).")] = 0.96,
     time_limit: Annotated[
         Optional[float], typer.Option(help="Wall-clock limit per episode in s (off by default).")
@@ -58,14 +63,12 @@ def eval_command(
     """Run paired episodes of each pruner and print coverage, graph size and time per pruner."""
     require_positive("--episodes", episodes)
     require_seeds(seed, episodes)
-    if workers < 0:
-        raise typer.BadParameter(f"must be >= 0 (0 = all cores), got {workers}", param_hint="--workers")
     names = parse_pruners(pruner)
     config = build_config(density.value, moves, growth_budget, prune_frac, time_limit, build_rules(rules, set_))
     label, trained = resolve_checkpoint(names, checkpoint)
+    pool, where = build_executor(executor, ray_address, workers, episodes * len(names))
     out = output_dir(out)
     warn_rules_mismatch(label, trained, [config.rules])  # after every check: bad input stays one line
-    n_workers = min(workers or available_cores(), episodes * len(names))
     e = config.episode
     limit = f", time limit {e.time_limit_s:g} s" if e.time_limit_s else ""
     if config.rules.budget == "counter":
@@ -76,9 +79,10 @@ def eval_command(
     typer.echo(
         f"rules {config.rules.label()}; {config.world.density.value} worlds, {budget}, "
         f"lambda_f {e.prune_frac:g}{limit}; {episodes} episodes x {len(names)} pruners, "
-        f"seeds {seed}..{seed + episodes - 1}, {n_workers} workers{learned}"
+        f"seeds {seed}..{seed + episodes - 1}, on {where}{learned}"
     )
-    outcome = evaluate(config, names, episodes, seed, out, n_workers, checkpoint=label, progress=progress)
+    with cluster_errors():
+        outcome = evaluate(config, names, episodes, seed, out, pool, checkpoint=label, progress=progress)
     if outcome.rows:
         summary = summarize(pl.DataFrame(outcome.rows))
         order = {name: i for i, name in enumerate(names)}

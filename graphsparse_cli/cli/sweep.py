@@ -10,23 +10,29 @@ import typer
 
 from graphsparse_cli.cli.common import (
     CheckpointOption,
+    ExecutorOption,
+    RayAddressOption,
     RulesOption,
     SetOption,
+    WorkersOption,
+    build_executor,
     build_rules,
+    cluster_errors,
     output_dir,
     resolve_checkpoint,
     run_exit_code,
     usage_error,
     warn_rules_mismatch,
 )
-from graphsparse_cli.experiments.evaluate import LocalPool, available_cores
 from graphsparse_cli.experiments.sweep import GRIDS, GridError, load_grid, plan, run_sweep
 from graphsparse_cli.prune.shipped import SHIPPED_CHECKPOINT
 
 
 def sweep_command(
     grid: Annotated[str, typer.Option(help=f"Grid: {', '.join(GRIDS)}, or a TOML file.")] = "table1",
-    workers: Annotated[int, typer.Option(help="Worker processes [default: all cores].", show_default=False)] = 0,
+    workers: WorkersOption = 0,
+    executor: ExecutorOption = "local",
+    ray_address: RayAddressOption = None,
     episodes_scale: Annotated[float, typer.Option(help="Multiply every cell's episode count (quick runs: 0.1).")] = 1.0,
     time_limit: Annotated[
         Optional[float], typer.Option(help="Wall-clock limit per episode in s, as the authors' runs (off by default).")
@@ -39,8 +45,6 @@ def sweep_command(
     progress: Annotated[bool, typer.Option(help="Show the progress bar.")] = True,
 ) -> int:
     """Run a grid of paired episodes; episodes already in --out are skipped (resume)."""
-    if workers < 0:
-        raise usage_error(f"--workers must be >= 0 (0 = all cores), got {workers}")
     if not (math.isfinite(episodes_scale) and episodes_scale > 0):
         raise usage_error(f"--episodes-scale must be a number > 0, got {episodes_scale}")
     sim_rules = build_rules(rules, set_)
@@ -57,13 +61,14 @@ def sweep_command(
         units, missing = plan(spec, episodes_scale, time_limit, label, sim_rules)
     except (GridError, ValueError) as err:
         raise usage_error(str(err)) from None
+    pool, where = build_executor(executor, ray_address, workers, len(units))
     out = output_dir(out)
     warn_rules_mismatch(label, trained, [u.config.rules for u in units if u.pruner == "learned"])  # after every check
-    n_workers = max(1, min(workers or available_cores(), len(units)))
     if missing:
         typer.echo(f"pruners not available in this installation (no checkpoint), left out: {', '.join(missing)}")
     try:
-        outcome = run_sweep(spec, out, LocalPool(n_workers), episodes_scale, time_limit, progress, label, sim_rules)
+        with cluster_errors():
+            outcome = run_sweep(spec, out, pool, episodes_scale, time_limit, progress, label, sim_rules)
     except GridError as err:
         raise usage_error(str(err)) from None
     typer.echo(
@@ -73,5 +78,5 @@ def sweep_command(
     if run is None:
         typer.echo("nothing left to run")
         return 0
-    saved = f"{len(run.rows)} new episodes in {out}/ (run {run.run_id})"
+    saved = f"{len(run.rows)} new episodes in {out}/ (run {run.run_id}, on {where})"
     return run_exit_code(run.wall_s, run.interrupted, saved, "rerun the same command to finish")

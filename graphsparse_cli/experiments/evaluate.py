@@ -47,11 +47,12 @@ class EvalOutcome:
 _PRUNERS: dict[tuple[str, str | None], Pruner] = {}
 
 
-def run_unit(unit: Unit) -> EpisodeResult:
-    """Run one unit (in whatever process); pruners are built once per process."""
+def run_unit(unit: Unit, build: Callable[[Unit], Pruner] | None = None) -> EpisodeResult:
+    """Run one unit (in whatever process); pruners are built once per process, by ``build``
+    (default: from the registry, the checkpoint read from its label's file)."""
     key = (unit.pruner, unit.checkpoint)
     if key not in _PRUNERS:
-        _PRUNERS[key] = make_pruner(unit.pruner, unit.checkpoint)
+        _PRUNERS[key] = build(unit) if build else make_pruner(unit.pruner, unit.checkpoint)
     return run_episode(unit.config, _PRUNERS[key], unit.seed, unit.episode)
 
 
@@ -64,8 +65,8 @@ def _init_worker() -> None:
 class Executor(Protocol):
     """Runs units somewhere and yields their results as they finish (any order).
 
-    The seam for other engines: a distributed executor only has to implement ``run``; the
-    callers write results and handle interruption. ``run`` must stop its workers when the
+    The seam for other engines (:class:`LocalPool` here, ``ray_pool.RayPool``): an executor
+    only has to implement ``run``; the callers write results and handle interruption. ``run`` must stop its workers when the
     caller stops iterating (``close`` of the generator or KeyboardInterrupt).
     """
 
@@ -170,13 +171,14 @@ def evaluate(
     episodes: int,
     seed: int,
     out_dir: Path,
-    workers: int = 1,
+    executor: Executor | None = None,
     checkpoint: str | None = None,
     progress: bool = True,
 ) -> EvalOutcome:
-    """Run the paired evaluation and write it to ``out_dir`` (a new run's files)."""
+    """Run the paired evaluation on ``executor`` (default: this process) and write it to
+    ``out_dir`` (a new run's files)."""
     run_id, timestamp = new_run_id(config.digest())
     units = plan_units(config, pruners, episodes, seed, checkpoint)
     for u in units[: len(pruners)]:  # fail fast on a bad pruner name in this process
         make_pruner(u.pruner, u.checkpoint)
-    return run_units(units, out_dir, run_id, timestamp, LocalPool(workers), progress)
+    return run_units(units, out_dir, run_id, timestamp, executor or LocalPool(1), progress)

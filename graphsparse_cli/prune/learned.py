@@ -29,12 +29,14 @@ from graphsparse_cli.prune.shipped import checkpoint_label, checkpoint_path
 class LearnedPruner(GMMScores):
     name = "learned"
 
-    def __init__(self, checkpoint: str | Path | None = None, device: str = "cpu") -> None:
+    def __init__(self, checkpoint: str | Path | None = None, device: str = "cpu", label: str | None = None) -> None:
+        """``label``: what rows record as the checkpoint [default: the label of ``checkpoint``];
+        the Ray executor loads a copy of the driver's file and keeps the driver's label."""
         agent, ckpt = load_agent(checkpoint_path(checkpoint), device)
         super().__init__(agent.cfg)
         self.agent = agent
         self.device = torch.device(device)
-        self.checkpoint = checkpoint_label(checkpoint)
+        self.checkpoint = label if label is not None else checkpoint_label(checkpoint)
         self.trained = ckpt["meta"]
         self.trained_rules = rules_of(ckpt)
         if mp.parent_process() is not None:
