@@ -158,9 +158,11 @@ def test_bad_executor_input_is_one_line_exit_2_and_writes_nothing(tmp_path, caps
     assert not out.exists()
 
 
-def test_ctrl_c_stops_a_ray_sweep_and_a_rerun_finishes_it(tmp_path):
+@pytest.mark.parametrize("how", ["ctrl-c", "sigterm"])
+def test_an_interrupted_ray_sweep_saves_what_finished_and_a_rerun_finishes_it(tmp_path, how):
     """As with the local pool: Ctrl-C (SIGINT to the whole process group, as a terminal sends it)
-    exits 130 with every finished episode saved and no Ray process left; a rerun finishes the rest."""
+    or SIGTERM to the driver exits 130 with every finished episode saved and no Ray process
+    left; a rerun finishes the rest (checked once)."""
     grid = tmp_path / "g.toml"
     grid.write_text('pruners = ["none", "random"]\nseed = 3\n[[config]]\ndensity = "dense"\nmoves = 30\nepisodes = 150\n')
     out = tmp_path / "res"
@@ -176,7 +178,10 @@ def test_ctrl_c_stops_a_ray_sweep_and_a_rerun_finishes_it(tmp_path):
         seen += chunk
         done = max((int(c) for c in re.findall(r"(\d+)/300", seen)), default=0)
     assert proc.poll() is None, f"the sweep ended before it could be interrupted: {seen[-500:]}"
-    os.killpg(proc.pid, signal.SIGINT)
+    if how == "ctrl-c":
+        os.killpg(proc.pid, signal.SIGINT)
+    else:
+        proc.send_signal(signal.SIGTERM)
     _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130 and "interrupted" in stderr, stderr[-500:]
     saved = pl.read_parquet(sorted(out.glob("episodes-*.parquet"))).height
@@ -184,6 +189,8 @@ def test_ctrl_c_stops_a_ray_sweep_and_a_rerun_finishes_it(tmp_path):
     time.sleep(1)
     left = subprocess.run(["pgrep", "-g", str(proc.pid)], capture_output=True, text=True).stdout.split()
     assert left == [], "Ray processes outlived the interrupted sweep"
+    if how == "sigterm":
+        return
     again = subprocess.run([*cmd, "--no-progress"], capture_output=True, text=True, timeout=300)
     assert again.returncode == 0 and f"{saved} already in" in again.stdout, again.stderr[-500:]
     rows = _rows(out)

@@ -10,9 +10,19 @@ A unit is a pure function of (config, pruner, checkpoint, seed), so the rows are
   (killed, out of memory, its node lost) makes Ray rerun the task (``max_retries``); the caller
   sees a unit's result once, when its task's result arrives, and only then writes the row. A unit
   whose *code* raises is not retried: the error reaches the caller, as with the local pool.
-- **Stopping stops the cluster's work.** Closing the generator (Ctrl-C, SIGTERM, an error)
-  cancels every task in flight (``force``: their workers are killed) and shuts the runtime down
-  if this process started it.
+- **Stopping stops the work.** Closing the generator (Ctrl-C, SIGTERM, an error) shuts down a
+  runtime this process started, which kills its workers and the units in flight. Joined to a
+  cluster, the job's workers are killed when the driver disconnects (``gsparse`` exits); a
+  caller who initialised Ray itself sees the at most one window of units in flight finish and
+  their results dropped. (Units are not cancelled one by one: in ray 2.61 a force-cancel that
+  meets a task finishing at that moment is a fatal error of the driver,
+  ``TaskManager::CompletePendingTask``, exit 1 without saving the rows.)
+- **Signals as with the local pool.** ``ray.init`` first installs a SIGTERM handler that exits
+  at once; a SIGTERM during the start becomes KeyboardInterrupt, and afterwards the caller's
+  handler is put back, so SIGTERM saves the finished episodes. A private runtime's daemons
+  start with SIGINT blocked, so a terminal's Ctrl-C (sent to the whole process group) reaches
+  only the driver, which then shuts them down; a Ctrl-C during the start (about 3 s) takes
+  effect when it is up.
 - **Checkpoints travel with the tasks.** The driver reads each checkpoint file once and puts its
   bytes in the object store; a worker loads the learned pruner from those bytes, so a
   ``--checkpoint`` on the driver's disk works on nodes that do not share it. Rows keep the
@@ -30,8 +40,10 @@ from __future__ import annotations
 import itertools
 import logging
 import os
+import signal
 import socket
 import tempfile
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Iterator
 
@@ -88,6 +100,32 @@ def check_address(address: str) -> None:
         ) from None
 
 
+@contextmanager
+def _sigint_held() -> Iterator[None]:
+    """Start processes with SIGINT blocked (the mask survives fork and exec), and deliver a
+    SIGINT that arrived meanwhile as KeyboardInterrupt afterwards.
+
+    A terminal's Ctrl-C reaches the whole foreground process group, the local runtime's
+    daemons included; a GCS killed under the driver aborts it (exit 1) instead of letting it
+    save its rows. With SIGINT blocked in them only the driver sees it, and shuts them down.
+    """
+    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - not POSIX
+        yield
+        return
+    previous = signal.getsignal(signal.SIGINT)
+    caught: list[int] = []
+    if previous is not signal.SIG_IGN:  # another thread may take it: note it, raise it after
+        signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+        signal.signal(signal.SIGINT, previous)
+    if caught:
+        raise KeyboardInterrupt
+
+
 def _learned_from_bytes(unit: Unit, blob: bytes) -> Pruner:
     """The learned pruner from checkpoint bytes (a temporary file), labelled as on the driver."""
     from graphsparse_cli.prune.learned import LearnedPruner
@@ -136,14 +174,24 @@ class RayPool:
         if ray.is_initialized():
             return False
         quiet = {"log_to_driver": False, "logging_level": logging.WARNING}  # the progress bar stays one line
-        if self.address is None:
-            ray.init(address="local", num_cpus=self.workers or available_cores(), include_dashboard=False, **quiet)
-            return True
+        sigterm = signal.getsignal(signal.SIGTERM)  # Ray's driver installs its own (exit at once)
         try:
-            ray.init(address=self.address, **quiet)
+            if self.address is None:
+                with _sigint_held():
+                    ray.init(address="local", num_cpus=self.workers or available_cores(), include_dashboard=False, **quiet)
+            else:
+                ray.init(address=self.address, **quiet)
+        except SystemExit as stop:  # Ray's SIGTERM handler, set first thing in ray.init, fired
+            if stop.code != signal.SIGTERM:
+                raise
+            raise KeyboardInterrupt from None  # as the caller's handler would; Ray's atexit cleans up
         except Exception as err:  # noqa: BLE001 - Ray raises ConnectionError, ValueError, RuntimeError...
+            if self.address is None:
+                raise
             reason = (str(err).strip().splitlines() or [type(err).__name__])[0]
             raise AddressError(f"could not join the Ray cluster at {self.address}: {reason}") from None
+        finally:  # the caller's handler: SIGTERM stops a run with its rows saved, as Ctrl-C
+            signal.signal(signal.SIGTERM, sigterm)
         return True
 
     def run(self, units: list[Unit]) -> Iterator[EpisodeResult]:
@@ -169,9 +217,7 @@ class RayPool:
                 submit(itertools.islice(todo, 1))
                 yield result
         finally:  # also reached on Ctrl-C / SIGTERM in the caller (generator close)
-            for ref in pending:
-                ray.cancel(ref, force=True)
-            if started:
+            if started:  # kills the workers, and with them the units in flight
                 ray.shutdown()
 
     def _result(self, ref: object) -> EpisodeResult:
