@@ -106,8 +106,8 @@ def _sigint_held() -> Iterator[None]:
     SIGINT that arrived meanwhile as KeyboardInterrupt afterwards.
 
     A terminal's Ctrl-C reaches the whole foreground process group, the local runtime's
-    daemons included; a GCS killed under the driver aborts it (exit 1) instead of letting it
-    save its rows. With SIGINT blocked in them only the driver sees it, and shuts them down.
+    daemons included (the GCS dies of it), while the driver still needs them to wind down. With
+    SIGINT blocked in them only the driver sees it, and shuts them down in order.
     """
     if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - not POSIX
         yield
