@@ -1,6 +1,9 @@
 from __future__ import annotations
 
 import fcntl
+import multiprocessing
+import os
+import signal
 from pathlib import Path
 
 import polars as pl
@@ -183,3 +186,31 @@ def test_ablation_grid_is_leave_one_out_from_paper():
     assert grid.pruners == ("none", "random")
     assert {(c.density, c.moves, c.episodes) for c in grid.cells} == {
         ("sparse", 100, 100), ("moderate", 100, 100), ("dense", 100, 100), ("dense", 1000, 30)}
+
+
+class KillALocalWorker:
+    """LocalPool(2), but after the first finished episode one worker process is SIGKILLed."""
+
+    def __init__(self) -> None:
+        self.killed: list[int] = []
+
+    def run(self, units):
+        for k, result in enumerate(LocalPool(2).run(units)):
+            if k == 0:
+                victim = multiprocessing.active_children()[0]
+                os.kill(victim.pid, signal.SIGKILL)
+                self.killed.append(victim.pid)
+            yield result
+
+
+def test_a_killed_local_worker_loses_no_row_and_duplicates_none(tmp_path):
+    grid = Grid("kill", (Cell("dense", 60, 6),), ("none", "random"), seed=21)
+    whole = tmp_path / "whole"
+    run_sweep(grid, whole, LocalPool(1), progress=False)
+    executor = KillALocalWorker()
+    outcome = run_sweep(grid, tmp_path / "killed", executor, progress=False)
+    assert executor.killed and not outcome.run.interrupted and len(outcome.run.rows) == 12
+    keys = ["config_hash", "pruner", "seed"]
+    rows = _rows(tmp_path / "killed").sort(keys)
+    assert rows.select(keys).is_duplicated().sum() == 0
+    assert rows.equals(_rows(whole).sort(keys))  # the units in flight on the broken pool were rerun

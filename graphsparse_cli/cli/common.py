@@ -17,8 +17,8 @@ except ImportError:  # pragma: no cover - older typer on real click
 __all__ = ["Abort", "ClickException", "UsageError"]
 
 from graphsparse_cli.config import PROFILES, Rules, SimConfig, make_rules, make_sim_config, parse_sim_sets
-from graphsparse_cli.experiments.evaluate import Executor, LocalPool, available_cores
-from graphsparse_cli.experiments.ray_pool import AddressError, ClusterError, RayPool, check_address, ray_available
+from graphsparse_cli.experiments.evaluate import Executor, ExecutorError, LocalPool, available_cores
+from graphsparse_cli.experiments.ray_pool import AddressError, RayPool, check_address, ray_available
 from graphsparse_cli.experiments.results import ResultsError, prepare_output_dir
 from graphsparse_cli.prune.registry import PRUNERS
 
@@ -142,10 +142,11 @@ def build_executor(kind: str, address: str | None, workers: int, units: int) -> 
 
 @contextmanager
 def cluster_errors() -> Iterator[None]:
-    """A unit the cluster could not run ends the command in one line, exit 1 (rows so far saved)."""
+    """A unit the executor could not run (local or Ray) ends the command in one line, exit 1
+    (rows so far saved)."""
     try:
         yield
-    except ClusterError as err:
+    except ExecutorError as err:
         raise ClickException(str(err)) from None
 
 

@@ -8,10 +8,13 @@ evaluation keeps every finished episode on disk.
 
 from __future__ import annotations
 
+import itertools
 import multiprocessing as mp
 import os
 import signal
 import time
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterator, Protocol
@@ -62,6 +65,11 @@ def _init_worker() -> None:
     warm_up()
 
 
+class ExecutorError(RuntimeError):
+    """An executor could not run a unit (its workers kept dying, a node runs other code): one
+    line for the user; the episodes finished before it are saved."""
+
+
 class Executor(Protocol):
     """Runs units somewhere and yields their results as they finish (any order).
 
@@ -75,22 +83,70 @@ class Executor(Protocol):
 
 @dataclass(frozen=True)
 class LocalPool:
-    """The default executor: ``workers`` local processes (spawned), or this process if 1."""
+    """The default executor: ``workers`` local processes (spawned), or this process if 1.
+
+    At most two units per worker are in flight, handed out in plan order. A worker process that
+    dies mid-unit (killed, out of memory) breaks the pool; the units in flight are then rerun on
+    a fresh pool, up to ``max_retries`` times per run, so no row is lost and none is written
+    twice (a result is yielded once, when its unit finished). Closing the generator (Ctrl-C,
+    SIGTERM, an error) kills the workers at once.
+    """
 
     workers: int = 1
+    max_retries: int = 3
 
     def run(self, units: list[Unit]) -> Iterator[EpisodeResult]:
         if self.workers <= 1 or len(units) <= 1:
             warm_up()
             yield from map(run_unit, units)
             return
-        pool = mp.get_context("spawn").Pool(self.workers, initializer=_init_worker)
-        try:
-            yield from pool.imap_unordered(run_unit, units, chunksize=1)
-            pool.close()
-        finally:
-            pool.terminate()
-            pool.join()
+        todo = iter(units)
+        retry: list[Unit] = []  # the units in flight when a worker died
+        for attempt in itertools.count():
+            pool = ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"), initializer=_init_worker)
+            running: dict[Future, Unit] = {}
+
+            def submit(n: int) -> None:
+                for unit in itertools.islice(itertools.chain(retry, todo), n):
+                    running[pool.submit(run_unit, unit)] = unit
+                del retry[: min(n, len(retry))]
+
+            try:
+                submit(2 * self.workers)
+                broken = False
+                while running and not broken:
+                    done, _ = wait(running, return_when=FIRST_COMPLETED)
+                    for future in sorted(done, key=lambda f: f.exception() is not None):  # results first
+                        unit = running.pop(future)
+                        if isinstance(future.exception(), BrokenProcessPool):
+                            retry.append(unit)  # a worker died: the pool fails every unit in flight
+                            broken = True
+                            continue
+                        result = future.result()  # a unit's own error is raised here, as always
+                        if not broken:
+                            submit(1)
+                        yield result
+                if not broken:
+                    return
+                retry.extend(running.values())  # in flight on the broken pool: none is lost
+                if attempt >= self.max_retries:
+                    raise ExecutorError(
+                        f"a worker process died mid-unit {attempt + 1} times (retries: {self.max_retries}); "
+                        "the finished episodes are saved, rerun to resume"
+                    )
+            finally:
+                _kill(pool)
+
+
+def _kill(pool: ProcessPoolExecutor) -> None:
+    """Stop a process pool now, its running units included (workers ignore SIGINT)."""
+    terminate = getattr(pool, "terminate_workers", None)  # Python >= 3.14
+    if terminate is not None:
+        terminate()
+        return
+    for process in list((getattr(pool, "_processes", None) or {}).values()):
+        process.terminate()
+    pool.shutdown(wait=True, cancel_futures=True)
 
 
 def available_cores() -> int:

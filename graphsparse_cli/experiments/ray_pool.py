@@ -49,7 +49,7 @@ from typing import Iterator
 
 from graphsparse_cli import __version__
 from graphsparse_cli.experiments.episode import EpisodeResult, warm_up
-from graphsparse_cli.experiments.evaluate import Unit, available_cores, run_unit
+from graphsparse_cli.experiments.evaluate import ExecutorError, Unit, available_cores, run_unit
 from graphsparse_cli.prune.base import Pruner
 from graphsparse_cli.prune.shipped import checkpoint_path
 
@@ -65,7 +65,7 @@ class AddressError(ValueError):
     """A ``--ray-address`` that is malformed, not reachable or not a Ray cluster (one-line message)."""
 
 
-class ClusterError(RuntimeError):
+class ClusterError(ExecutorError):
     """The cluster could not run a unit: its worker died more often than the retries allow, or a
     node runs another version of the package (one-line message; finished episodes are saved)."""
 
