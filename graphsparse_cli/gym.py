@@ -4,7 +4,6 @@ The environment is :class:`graphsparse_cli.train.env.PruneEnv`, the class ``gspa
 steps; this module only builds it from plain keyword arguments and registers the id::
 
     import gymnasium
-import numpy as np
     env = gymnasium.make("graphsparse_cli.gym:graphsparse/Prune-v0", density="dense", moves=100)
     # or, once graphsparse_cli.gym is imported:  gymnasium.make("graphsparse/Prune-v0", ...)
     frame, info = env.reset(seed=3)      # world 3: episode 0 of `gsparse eval --seed 3`

@@ -141,7 +141,7 @@ def build_executor(kind: str, address: str | None, workers: int, units: int) -> 
 
 
 @contextmanager
-def cluster_errors() -> Iterator[None]:
+def executor_errors() -> Iterator[None]:
     """A unit the executor could not run (local or Ray) ends the command in one line, exit 1
     (rows so far saved)."""
     try:

@@ -18,7 +18,7 @@ from graphsparse_cli.cli.common import (
     build_config,
     build_executor,
     build_rules,
-    cluster_errors,
+    executor_errors,
     output_dir,
     parse_pruners,
     require_positive,
@@ -81,7 +81,7 @@ def eval_command(
         f"lambda_f {e.prune_frac:g}{limit}; {episodes} episodes x {len(names)} pruners, "
         f"seeds {seed}..{seed + episodes - 1}, on {where}{learned}"
     )
-    with cluster_errors():
+    with executor_errors():
         outcome = evaluate(config, names, episodes, seed, out, pool, checkpoint=label, progress=progress)
     if outcome.rows:
         summary = summarize(pl.DataFrame(outcome.rows))

@@ -17,7 +17,7 @@ from graphsparse_cli.cli.common import (
     WorkersOption,
     build_executor,
     build_rules,
-    cluster_errors,
+    executor_errors,
     output_dir,
     resolve_checkpoint,
     run_exit_code,
@@ -67,7 +67,7 @@ def sweep_command(
     if missing:
         typer.echo(f"pruners not available in this installation (no checkpoint), left out: {', '.join(missing)}")
     try:
-        with cluster_errors():
+        with executor_errors():
             outcome = run_sweep(spec, out, pool, episodes_scale, time_limit, progress, label, sim_rules)
     except GridError as err:
         raise usage_error(str(err)) from None

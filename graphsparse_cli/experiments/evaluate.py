@@ -65,6 +65,13 @@ def _init_worker() -> None:
     warm_up()
 
 
+#: Units in flight per worker (per CPU of a Ray cluster): enough to keep every worker busy, few
+#: enough that an interruption leaves little half-done work.
+WINDOW_PER_WORKER = 2
+#: How an executor's error message ends: what became of the run.
+RESUME_HINT = "the finished episodes are saved, rerun to resume"
+
+
 class ExecutorError(RuntimeError):
     """An executor could not run a unit (its workers kept dying, a node runs other code): one
     line for the user; the episodes finished before it are saved."""
@@ -100,26 +107,27 @@ class LocalPool:
             warm_up()
             yield from map(run_unit, units)
             return
-        todo = iter(units)
-        retry: list[Unit] = []  # the units in flight when a worker died
+        source: Iterator[Unit] = iter(units)
+        lost: list[Unit] = []  # the units in flight on a pool that broke
         for attempt in itertools.count():
+            source = itertools.chain(lost, source)  # those first, then the rest of the plan
+            lost = []
             pool = ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"), initializer=_init_worker)
             running: dict[Future, Unit] = {}
 
             def submit(n: int) -> None:
-                for unit in itertools.islice(itertools.chain(retry, todo), n):
+                for unit in itertools.islice(source, n):
                     running[pool.submit(run_unit, unit)] = unit
-                del retry[: min(n, len(retry))]
 
             try:
-                submit(2 * self.workers)
+                submit(WINDOW_PER_WORKER * self.workers)
                 broken = False
                 while running and not broken:
                     done, _ = wait(running, return_when=FIRST_COMPLETED)
                     for future in sorted(done, key=lambda f: f.exception() is not None):  # results first
                         unit = running.pop(future)
                         if isinstance(future.exception(), BrokenProcessPool):
-                            retry.append(unit)  # a worker died: the pool fails every unit in flight
+                            lost.append(unit)  # a worker died: the pool fails every unit in flight
                             broken = True
                             continue
                         result = future.result()  # a unit's own error is raised here, as always
@@ -128,11 +136,10 @@ class LocalPool:
                         yield result
                 if not broken:
                     return
-                retry.extend(running.values())  # in flight on the broken pool: none is lost
+                lost.extend(running.values())  # in flight on the broken pool: none is lost
                 if attempt >= self.max_retries:
                     raise ExecutorError(
-                        f"a worker process died mid-unit {attempt + 1} times (retries: {self.max_retries}); "
-                        "the finished episodes are saved, rerun to resume"
+                        f"a worker process died mid-unit {attempt + 1} times (retries: {self.max_retries}); {RESUME_HINT}"
                     )
             finally:
                 _kill(pool)

@@ -49,12 +49,17 @@ from typing import Iterator
 
 from graphsparse_cli import __version__
 from graphsparse_cli.experiments.episode import EpisodeResult, warm_up
-from graphsparse_cli.experiments.evaluate import ExecutorError, Unit, available_cores, run_unit
+from graphsparse_cli.experiments.evaluate import (
+    RESUME_HINT,
+    WINDOW_PER_WORKER,
+    ExecutorError,
+    Unit,
+    available_cores,
+    run_unit,
+)
 from graphsparse_cli.prune.base import Pruner
 from graphsparse_cli.prune.shipped import checkpoint_path
 
-#: Units in flight per cluster CPU.
-WINDOW_PER_CPU = 2
 #: Seconds to wait for a TCP connection to ``--ray-address`` before calling it unreachable.
 CONNECT_TIMEOUT_S = 3.0
 
@@ -209,7 +214,7 @@ class RayPool:
             def submit(batch: Iterator[Unit]) -> None:
                 pending.extend(task.remote(u, blobs.get(u.checkpoint, []), __version__) for u in batch)
 
-            submit(itertools.islice(todo, max(WINDOW_PER_CPU * cpus, 2)))
+            submit(itertools.islice(todo, max(WINDOW_PER_WORKER * cpus, 2)))
             while pending:
                 done, _ = ray.wait(pending, num_returns=1)
                 pending.remove(done[0])
@@ -232,6 +237,5 @@ class RayPool:
             raise
         except ray.exceptions.RayError as err:
             raise ClusterError(
-                f"a unit was lost on the Ray cluster after {self.max_retries} retries ({type(err).__name__}); "
-                "the finished episodes are saved, rerun to resume"
+                f"a unit was lost on the Ray cluster after {self.max_retries} retries ({type(err).__name__}); {RESUME_HINT}"
             ) from None
