@@ -52,3 +52,18 @@ def grown_tree(km, start, n: int, seed: int = 0, cell_size: int = 5) -> rrt.Tree
 @pytest.fixture
 def sim_config() -> SimConfig:
     return make_sim_config("dense", 30)
+
+
+#: The test files that drive the Numba kernels; ``-m kernels`` selects them, and the README's
+#: test command reruns them under ``NUMBA_BOUNDSCHECK=1`` (Numba does not bounds-check otherwise).
+KERNEL_FILES = {
+    "test_rrt.py", "test_sensing.py", "test_explorer.py", "test_world.py", "test_episode.py",
+    "test_paper_rules.py", "test_rule_combinations.py", "test_prune.py", "test_frontier_state.py",
+    "test_boundscheck.py",
+}  # fmt: skip
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.path.name in KERNEL_FILES:
+            item.add_marker(pytest.mark.kernels)

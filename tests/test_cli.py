@@ -13,7 +13,7 @@ import polars as pl
 import pytest
 
 from graphsparse_cli.cli.app import main
-from graphsparse_cli.experiments.results import EPISODE_SCHEMA, TIMING_COLUMNS, TRACE_SCHEMA
+from graphsparse_cli.experiments.results import NULLABLE_EPISODE_COLUMNS, TIMING_COLUMNS, TRACE_SCHEMA
 
 
 def run(argv, capsys):
@@ -73,7 +73,9 @@ def test_eval_writes_episodes_and_traces_and_never_overwrites(tmp_path, capsys):
     assert episodes and traces
     rows = pl.read_parquet(episodes)
     assert rows.height == 6 and set(rows["pruner"]) == {"none", "random", "learned"}  # the shipped checkpoint
-    assert rows.columns == EPISODE_SCHEMA.names
+    # every column the episode and the run fill is there with a value (a renamed key would leave a null column)
+    assert [c for c in rows.columns if rows[c].null_count() and c not in NULLABLE_EPISODE_COLUMNS] == []
+    assert rows.filter(pl.col("pruner") == "learned")["checkpoint"].null_count() == 0
     assert sorted(rows.filter(pl.col("pruner") == "none")["seed"]) == [0, 1]
     assert pl.read_parquet(traces).columns == TRACE_SCHEMA.names
     before = {p: p.read_bytes() for p in out.iterdir()}

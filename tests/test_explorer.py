@@ -73,7 +73,7 @@ def test_follow_path_cuts_corners_around_a_known_wall():
         ids.append(parent)
     path = np.array(ids, dtype=np.int32)
     robot = _robot(80.0, 150.0)
-    assert follow_path(km, tree, path, len(path), robot, 2.0) == ARRIVED
+    assert follow_path(km, tree, path, len(path), robot, 2.0) == (ARRIVED, ids[-1])
     assert (robot[R_X], robot[R_Y]) == (120.0, 150.0)
     straight = sum(math.dist(a, b) for a, b in zip([(80.0, 150.0)] + chain[:-1], chain))
     assert robot[R_DISTANCE] < straight - 1.0  # corners were cut

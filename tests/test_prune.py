@@ -127,3 +127,36 @@ def test_patch_of_hand_cases():
     xy = np.array([[0.0, 0.0], [24.4, 0.0], [24.6, 0.0], [0.0, 24.6], [249.0, 249.0], [130.0, 60.0]])
     # column = pixel x // 25, row = pixel y // 25, patch = row * 10 + column
     assert patch_of(xy, 25, 10).tolist() == [0, 0, 1, 10, 99, 2 * 10 + 5]
+
+
+class _Peeker(RandomPruner):
+    """Random scores, and a copy of every map a pruner is shown."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.seen: list[np.ndarray] = []
+
+    def observe(self, view: PruneView) -> None:
+        self.seen.append(view.graph.flags.copy())
+        view.graph.flags[:] = 0  # scribbling on the view changes nothing in the simulation
+
+
+def test_a_pruner_cannot_see_an_obstacle_the_robot_has_not_seen():
+    from graphsparse_cli.sim.knownmap import OBSTACLE, OBSTACLE_KNOWN
+
+    ep = Episode(make_sim_config("dense", 20), seed=3)
+    pruner = _Peeker()
+    pruner.reset(3)
+    while not ep.done:
+        ep.prune(pruner)
+        ep.advance()
+    km = ep.explorer.km
+    truth = (km.flags & OBSTACLE) != 0
+    unseen = truth & ((km.flags & OBSTACLE_KNOWN) == 0)
+    assert unseen.sum() > 1000, "most obstacles are still unseen (the check is not vacuous)"
+    assert len(pruner.seen) > 3
+    for flags in pruner.seen:
+        assert not (flags & OBSTACLE).any(), "the ground-truth bit reached a pruner"
+    last = pruner.seen[-1]
+    assert (last & OBSTACLE_KNOWN).any(), "known obstacles are still shown"
+    assert truth.sum() == (ep.world.obstacles > 0).sum()  # the scribble did not reach the simulation

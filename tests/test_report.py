@@ -340,3 +340,30 @@ def test_pairs_table_has_every_pair_with_rows(tmp_path):
     assert d["diff_pp"].item() == pytest.approx(5.0) and d["n_paired"].item() == 4  # -3 - (-8); seed terms cancel
     d = pairs.filter((pl.col("pair") == "learned - none") & (pl.col("density") == "sparse"))
     assert d["diff_pp"].item() == pytest.approx(-3.0 + 0.5 * 1.5)  # plus 0.5 * mean seed
+
+
+def test_two_checkpoints_in_one_folder_are_two_labelled_arms(tmp_path, capsys):
+    """Rows of two checkpoints are never pooled into one learned row (n_paired 4 each, not 8)."""
+    rows = synthetic_rows(("none", "random"))
+    for ckpt, shift in (("runs/a/untrained.pt", 0.0), ("runs/b/trained.pt", 2.0)):
+        for density, moves in CONFIGS:
+            for s in SEEDS:
+                row = episode_row(density, moves, "learned", s)
+                row.update(checkpoint=ckpt, coverage_pct=row["coverage_pct"] + shift, run_id=f"run-{ckpt}")
+                rows.append(row)
+    folder = write_dataset(tmp_path / "data", rows)
+    assert report_command(results=folder, out=tmp_path / "report") == 0
+    printed = capsys.readouterr().out
+    assert "learned@untrained" in printed and "learned@trained" in printed
+    table = pl.read_csv(tmp_path / "report" / rep.TABLE_CSV)
+    arms = table.filter(pl.col("pruner").str.starts_with("learned") & (pl.col("density") == "sparse"))
+    assert sorted(arms["pruner"]) == ["learned@trained", "learned@untrained"]
+    assert arms["n"].to_list() == [4, 4] and arms["n_paired"].to_list() == [4, 4]
+    diffs = dict(zip(arms["pruner"], arms["diff_pp"]))
+    assert diffs["learned@trained"] - diffs["learned@untrained"] == pytest.approx(2.0)
+    assert arms["paper_mean"].to_list() == [64.64, 64.64]  # each arm beside the paper's learned row
+    text = (tmp_path / "report" / rep.REPORT_MD).read_text()
+    assert "learned@trained - random" in text and "learned@untrained - random" in text
+    assert "several learned checkpoints" in text  # Fig. 4 takes one checkpoint: said, not pooled
+    assert not (tmp_path / "report" / rep.FIG4).exists()
+    assert (tmp_path / "report" / rep.GRAPH_SIZE).exists()

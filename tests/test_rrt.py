@@ -63,8 +63,8 @@ def test_tree_stays_a_tree_under_growth_and_deletion(ops, seed):
                     rrt.delete_node(tree, int(victims[(pick + j) % len(victims)]))
             else:
                 a, b = int(ids[pick % len(ids)]), int(ids[(pick // 7) % len(ids)])
-                n = rrt.tree_path(tree, a, b, tree.work)
-                path = tree.work[:n]
+                n = rrt.tree_path(tree, a, b, tree.path)
+                path = tree.path[:n]
                 assert path[0] == a and path[-1] == b and len(set(path.tolist())) == n
                 for u, v in zip(path[:-1], path[1:]):  # consecutive path nodes share an edge
                     assert tree.parent[u] == v or tree.parent[v] == u

@@ -29,7 +29,7 @@ from graphsparse_cli.config import SimConfig
 from graphsparse_cli.explore import rrt
 from graphsparse_cli.explore.explorer import R_HEADING, R_X, R_Y, Explorer
 from graphsparse_cli.prune.base import MapGraph, Pruner, PruneView, prune_budget, select_global, select_prune
-from graphsparse_cli.sim.knownmap import C_FREE_TOTAL, C_OBSERVED_FREE
+from graphsparse_cli.sim.knownmap import C_FREE_TOTAL, C_OBSERVED_FREE, KNOWN_BITS
 from graphsparse_cli.sim.render import render_frame
 from graphsparse_cli.sim.world import make_world
 
@@ -85,6 +85,8 @@ class Episode:
         self.pruner_s = 0.0
         self.decide_s = 0.0
         self._ids = np.empty(0, dtype=np.int32)
+        # the pruners' copy of the known map, without the ground-truth OBSTACLE bit
+        self._known_flags = np.empty_like(self.explorer.km.flags)
         if config.rules.preloop_step:
             t0 = time.perf_counter()
             result = self.explorer.step()
@@ -146,7 +148,8 @@ class Episode:
                 ids, xy = np.empty(0, dtype=np.int64), np.empty((0, 2))
             t = self.tree
             km = self.explorer.km
-            graph = MapGraph(km.flags, km.mode, t.xy, t.parent, t.first_child, t.next_sibling)
+            np.bitwise_and(km.flags, KNOWN_BITS, out=self._known_flags)  # no ground truth for pruners
+            graph = MapGraph(self._known_flags, km.mode, t.xy, t.parent, t.first_child, t.next_sibling)
             view = PruneView(ids, xy, (size, size), budget, self.frame, graph)
             t1 = time.perf_counter()
             pruner.observe(view)
@@ -315,8 +318,8 @@ def warm_up() -> None:
     ex = ep.explorer
     tree = ex.tree
     target = rrt.nearest_frontier(tree, ex.km.flags, ex.robot[R_X], ex.robot[R_Y])
-    n = rrt.tree_path(tree, ex.robot_node(), max(target, rrt.ROOT), tree.work)
-    follow_path(ex.km, tree, tree.work, n, ex.robot.copy(), 2.0)
+    n = rrt.tree_path(tree, ex.robot_node(), max(target, rrt.ROOT), tree.path)
+    follow_path(ex.km, tree, tree.path, n, ex.robot.copy(), 2.0)
     ys, xs = np.nonzero(ep.world.obstacles)
     travel(ex.km, ex.robot.copy(), float(xs[0]), float(ys[0]), 2.0)
     for rules in ("paper", "clean"):  # both rule sets' kernels (the other one's too)

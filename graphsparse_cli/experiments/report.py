@@ -42,7 +42,7 @@ from graphsparse_cli.experiments import figures
 from graphsparse_cli.experiments.ablation import ablation_figure, ablation_frame, ablation_markdown
 from graphsparse_cli.experiments.render import write_png
 from graphsparse_cli.experiments.results import ResultsError, prepare_output_dir, write_bytes_new
-from graphsparse_cli.experiments.summary import CONFIG_KEYS, summarize
+from graphsparse_cli.experiments.summary import CONFIG_KEYS, base_pruner, label_checkpoints, summarize
 
 #: The paper's Table I: final explored area (%), (mean, std), by pruner and (density, lambda_M).
 PAPER_TABLE1: dict[str, dict[tuple[str, int], tuple[float, float]]] = {
@@ -201,8 +201,13 @@ def with_rules(frame: pl.DataFrame) -> pl.DataFrame:
 
 
 def ordered_pruners(seen: list[str]) -> list[str]:
-    """:data:`PRUNER_ORDER` followed by any other pruner in ``seen``, sorted."""
-    return list(PRUNER_ORDER) + sorted(set(seen) - set(PRUNER_ORDER))
+    """:data:`PRUNER_ORDER` (each replaced by its checkpoint-labelled arms ``learned@<label>``
+    where ``seen`` has those, :func:`~graphsparse_cli.experiments.summary.label_checkpoints`),
+    followed by any other pruner in ``seen``, sorted."""
+    rank = {p: i for i, p in enumerate(PRUNER_ORDER)}
+    labelled = {base_pruner(p) for p in seen if p != base_pruner(p)}
+    names = [p for p in PRUNER_ORDER if p not in labelled] + [p for p in set(seen) if p not in PRUNER_ORDER]
+    return sorted(set(names), key=lambda p: (rank.get(base_pruner(p), len(rank)), p))
 
 
 def config_frame(episodes: pl.DataFrame) -> pl.DataFrame:
@@ -273,7 +278,9 @@ def table1_frame(summary: pl.DataFrame, configs: pl.DataFrame, pruners: list[str
     paper = paper_frame().with_columns(
         pl.col("max_moves").alias("max_growth_attempts"), pl.lit(PAPER_PRUNE_FRAC).alias("prune_frac")
     )
-    table = table.join(paper, on=["pruner", "density", "max_moves", "max_growth_attempts", "prune_frac"], how="left")
+    paper = paper.rename({"pruner": "_base"})
+    table = table.with_columns(pl.col("pruner").map_elements(base_pruner, return_dtype=pl.String).alias("_base"))
+    table = table.join(paper, on=["_base", "density", "max_moves", "max_growth_attempts", "prune_frac"], how="left").drop("_base")
     order = {p: i for i, p in enumerate(pruners)}
     table = table.with_columns(
         pl.col("n").fill_null(0).cast(pl.Int64),
@@ -365,7 +372,7 @@ def figure3(table: pl.DataFrame) -> np.ndarray | None:
         gi, si = configs.index(r["config"]), series.index(r["pruner"])
         values[gi, si] = r["diff_pp"]
         errors[gi, si] = np.nan if r["diff_se"] is None else r["diff_se"]
-    absent = [p for p in PRUNER_ORDER if p != BASELINE and p not in series]
+    absent = [p for p in PRUNER_ORDER if p != BASELINE and p not in {base_pruner(s) for s in series}]
     title = "Final explored area: difference from none (pp)"
     subtitle = "paired by world seed; error bars +-1 SE of the mean paired difference"
     if absent:
@@ -453,9 +460,12 @@ PAIRS = (("frontier", "none"), ("frontier", "random"), ("learned", "none"), ("le
 
 
 def pairs_frame(episodes: pl.DataFrame, configs: pl.DataFrame) -> pl.DataFrame:
-    """Paired coverage differences (pp, SE, pairs) of :data:`PAIRS` per config, config order."""
+    """Paired coverage differences (pp, SE, pairs) of :data:`PAIRS` per config, config order;
+    a pruner with checkpoint-labelled arms pairs each arm."""
+    seen = episodes["pruner"].unique().to_list()
+    arms = {name: sorted(p for p in seen if base_pruner(p) == name) for name in {n for pair in PAIRS for n in pair}}
     parts = []
-    for subject, base in PAIRS:
+    for subject, base in [(s, b) for sub, bas in PAIRS for s in arms[sub] for b in arms[bas]]:
         d = summarize(episodes.filter(pl.col("pruner").is_in([subject, base])), baseline=base)
         d = d.filter((pl.col("pruner") == subject) & pl.col("diff_pp").is_not_null())
         parts.append(d.select([*CONFIG_KEYS, pl.lit(f"{subject} - {base}").alias("pair"), "diff_pp", "diff_se", "n_paired"]))
@@ -524,10 +534,16 @@ def graph_size_curves(traces: pl.DataFrame, episodes: pl.DataFrame, bins: int = 
         Columns: the config keys, ``pruner``, ``move_bin``, ``nodes`` (mean), ``n`` (episodes
         averaged), sorted by config, pruner and bin.
     """
-    episodes = with_rules(episodes)
+    # trace rows name the pruner as run (``learned``); the episode row may carry its arm's label
+    episodes = with_rules(episodes).with_columns(
+        pl.col("pruner").alias("_arm"), pl.col("pruner").map_elements(base_pruner, return_dtype=pl.String)
+    )
     episode_keys = CONFIG_KEYS + ["pruner", "run_id", "episode", "seed"]
-    keyed = traces.select(TRACE_JOIN + ["moves", "nodes"]).join(
-        episodes.select(TRACE_JOIN + [k for k in CONFIG_KEYS if k not in TRACE_JOIN]), on=TRACE_JOIN, how="inner"
+    keyed = (
+        traces.select(TRACE_JOIN + ["moves", "nodes"])
+        .join(episodes.select(TRACE_JOIN + ["_arm"] + [k for k in CONFIG_KEYS if k not in TRACE_JOIN]), on=TRACE_JOIN, how="inner")
+        .drop("pruner")
+        .rename({"_arm": "pruner"})
     )
     width = pl.max_horizontal(pl.lit(1), (pl.col("max_moves") / bins).ceil().cast(pl.Int64))
     keyed = keyed.with_columns(((pl.col("moves") / width).ceil().cast(pl.Int64) * width).alias("move_bin"))
@@ -825,6 +841,7 @@ def build_report(results_dir: Path, out_dir: Path, ablation_dir: Path | None = N
     targets = check_targets(out_dir)
     episodes, traces = load_dataset(results_dir)
     episodes, dropped = drop_repeats(episodes)
+    episodes = label_checkpoints(episodes)  # two checkpoints are two arms, each labelled
     pruners = ordered_pruners(episodes["pruner"].unique().to_list())
     configs = config_frame(episodes)
     summary = summarize(episodes, baseline=BASELINE)
@@ -842,6 +859,8 @@ def build_report(results_dir: Path, out_dir: Path, ablation_dir: Path | None = N
     grid = speedup_grid(episodes)
     if grid is not None:
         images[FIG4] = figure4(grid)
+    elif any(base_pruner(p) == "learned" and p != "learned" for p in pruners):
+        skipped[FIG4] = "the dataset holds several learned checkpoints; Fig. 4 takes one (report each checkpoint's rows apart)"
     elif "learned" not in pruners or table.filter((pl.col("pruner") == "learned") & (pl.col("n") > 0)).height == 0:
         skipped[FIG4] = "the dataset has no learned rows"
     else:

@@ -106,9 +106,33 @@ TIMING_COLUMNS = ("wall_s", "sim_s", "pruner_s", "decide_s")
 EPISODE_SCHEMA = pa.schema([(n, t) for n, t, _ in EPISODE_COLUMNS])
 TRACE_SCHEMA = pa.schema([(n, t) for n, t, _ in TRACE_COLUMNS])
 
+#: The episode columns that may be null: a checkpoint (and its rules) only for a learned pruner,
+#: the time limit only when one is set. Every other column is never null.
+NULLABLE_EPISODE_COLUMNS = frozenset({"checkpoint", "checkpoint_rules", "time_limit_s"})
+
 
 class ResultsError(Exception):
     """A results folder that cannot be used; the message says why."""
+
+
+class SchemaMismatch(ValueError):
+    """Rows whose keys are not exactly the schema's columns, or null where the schema forbids it."""
+
+
+def check_rows(rows: list[dict], schema: pa.Schema, nullable: frozenset[str] | None = None) -> None:
+    """:class:`SchemaMismatch` when a row has a key the schema lacks or lacks one it has
+    (``Table.from_pylist`` would drop the one and write nulls for the other, silently), or holds
+    None in a column outside ``nullable`` (None: any column may be null)."""
+    names = schema.names
+    expected = set(names)
+    for row in rows:
+        if row.keys() != expected:
+            extra, missing = sorted(row.keys() - expected), sorted(expected - row.keys())
+            raise SchemaMismatch(f"row keys differ from the schema: unknown {extra}, missing {missing}")
+        if nullable is not None:
+            nulls = [k for k in names if row[k] is None and k not in nullable]
+            if nulls:
+                raise SchemaMismatch(f"null in non-nullable columns {nulls}")
 
 
 def new_run_id(config_hash: str) -> tuple[str, str]:
@@ -184,6 +208,10 @@ class ResultsWriter:
         self._last_flush = time.monotonic()
 
     def add(self, row: dict, trace_rows: list[dict]) -> None:
+        """Buffer one episode; :class:`SchemaMismatch` at once (nothing buffered) when its row or
+        trace rows do not fit the schema."""
+        check_rows([row], EPISODE_SCHEMA, NULLABLE_EPISODE_COLUMNS)
+        check_rows(trace_rows, TRACE_SCHEMA, frozenset())
         self._rows.append(row)
         self._traces.extend(trace_rows)
         if time.monotonic() - self._last_flush >= self.flush_every_s:
@@ -205,7 +233,7 @@ class ResultsWriter:
             self.out_dir.mkdir(parents=True, exist_ok=True)
             name = f"{self.run_id}-part{self._part:04d}.parquet"
             self._part += 1
-            episodes = pa.Table.from_pylist(self._rows, schema=EPISODE_SCHEMA)
+            episodes = pa.Table.from_pylist(self._rows, schema=EPISODE_SCHEMA)  # checked in add()
             traces = pa.Table.from_pylist(self._traces, schema=TRACE_SCHEMA)
             for prefix, table in (("traces", traces), ("episodes", episodes)):
                 path = self.out_dir / f"{prefix}-{name}"

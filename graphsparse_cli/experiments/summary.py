@@ -8,10 +8,42 @@ worlds. The standard error of the mean difference is ``std(d, ddof=1) / sqrt(n)`
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import polars as pl
 
 CONFIG_KEYS = ["rules", "density", "max_moves", "max_growth_attempts", "prune_frac", "time_limit_s"]
+#: What tells two arms of one config apart: the pruner and, for a learned one, its checkpoint.
+ARM_KEYS = ["pruner", "checkpoint"]
+#: Between a pruner's name and its checkpoint's label, where one folder holds several checkpoints.
+LABEL_SEP = "@"
+
+
+def base_pruner(name: str) -> str:
+    """``learned@paper-cpu`` -> ``learned`` (see :func:`label_checkpoints`)."""
+    return name.split(LABEL_SEP, 1)[0]
+
+
+def label_checkpoints(rows: pl.DataFrame) -> pl.DataFrame:
+    """``rows`` with each pruner that appears with more than one checkpoint renamed
+    ``<pruner>@<label>``, the label being the checkpoint's file stem (its whole name where two
+    stems coincide), so that every table and figure keyed by pruner keeps the checkpoints apart
+    and shows which is which. Rows of a pruner with one checkpoint keep their name."""
+    if "checkpoint" not in rows.columns:
+        return rows
+    arms = rows.select(ARM_KEYS).unique().drop_nulls("checkpoint")
+    mixed = arms.group_by("pruner").len().filter(pl.col("len") > 1)["pruner"].to_list()
+    if not mixed:
+        return rows
+    names = arms.filter(pl.col("pruner").is_in(mixed))["checkpoint"].unique().to_list()
+    stems = [Path(c.removeprefix("shipped:")).stem for c in names]
+    labels = {c: (stem if stems.count(stem) == 1 else c) for c, stem in zip(names, stems)}
+    return rows.with_columns(
+        pl.when(pl.col("pruner").is_in(mixed) & pl.col("checkpoint").is_not_null())
+        .then(pl.col("pruner") + LABEL_SEP + pl.col("checkpoint").replace_strict(labels, default=pl.col("checkpoint")))
+        .otherwise(pl.col("pruner"))
+        .alias("pruner")
+    )
 
 
 def paired_difference(values: list[float], baseline: list[float]) -> tuple[float, float, int]:
@@ -30,12 +62,14 @@ def paired_difference(values: list[float], baseline: list[float]) -> tuple[float
 
 
 def summarize(rows: pl.DataFrame, baseline: str = "none") -> pl.DataFrame:
-    """One row per (config, pruner): coverage mean / std, nodes, pruned, moves, wall time and
-    the paired coverage difference to ``baseline`` in pp with its SE (null for the baseline or
-    when it is missing)."""
+    """One row per (config, pruner, checkpoint): coverage mean / std, nodes, pruned, moves, wall
+    time and the paired coverage difference to ``baseline`` in pp with its SE (null for the
+    baseline or when it is missing). Two checkpoints are two arms, never pooled: each pairs
+    with the baseline on its own seeds."""
     keys = [k for k in CONFIG_KEYS if k in rows.columns]
+    arm = [k for k in ARM_KEYS if k in rows.columns]
     agg = (
-        rows.group_by(keys + ["pruner"], maintain_order=True)
+        rows.group_by(keys + arm, maintain_order=True)
         .agg(
             pl.len().alias("n"),
             pl.col("coverage_pct").mean().alias("coverage_mean"),
@@ -53,14 +87,14 @@ def summarize(rows: pl.DataFrame, baseline: str = "none") -> pl.DataFrame:
     paired = (
         rows.join(base, on=keys + ["seed"], how="inner", nulls_equal=True)
         .with_columns((pl.col("coverage_pct") - pl.col("_base")).alias("_d"))
-        .group_by(keys + ["pruner"], maintain_order=True)
+        .group_by(keys + arm, maintain_order=True)
         .agg(
             pl.col("_d").mean().alias("diff_pp"),
             (pl.col("_d").std() / pl.len().sqrt()).alias("diff_se"),
             pl.len().alias("n_paired"),
         )
     )
-    out = agg.join(paired, on=keys + ["pruner"], how="left", nulls_equal=True)
+    out = agg.join(paired, on=keys + arm, how="left", nulls_equal=True)
     return out.with_columns(
         pl.when(pl.col("pruner") == baseline).then(None).otherwise(pl.col(c)).alias(c)
         for c in ("diff_pp", "diff_se")

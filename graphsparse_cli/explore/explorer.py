@@ -102,10 +102,13 @@ def travel(km, robot, tx, ty, backoff):
 
 @njit(cache=True)
 def follow_path(km, tree, path, n, robot, backoff):
-    """Follow ``path[:n]`` (node ids) leg by leg with corner cutting; returns the last outcome."""
+    """Follow ``path[:n]`` (node ids) leg by leg with corner cutting; returns (the last
+    outcome, the last node reached or NONE). A leg that stops short (blocked, collided) ends
+    the walk off the tree: NONE. Nodes reached are marked visited."""
     flags = km.flags
     cur = -1
     status = ARRIVED
+    reached = rrt.NONE
     while cur < n - 1:
         j = cur + 1
         while j + 1 < n:
@@ -115,10 +118,14 @@ def follow_path(km, tree, path, n, robot, backoff):
             j += 1
         node = path[j]
         status = travel(km, robot, tree.xy[node, 0], tree.xy[node, 1], backoff)
+        if math.hypot(robot[R_X] - tree.xy[node, 0], robot[R_Y] - tree.xy[node, 1]) > ARRIVAL_PX:
+            return status, rrt.NONE
+        tree.visited[node] = 1
+        reached = node
         if status != ARRIVED:
-            return status
+            return status, reached
         cur = j
-    return status
+    return status, reached
 
 
 @njit(cache=True, inline="always")
@@ -363,6 +370,7 @@ class Explorer:
         self.model_whole_s = 0
         self.model_max_step_s = 0.0
         self.model_timed_out = False
+        self._bind_rules()
 
     # -- state -----------------------------------------------------------------------------
     @property
@@ -418,52 +426,76 @@ class Explorer:
             return float(self.tree.xy[self.node, 0]), float(self.tree.xy[self.node, 1])
         return float(self.robot[R_X]), float(self.robot[R_Y])
 
-    def _search(self, fx: float, fy: float, exclude: int) -> int:
+    # -- the rule functions, chosen once in __init__ (:meth:`_bind_rules`) ---------------------
+    def _bind_rules(self) -> None:
+        """Pick the search, travel, path and follow functions of ``self.rules`` once, so no step
+        tests a rule string."""
         rules = self.rules
-        visited = rules.visited_exclusion
-        if rules.candidate_order == "hash":
-            return int(rrt.hashed_visible_frontier(self.tree, self.km.flags, self.km.mode, fx, fy, exclude, visited, self.salt))
-        return int(rrt.newest_visible_frontier(self.tree, self.km.flags, self.km.mode, fx, fy, exclude, visited))
+        self._search_kernel = self._search_hash if rules.candidate_order == "hash" else self._search_newest
+        self._move = self._move_authors if rules.travel == "authors" else self._move_substep
+        self._path = self._path_authors if rules.fallback_path == "authors" else self._path_lca
+        if rules.travel != "authors":
+            self._walk = self._walk_substep
+        elif rules.fallback_path == "authors":
+            self._walk = self._walk_legs_authors
+        else:
+            self._walk = self._walk_path_authors
+
+    def _search_hash(self, fx: float, fy: float, exclude: int) -> int:
+        return int(rrt.hashed_visible_frontier(
+            self.tree, self.km.flags, self.km.mode, fx, fy, exclude, self.rules.visited_exclusion, self.salt
+        ))  # fmt: skip
+
+    def _search_newest(self, fx: float, fy: float, exclude: int) -> int:
+        return int(rrt.newest_visible_frontier(self.tree, self.km.flags, self.km.mode, fx, fy, exclude, self.rules.visited_exclusion))
+
+    def _move_authors(self, fx: float, fy: float, tx: float, ty: float) -> int:
+        return int(travel_authors(self.km, self.robot, fx, fy, tx, ty, self.rules.walk_off))
+
+    def _move_substep(self, fx: float, fy: float, tx: float, ty: float) -> int:
+        return int(travel(self.km, self.robot, tx, ty, self.config.sensor.collision_backoff))
+
+    def _path_authors(self, start: int, target: int, out: np.ndarray) -> int:
+        return int(authors_fallback_path(self.tree, self.km.flags, self.km.mode, start, target, out))
+
+    def _path_lca(self, start: int, target: int, out: np.ndarray) -> int:
+        return int(rrt.tree_path(self.tree, start, target, out))
+
+    def _walk_legs_authors(self, path: np.ndarray, n: int, fx: float, fy: float) -> tuple[int, int]:
+        return follow_legs_authors(self.km, self.tree, path, n, self.robot, fx, fy, self.rules.walk_off)
+
+    def _walk_path_authors(self, path: np.ndarray, n: int, fx: float, fy: float) -> tuple[int, int]:
+        return follow_path_authors(self.km, self.tree, path, n, self.robot, fx, fy, self.rules.walk_off, self.km.mode)
+
+    def _walk_substep(self, path: np.ndarray, n: int, fx: float, fy: float) -> tuple[int, int]:
+        return follow_path(self.km, self.tree, path, n, self.robot, self.config.sensor.collision_backoff)
+
+    def _search(self, fx: float, fy: float, exclude: int) -> int:
+        """The newest (``clean``) or first-in-hash-order (``paper``) frontier node with a clear
+        corridor from (fx, fy), or NONE."""
+        return self._search_kernel(fx, fy, exclude)
 
     def _travel(self, dest: int, fx: float, fy: float) -> int:
-        tx, ty = float(self.tree.xy[dest, 0]), float(self.tree.xy[dest, 1])
-        if self.rules.travel == "authors":
-            outcome = int(travel_authors(self.km, self.robot, fx, fy, tx, ty, self.rules.walk_off))
-        else:
-            outcome = int(travel(self.km, self.robot, tx, ty, self.config.sensor.collision_backoff))
+        outcome = self._move(fx, fy, float(self.tree.xy[dest, 0]), float(self.tree.xy[dest, 1]))
         self._landed(dest)
         return outcome
 
     def _landed(self, dest: int) -> None:
-        """After a move toward ``dest``: within 1.5 px the robot is on that node (visited);
-        otherwise it stands off the tree."""
-        close = math.hypot(self.robot[R_X] - self.tree.xy[dest, 0], self.robot[R_Y] - self.tree.xy[dest, 1]) <= ARRIVAL_PX
-        if close or self.rules.travel != "authors":
+        """After a move toward ``dest``, under every travel rule: within 1.5 px the robot is on
+        that node (visited); otherwise it stands off the tree (NONE)."""
+        if math.hypot(self.robot[R_X] - self.tree.xy[dest, 0], self.robot[R_Y] - self.tree.xy[dest, 1]) <= ARRIVAL_PX:
             self.node = dest
             self.tree.visited[dest] = 1
         else:
             self.node = rrt.NONE
 
     def _follow(self, target: int, fx: float, fy: float) -> int:
-        start = self.robot_node()
-        path = self.tree.work
-        if self.rules.fallback_path == "authors":
-            n = authors_fallback_path(self.tree, self.km.flags, self.km.mode, start, target, path)
-        else:
-            n = rrt.tree_path(self.tree, start, target, path)
-        if self.rules.travel == "authors" and self.rules.fallback_path == "authors":
-            outcome, reached = follow_legs_authors(self.km, self.tree, path, n, self.robot, fx, fy, self.rules.walk_off)
-            self.node = int(reached)
-            return int(outcome)
-        if self.rules.travel == "authors":
-            outcome, reached = follow_path_authors(
-                self.km, self.tree, path, n, self.robot, fx, fy, self.rules.walk_off, self.km.mode
-            )
-            self.node = int(reached)
-            return int(outcome)
-        outcome = follow_path(self.km, self.tree, path, n, self.robot, self.config.sensor.collision_backoff)
-        self.node = int(target)
-        self.tree.visited[target] = 1
+        """Plan the fallback path from the robot's node to ``target`` and walk it; the robot
+        ends on the last path node it reached within 1.5 px, or off the tree."""
+        path = self.tree.path
+        n = self._path(self.robot_node(), target, path)
+        outcome, reached = self._walk(path, n, fx, fy)
+        self.node = int(reached)
         return int(outcome)
 
     def _out_of_attempts(self, attempts: int) -> bool:

@@ -67,7 +67,14 @@ class Tree(NamedTuple):
     search : int64[64, 3]        scratch stack of the quadtree descent
     frontier_stack : int32[cap]  candidate frontier ids in birth order (stale ones removed lazily)
     dirty : int32[cap], dirty_flag : uint8[cap]  nodes whose parent edge changed (re-check)
-    work : int32[2 * cap]        scratch worklist / path buffer
+    Scratch arrays, each owned by one kernel (none holds state between calls):
+    check_list : int32[2 * cap]  invalidation's nodes to re-check (alive nodes near new
+                                 obstacles, at most cap, plus the dirty list, at most cap)
+    cell_list : int32[C]         invalidation's cells holding new obstacles (each once)
+    subtree_stack : int32[cap]   the depth-first stack of subtree deletion (each node once)
+    near_ids : int32[cap]        re-anchoring's candidate nodes within the radius
+    path : int32[2 * cap]        a path's node ids: :func:`tree_path` (at most cap) and the
+                                 authors' fallback path (two half paths, at most cap each)
     stamp : int32[cap]           scratch marks for path search
     visited : uint8[cap]         1 on nodes the robot ended a move on (SPEC 4 [paper])
     meta : int64[N_META]         counters, see the M_* indices
@@ -93,7 +100,11 @@ class Tree(NamedTuple):
     frontier_stack: np.ndarray
     dirty: np.ndarray
     dirty_flag: np.ndarray
-    work: np.ndarray
+    check_list: np.ndarray
+    cell_list: np.ndarray
+    subtree_stack: np.ndarray
+    near_ids: np.ndarray
+    path: np.ndarray
     stamp: np.ndarray
     visited: np.ndarray
     meta: np.ndarray
@@ -125,6 +136,14 @@ _PER_NODE = {
     "alive": 0, "cell_of": NONE, "slot_of": NONE, "frontier_stack": 0, "dirty": 0,
     "dirty_flag": 0, "stamp": 0, "visited": 0,
 }  # fmt: skip
+# Scratch arrays sized by capacity: name -> rows per node of capacity (reallocated, zeroed).
+_SCRATCH = {"check_list": 2, "subtree_stack": 1, "near_ids": 1, "path": 2}
+#: Reach of invalidation around a new obstacle pixel, beyond the clearance or the longest edge:
+#: a node (or edge point) within r px of the obstacle's *pixel* may lie r + 0.71 px from its
+#: centre (half the pixel diagonal, sqrt(2) / 2 rounded up), and a parent edge is blocked by an
+#: obstacle up to the corridor's 2 px half width off the segment.
+HALF_PIXEL_DIAGONAL = 0.71
+CORRIDOR_HALF_WIDTH = 2.0
 
 
 def new_tree(
@@ -163,7 +182,11 @@ def new_tree(
         frontier_stack=np.zeros(capacity, dtype=i32),
         dirty=np.zeros(capacity, dtype=i32),
         dirty_flag=np.zeros(capacity, dtype=np.uint8),
-        work=np.zeros(2 * capacity, dtype=i32),
+        check_list=np.zeros(2 * capacity, dtype=i32),
+        cell_list=np.zeros(cells, dtype=i32),
+        subtree_stack=np.zeros(capacity, dtype=i32),
+        near_ids=np.zeros(capacity, dtype=i32),
+        path=np.zeros(2 * capacity, dtype=i32),
         stamp=np.zeros(capacity, dtype=i32),
         visited=np.zeros(capacity, dtype=np.uint8),
         meta=np.zeros(N_META, dtype=np.int64),
@@ -177,7 +200,12 @@ def new_tree(
 
 def reserve(tree: Tree, extra: int) -> Tree:
     """Return ``tree`` with room for ``extra`` more nodes, in the node arrays and in every cell
-    bucket (reallocating, doubling, when needed). Kernels that add nodes rely on it."""
+    bucket (reallocating, doubling, when needed). Kernels that add nodes rely on it.
+
+    The rebinding contract: when it reallocates, the *returned* tree holds the arrays and the
+    argument's arrays are stale (their rows past the old capacity do not exist). Every caller
+    rebinds (``tree = rrt.reserve(tree, k)``) before it calls a kernel that adds nodes, and
+    holds no array of the old tree (a path buffer, an id list) across the call."""
     extra = int(extra)
     need = tree.n_total + extra
     fields: dict[str, np.ndarray] = {}
@@ -190,7 +218,8 @@ def reserve(tree: Tree, extra: int) -> Tree:
             new = np.full((cap,) + old.shape[1:], fill, dtype=old.dtype)
             new[: old.shape[0]] = old
             fields[name] = new
-        fields["work"] = np.zeros(2 * cap, dtype=np.int32)
+        for name, rows in _SCRATCH.items():
+            fields[name] = np.zeros(rows * cap, dtype=np.int32)
     bucket = tree.cell_ids.shape[1]
     need_slots = int(tree.cell_count.max()) + extra
     if need_slots > bucket:
@@ -592,18 +621,18 @@ def delete_subtree(tree, i):
     """Delete node ``i`` (not the root) and every descendant; returns how many went."""
     _unlink_child(tree, i)
     tree.parent[i] = NONE
-    # depth-first over the child lists, with the tail of ``work`` as the stack
-    base = tree.work.shape[0] // 2
-    top = base
-    tree.work[top] = i
+    # depth-first over the child lists; each node is pushed once, so the stack holds <= cap
+    stack = tree.subtree_stack
+    top = 0
+    stack[top] = i
     top += 1
     deleted = 0
-    while top > base:
+    while top > 0:
         top -= 1
-        u = tree.work[top]
+        u = stack[top]
         c = tree.first_child[u]
         while c != NONE:
-            tree.work[top] = c
+            stack[top] = c
             top += 1
             c = tree.next_sibling[c]
         tree.first_child[u] = NONE
@@ -620,7 +649,7 @@ def _drain_dirty(tree, top):
     for d in range(tree.meta[M_DIRTY]):
         c = tree.dirty[d]
         tree.dirty_flag[c] = 0
-        tree.work[top] = c
+        tree.check_list[top] = c
         top += 1
     tree.meta[M_DIRTY] = 0
     return top
@@ -644,30 +673,30 @@ def invalidate(tree, km, clearance, subtree):
     if n_new > 0:
         tree.meta[M_STAMP] += 1
         s_obst = np.int32(tree.meta[M_STAMP])
-        # 1. unique cells holding new obstacles, listed in cell_stamp order into work's tail
+        # 1. unique cells holding new obstacles, each listed once (cell_stamp)
+        cells = tree.cell_list
+        check = tree.check_list
         n_cells = 0
-        base = tree.work.shape[0] // 2
         for k in range(n_new):
             c = _cell_index(tree, km.new_obstacles[k, 0], km.new_obstacles[k, 1])
             if tree.cell_stamp[c] != s_obst:
                 tree.cell_stamp[c] = s_obst
-                if base + n_cells < tree.work.shape[0]:
-                    tree.work[base + n_cells] = c
+                cells[n_cells] = c
                 n_cells += 1
-        reach = max(clearance + 0.71, tree.params[P_EDGE_BOUND] + 2.71)
+        reach = max(clearance, tree.params[P_EDGE_BOUND] + CORRIDOR_HALF_WIDTH) + HALF_PIXEL_DIAGONAL
         cr = int(math.ceil(reach / cs))
         tree.meta[M_STAMP] += 1
         s_cand = np.int32(tree.meta[M_STAMP])
-        all_cells = n_cells > base or n_cells * (2 * cr + 1) ** 2 >= g * g
-        # 2. every node of the cells within cr of those cells is a candidate
+        all_cells = n_cells * (2 * cr + 1) ** 2 >= g * g
+        # 2. every node of the cells within cr of those cells is a candidate, each once (<= cap)
         if all_cells:
             for c in range(g * g):
                 for slot in range(tree.cell_count[c]):
-                    tree.work[top] = tree.cell_ids[c, slot]
+                    check[top] = tree.cell_ids[c, slot]
                     top += 1
         else:
             for j in range(n_cells):
-                c0 = tree.work[base + j]
+                c0 = cells[j]
                 cx0 = c0 % g
                 cy0 = c0 // g
                 for cy in range(max(cy0 - cr, 0), min(cy0 + cr, g - 1) + 1):
@@ -677,7 +706,7 @@ def invalidate(tree, km, clearance, subtree):
                             continue
                         tree.cell_stamp[c] = s_cand
                         for slot in range(tree.cell_count[c]):
-                            tree.work[top] = tree.cell_ids[c, slot]
+                            check[top] = tree.cell_ids[c, slot]
                             top += 1
         km.counters[C_NEW_OBSTACLES] = 0
     top = _drain_dirty(tree, top)
@@ -685,7 +714,7 @@ def invalidate(tree, km, clearance, subtree):
     while top > 0:
         while top > 0:
             top -= 1
-            i = tree.work[top]
+            i = tree.check_list[top]
             if i != ROOT and tree.alive[i] and node_invalid(tree, flags, km.mode, i):
                 if subtree:
                     deleted += delete_subtree(tree, i)
@@ -829,24 +858,24 @@ def anchor_node(tree, flags, mode, rx, ry, radius):
     cx0 = min(max(int(rx / cs), 0), g - 1)
     cy0 = min(max(int(ry / cs), 0), g - 1)
     n = 0
-    base = tree.work.shape[0] // 2
+    near = tree.near_ids  # alive nodes, each once: <= cap
     for cy in range(max(cy0 - cr, 0), min(cy0 + cr, g - 1) + 1):
         for cx in range(max(cx0 - cr, 0), min(cx0 + cr, g - 1) + 1):
             c = cy * g + cx
             for slot in range(tree.cell_count[c]):
                 i = tree.cell_ids[c, slot]
-                if (tree.xy[i, 0] - rx) ** 2 + (tree.xy[i, 1] - ry) ** 2 < radius * radius and base + n < tree.work.shape[0]:
-                    tree.work[base + n] = i
+                if (tree.xy[i, 0] - rx) ** 2 + (tree.xy[i, 1] - ry) ** 2 < radius * radius:
+                    near[n] = i
                     n += 1
     if n == 0:
         return NONE
     d2 = np.empty(n)
     for k in range(n):
-        i = tree.work[base + k]
+        i = near[k]
         d2[k] = (tree.xy[i, 0] - rx) ** 2 + (tree.xy[i, 1] - ry) ** 2
     order = np.argsort(d2, kind="mergesort")
     for k in range(n):
-        i = tree.work[base + order[k]]
+        i = near[order[k]]
         if not corridor_blocked(flags, mode, rx, ry, tree.xy[i, 0], tree.xy[i, 1]):
             return i
     return NONE

@@ -30,7 +30,9 @@ class MapGraph:
     """The known map and the tree as arrays, for pruners that read them (``frontier``); the
     learned pruner sees only the frame.
 
-    flags : uint8[H, W]   known-map bit flags (:mod:`graphsparse_cli.sim.knownmap`)
+    flags : uint8[H, W]   known-map bit flags (:mod:`graphsparse_cli.sim.knownmap`) without the
+                          ground-truth ``OBSTACLE`` bit: a copy, so a pruner sees only what the
+                          robot has (writing to it changes nothing)
     mode : int64[3]       the known map's ray / touch / corridor rule (``km.mode``)
     xy : float64[cap, 2]; parent, first_child, next_sibling : int32[cap]   the tree, by node id
     """

@@ -38,6 +38,8 @@ NEAR_OBSTACLE = np.uint8(8)
 NEAR_EXPLORED = np.uint8(16)
 NEAR_FREE = np.uint8(32)
 CORRIDOR = np.uint8(64)
+#: Every flag but the ground truth: what a pruner may see of the map (``flags & KNOWN_BITS``).
+KNOWN_BITS = np.uint8(0xFF ^ OBSTACLE)
 
 # Indices of the mode array: the rule variants, resolved to integers once per episode.
 MODE_RAY, MODE_TOUCH, MODE_CORRIDOR = 0, 1, 2
