@@ -29,7 +29,8 @@ import numpy as np  # noqa: E402
 from graphsparse_cli.agent.config import AgentConfig  # noqa: E402
 from graphsparse_cli.config import make_sim_config  # noqa: E402
 from graphsparse_cli.gym import ENV_ID, make_prune_env  # noqa: E402
-from graphsparse_cli.train.env import Reward, VecEnv  # noqa: E402
+from graphsparse_cli.train.env import VecEnv  # noqa: E402
+from graphsparse_cli.train.reward import Reward  # noqa: E402
 
 WORLD0 = 1 << 40
 

@@ -206,7 +206,7 @@ def main() -> None:
     ap.add_argument("--moves", type=int, default=100)
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--seed-base", type=int, default=5000)
-    ap.add_argument("--rules", default="paper", choices=sorted(PROFILES), help="rule profile (SPEC 0)")
+    ap.add_argument("--rules", default="paper", choices=sorted(PROFILES), help="rule profile (docs/rules.md §0)")
     ap.add_argument("--pruners", default=",".join(DEFAULT_PRUNERS), help="comma list; random and none are always run")
     ap.add_argument("--jitter", type=_jitters, default=[], help="comma list of px: extra frontier-gmm rows with jittered means")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)

@@ -1,6 +1,6 @@
 """Time per explorer move against tree size (unpruned dense worlds, lambda = 2000, one core).
 
-Every move (SPEC 4: invalidate, grow 50, pick a destination with its growth attempts, travel)
+Every move (docs/rules.md §4: invalidate, grow 50, pick a destination with its growth attempts, travel)
 is timed on its own; moves are binned by the tree's size when they start. Shows how the cost of
 a move grows with the graph: the reason pruning pays off in wall-clock time.
 

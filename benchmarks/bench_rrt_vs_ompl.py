@@ -1,7 +1,7 @@
 """RRT growth speed, ours (numba) vs OMPL's RRT (pip ``ompl`` Python bindings), in one run.
 
 Both grow a tree from ``world.start`` on the same fully known 250 x 250 world (``--density``,
-default dense: the spicy walls of SPEC 1, start (132, 36)) with the same rule: a node is valid
+default dense: the spicy walls of docs/rules.md §1, start (132, 36)) with the same rule: a node is valid
 iff its pixel ``floor(v + 0.5)`` is inside the map and has no obstacle within ``--clearance`` px
 (default 2, the paper rules' node clearance; Euclidean, pixel centres). Step / range 1 px, no goal bias, an unreachable
 goal (OMPL adds a sample nearer than 1 px as is; ours always steps 1 px). Timed: the growth

@@ -1,21 +1,23 @@
-"""Typed, frozen configuration, one dataclass per concern (SPEC sections 1-5).
+"""Typed, frozen configuration, one dataclass per concern (docs/rules.md §1-5).
 
-Every value the paper or SPEC fixes is a default here; values SPEC leaves to us ("our rule") are
+Every value the paper or the authors' code fixes is a default here; values they leave to us ("our rule") are
 marked as such. Configs validate themselves in ``__post_init__`` and raise ``ValueError`` with a
 message that says what is accepted, which the CLI turns into a one-line error with exit code 2.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
+import typing
 from dataclasses import asdict, dataclass, field, fields, replace
 from enum import Enum
 
 
 class Density(str, Enum):
-    """Obstacle density of a world (SPEC 1): the paper's names, plus ``open`` (v1's sparse)."""
+    """Obstacle density of a world (docs/rules.md §1): the paper's names, plus ``open`` (v1's sparse)."""
 
     sparse = "sparse"
     moderate = "moderate"
@@ -23,7 +25,16 @@ class Density(str, Enum):
     open = "open"
 
 
-#: The authors' clutter class of each density (SPEC 1 table, both profiles).
+#: The side of a patch in px: the agent's tokenizer cuts the state into these patches, and every
+#: patch-wise pruning rule splits the budget over them (10 x 10 patches on a 250 px map).
+PATCH_SIZE = 25
+
+#: Densities in the order of every table and figure.
+DENSITY_ORDER: tuple[str, ...] = tuple(d.value for d in Density)
+#: density -> its rank in :data:`DENSITY_ORDER`.
+DENSITY_RANK: dict[str, int] = {d: i for i, d in enumerate(DENSITY_ORDER)}
+
+#: The authors' clutter class of each density (docs/rules.md §1, both profiles).
 WORLD_CLASS: dict[Density, str] = {
     Density.sparse: "mid",
     Density.moderate: "high",
@@ -31,7 +42,7 @@ WORLD_CLASS: dict[Density, str] = {
     Density.open: "low",
 }
 
-#: Rectangle count range per rectangle class, inclusive on both ends (SPEC 1 table).
+#: Rectangle count range per rectangle class, inclusive on both ends (docs/rules.md §1).
 OBSTACLE_COUNTS: dict[str, tuple[int, int]] = {"low": (7, 9), "mid": (20, 39), "high": (50, 56)}
 
 
@@ -56,28 +67,28 @@ RULE_CHOICES: dict[str, tuple[str, ...]] = {
 
 @dataclass(frozen=True)
 class Rules:
-    """The implementation rules in which the authors' two code revisions differ (SPEC v2).
+    """The implementation rules in which the authors' two code revisions differ (docs/rules.md §0).
 
     One field per rule; a *profile* is a named bundle of field values (:data:`PROFILES`):
     ``paper`` is the later revision (commit c7232a2, whose reward and hyperparameters are the
-    paper's), ``clean`` the first upload as SPEC v1 had it. Each layer reads only its own
+    paper's), ``clean`` the first upload as this project's v1 had it. Each layer reads only its own
     fields, once, when it is built (the world its start rule, the known map its ray, disks and
     clearance, the explorer its travel and candidate order, the episode its budget), so no hot
     loop tests a profile. ``--set sim.<field>=<value>`` overrides one field for an ablation.
 
-    World (SPEC 1): ``start`` fixed (132, 36), heading pi/4, obstacles at distance < clearing
+    World (docs/rules.md §1): ``start`` fixed (132, 36), heading pi/4, obstacles at distance < clearing
     cleared / random point and heading, cleared at distance <= clearing; ``start_clearing`` px.
-    Sensing (SPEC 2): ``ray`` the authors' f32 DDA line from the truncated robot pixel /
+    Sensing (docs/rules.md §2): ``ray`` the authors' f32 DDA line from the truncated robot pixel /
     Bresenham from the rounded one; ``known_obstacles`` touch (8-adjacent to an observed free
     pixel, or 2-3 px from one along an axis) / the first pixel a ray hits; ``initial_scan`` ten
     36 deg turns before the first timestep; ``reported_coverage`` (the ``coverage_pct`` column)
     the gain over the initial coverage / the final coverage.
-    Tree (SPEC 3): ``node_clearance`` px; ``disks`` lopsided (offsets -r..r-1) / Euclidean;
+    Tree (docs/rules.md §3): ``node_clearance`` px; ``disks`` lopsided (offsets -r..r-1) / Euclidean;
     ``bounds`` samples in [0, W), nodes need 0 < x < W, pixels by truncation / samples and
     nodes within the pixel centres' range, pixels by rounding; ``first_step_skips_reach`` the
     first step's 50 nodes need no explored pixel near; ``invalidation`` deletes the subtree /
     re-parents the children.
-    Explorer (SPEC 4): ``reanchor`` attach the robot's position to the tree each step;
+    Explorer (docs/rules.md §4): ``reanchor`` attach the robot's position to the tree each step;
     ``visited_exclusion`` never choose a node the robot ended a move on; ``candidate_order``
     per-episode salted hash of the node id / newest first; ``corridor`` the authors' line of
     width 2 / a 2 px corridor; ``fallback_target`` farthest / nearest frontier node;
@@ -86,7 +97,7 @@ class Rules:
     the tree path via the lowest common ancestor with corner cutting;
     ``travel`` the authors' 3 px tries with wiggle retries / 1 px sub-steps; ``walk_off`` the
     map border does not stop the robot.
-    Episode (SPEC 5): ``budget`` one counter of 1 + attempts per step against lambda / moves and
+    Episode (docs/rules.md §5): ``budget`` one counter of 1 + attempts per step against lambda / moves and
     growth attempts apart; ``random_scope`` the random pruner ranks the whole tree / patch-wise.
     ``preloop_step``: one explorer step before the first timestep, unpruned, counted in the
     budget (the authors' evaluation loop).
@@ -120,13 +131,14 @@ class Rules:
     timeout_model: bool = False
 
     def __post_init__(self) -> None:
+        types = rule_types()
         for f in fields(self):
             value = getattr(self, f.name)
             where = f"sim.{f.name}"
             if f.name in RULE_CHOICES:
                 if value not in RULE_CHOICES[f.name]:
                     raise ValueError(f"{where} takes one of {', '.join(RULE_CHOICES[f.name])}, got {value!r}")
-            elif f.type == "bool" and not isinstance(value, bool):
+            elif types[f.name] is bool and not isinstance(value, bool):
                 raise ValueError(f"{where} takes true or false, got {value!r}")
         clearance = self.node_clearance
         if isinstance(clearance, bool) or not isinstance(clearance, int) or not 0 <= clearance <= 20:
@@ -155,6 +167,12 @@ class Rules:
                 raise ValueError(f"unknown setting sim.{key}; accepted: {', '.join(sorted(names))}")
             typed[key] = _coerce_rule(key, getattr(self, key), value)
         return replace(self, **typed)
+
+
+@functools.cache
+def rule_types() -> dict[str, type]:
+    """Rule field -> its type (bool, int, float or str), resolved from the annotations."""
+    return typing.get_type_hints(Rules)
 
 
 def _text(value: object) -> str:
@@ -190,7 +208,7 @@ def _coerce_rule(key: str, current: object, value: object) -> object:
     return str(text)
 
 
-#: The two rule profiles (SPEC 0): ``paper`` (the default) and ``clean`` (= v1 behaviour).
+#: The two rule profiles (docs/rules.md §0): ``paper`` (the default) and ``clean`` (= v1 behaviour).
 PROFILES: dict[str, Rules] = {}
 PROFILES["paper"] = Rules()
 PROFILES["clean"] = Rules(
@@ -223,7 +241,7 @@ def parse_sim_sets(items: list[str]) -> dict[str, str]:
 
 @dataclass(frozen=True)
 class WorldConfig:
-    """World generation (SPEC 1): a 250 x 250 grid of axis-aligned rectangles."""
+    """World generation (docs/rules.md §1): a 250 x 250 grid of axis-aligned rectangles."""
 
     density: Density = Density.dense
     size: int = 250
@@ -234,7 +252,7 @@ class WorldConfig:
     start_max: int = 240
     fixed_start: tuple[int, int] = (132, 36)  # the authors' start (x, y) and heading
     fixed_heading: float = math.pi / 4
-    wall_thickness: int = 2  # spicy walls (SPEC 1)
+    wall_thickness: int = 2  # spicy walls (docs/rules.md §1)
     wall_fraction: float = 0.15  # walls are added until this fraction of cells is obstacle
     max_walls: int = 5000
     closing_size: int = 5  # morphological closing with a square of this side
@@ -261,7 +279,7 @@ class WorldConfig:
 
 @dataclass(frozen=True)
 class SensorConfig:
-    """Field of view (SPEC 2)."""
+    """Field of view (docs/rules.md §2)."""
 
     fov_radius: int = 21
     fov_half_angle_deg: float = 60.0
@@ -274,7 +292,7 @@ class SensorConfig:
 
 @dataclass(frozen=True)
 class TreeConfig:
-    """Global RRT (SPEC 3)."""
+    """Global RRT (docs/rules.md §3)."""
 
     step: float = 1.0  # new node placed this far from its nearest node
     explored_reach: int = 7  # some observed free pixel within this many px of a node
@@ -286,7 +304,7 @@ class TreeConfig:
 
 @dataclass(frozen=True)
 class ExplorerConfig:
-    """One explorer step (SPEC 4)."""
+    """One explorer step (docs/rules.md §4)."""
 
     grow_per_move: int = 50
     grow_per_attempt: int = 25
@@ -295,7 +313,7 @@ class ExplorerConfig:
 
 @dataclass(frozen=True)
 class EpisodeConfig:
-    """Episode budgets and pruning (SPEC 5)."""
+    """Episode budgets and pruning (docs/rules.md §5)."""
 
     max_moves: int = 100  # lambda_M (with the one-counter budget: lambda)
     max_growth_attempts: int = 100  # lambda_R (separate budgets only)
@@ -304,7 +322,7 @@ class EpisodeConfig:
     coverage_goal: float = 0.95
     prune_frac: float = 0.96  # lambda_f
     time_limit_s: float | None = None  # off by default; emulates the authors' ~60 s cut-off
-    patch_size: int = 25  # the tokenizer's patches: 10 x 10 on a 250 px map
+    patch_size: int = PATCH_SIZE  # the tokenizer's patches, the same as the agent's
 
     def __post_init__(self) -> None:
         if self.max_moves <= 0:

@@ -12,10 +12,10 @@ Gymnasium 1.x has no plugin entry points (``gymnasium.make`` imports the module 
 the colon), so the id is registered when this module is imported; the ``module:id`` form above
 does that by itself.
 
-Keyword arguments: ``density`` (sparse, moderate, dense, open), ``moves`` (lambda, SPEC 5),
+Keyword arguments: ``density`` (sparse, moderate, dense, open), ``moves`` (lambda, docs/rules.md §5),
 ``rules`` (profile name, default ``paper``), ``sets`` (``["sim.FIELD=VALUE", ...]``), ``state``
 (``gray`` or ``rgb``), ``components`` (K), ``prune_frac`` and the reward's ``gain_coef``,
-``lambda_a``, ``lambda_b``. The episode ends (``terminated``) by SPEC 5; Gymnasium's
+``lambda_a``, ``lambda_b``. The episode ends (``terminated``) by docs/rules.md §5; Gymnasium's
 ``max_episode_steps`` is not set, since the budget ends every episode.
 """
 
@@ -28,7 +28,8 @@ import numpy as np
 
 from graphsparse_cli.agent.config import AgentConfig
 from graphsparse_cli.config import make_rules, make_sim_config, parse_sim_sets
-from graphsparse_cli.train.env import PruneEnv, Reward
+from graphsparse_cli.train.env import PruneEnv
+from graphsparse_cli.train.reward import Reward
 
 ENV_ID = "graphsparse/Prune-v0"
 
@@ -41,9 +42,9 @@ def make_prune_env(
     state: str = "gray",
     components: int = 32,
     prune_frac: float = 0.96,
-    gain_coef: float = 1.0,
-    lambda_a: float = 0.05,
-    lambda_b: float = 240.0,
+    gain_coef: float = Reward.gain_coef,
+    lambda_a: float = Reward.lambda_a,
+    lambda_b: float = Reward.lambda_b,
     render_mode: str | None = None,
 ) -> PruneEnv:
     """The pruning environment for one config; bad values raise ValueError naming what is accepted."""

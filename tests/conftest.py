@@ -9,13 +9,17 @@ from graphsparse_cli.sim.knownmap import C_NEW_OBSTACLES, mark_free, mark_obstac
 from graphsparse_cli.sim.rng import make_state
 from graphsparse_cli.sim.world import make_world
 
-CLEAN = PROFILES["clean"]  # the kernel oracles here are the v1 (clean) rules'
+CLEAN = PROFILES["clean"]
+PAPER = PROFILES["paper"]
+#: The kernel oracle tests run under both profiles (the rules change the disks, clearance,
+#: bounds and invalidation that the oracles recompute).
+BOTH = pytest.mark.parametrize("rules", [PAPER, CLEAN], ids=["paper", "clean"])
 
 
-def known_world(seed: int = 0, density: str = "moderate"):
+def known_world(seed: int = 0, density: str = "moderate", rules=CLEAN):
     """A world whose every pixel is known: (world, known map)."""
-    world = make_world(seed, make_sim_config(density).world, CLEAN)
-    km = new_known_map(world.obstacles, rules=CLEAN)
+    world = make_world(seed, make_sim_config(density).world, rules)
+    km = new_known_map(world.obstacles, rules=rules)
     h, w = world.obstacles.shape
     for y in range(h):
         for x in range(w):
@@ -32,17 +36,17 @@ def dense_known():
     return known_world(0, "dense")
 
 
-def sensed_world(seed: int, density: str = "moderate"):
+def sensed_world(seed: int, density: str = "moderate", rules=CLEAN):
     """A world and its known map after one sensing from the start: (world, known map)."""
-    world = make_world(seed, make_sim_config(density).world, CLEAN)
-    km = new_known_map(world.obstacles, rules=CLEAN)
+    world = make_world(seed, make_sim_config(density).world, rules)
+    km = new_known_map(world.obstacles, rules=rules)
     sense(km, *world.start, world.heading)
     return world, km
 
 
-def grown_tree(km, start, n: int, seed: int = 0, cell_size: int = 5) -> rrt.Tree:
+def grown_tree(km, start, n: int, seed: int = 0, cell_size: int = 5, rules=CLEAN) -> rrt.Tree:
     h, w = km.flags.shape
-    tree = rrt.new_tree(start, w, h, cell_size, 64)
+    tree = rrt.new_tree(start, w, h, cell_size, 64, authors_bounds=rules.bounds == "authors")
     rng = make_state(np.random.SeedSequence(seed))
     tree = rrt.reserve(tree, n)
     rrt.grow(tree, km.flags, rng, n, 1.0, 1000)

@@ -40,16 +40,17 @@ def brute_nearest_d2(tree: rrt.Tree, qx: float, qy: float) -> float:
     return float((d * d).sum(axis=1).min())
 
 
-def dilate(mask: np.ndarray, radius: float) -> np.ndarray:
-    """Pixels with a True pixel within ``radius`` (Euclidean, centres)."""
+def dilate(mask: np.ndarray, radius: float, lopsided: bool = False) -> np.ndarray:
+    """Pixels p with a True pixel q = p + d, d within ``radius`` (Euclidean, centres); with
+    ``lopsided`` (the authors' disk) d's components also lie in -r .. r - 1."""
     h, w = mask.shape
     out = np.zeros_like(mask, dtype=bool)
     r = int(radius)
     ys, xs = np.nonzero(mask)
     for dy in range(-r, r + 1):
         for dx in range(-r, r + 1):
-            if dx * dx + dy * dy <= radius * radius:
-                yy, xx = ys + dy, xs + dx
+            if dx * dx + dy * dy <= radius * radius and (not lopsided or (dx < r and dy < r)):
+                yy, xx = ys - dy, xs - dx  # p = q - d
                 ok = (yy >= 0) & (yy < h) & (xx >= 0) & (xx < w)
                 out[yy[ok], xx[ok]] = True
     return out

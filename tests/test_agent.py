@@ -13,8 +13,9 @@ from graphsparse_cli.agent.checkpoint import CheckpointError, load_agent, model_
 from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
 from graphsparse_cli.agent.policy import Agent, gaussian_entropy, gaussian_log_prob, parameter_count
 from graphsparse_cli.agent.tokenizer import patchify
-from graphsparse_cli.config import make_sim_config
+from graphsparse_cli.config import PATCH_SIZE, make_sim_config
 from graphsparse_cli.experiments.episode import run_episode
+from graphsparse_cli.prune.base import patch_of
 from graphsparse_cli.prune.learned import LearnedPruner
 from graphsparse_cli.prune.registry import make_pruner
 from graphsparse_cli.train.config import PRESETS
@@ -49,12 +50,20 @@ def test_shapes_through_every_stage_tiny():
     assert memory2.shape == memory.shape and valid2.all()
 
 
-def test_patch_order_matches_the_pruning_patches():
-    """Token row * 10 + col holds pixels y in [25 row, 25 row + 25), x in [25 col, ...)."""
-    x = torch.zeros(1, 250, 250, 3, dtype=torch.uint8)
-    x[0, 60, 130] = 255  # y = 60 -> row 2, x = 130 -> col 5
-    lit = patchify(x, 25)[0].sum(dim=1).nonzero().ravel().tolist()
-    assert lit == [2 * 10 + 5]
+@pytest.mark.parametrize("seed", [0, 1])
+def test_patch_order_matches_the_pruning_patches(seed):
+    """A node's pruning patch (``patch_of``, on its rounded pixel) is the token that holds that
+    pixel (``patchify``): token row * 10 + col holds y in [25 row, 25 row + 25), x likewise.
+    Node positions include the patch edges (x.5 rounds up) and the far border."""
+    rng = np.random.default_rng(seed)
+    xy = np.concatenate([rng.uniform(0.0, 249.9, (40, 2)), [[24.5, 0.0], [24.49, 49.5], [249.7, 249.2], [0.0, 0.4]]])
+    patches = patch_of(xy, PATCH_SIZE, 250 // PATCH_SIZE)
+    for (x, y), patch in zip(xy, patches):
+        frame = torch.zeros(1, 250, 250, 1, dtype=torch.uint8)
+        frame[0, min(int(y + 0.5), 249), min(int(x + 0.5), 249)] = 255
+        lit = patchify(frame, PATCH_SIZE)[0].sum(dim=1).nonzero().ravel().tolist()
+        assert lit == [int(patch)], (x, y)
+    assert patches[-4:].tolist() == [1, 20, 99, 0]  # 24.5 -> pixel 25 -> column 1; 49.5 -> row 2
 
 
 def test_parameter_counts_of_the_presets():

@@ -1,4 +1,4 @@
-"""The [paper] rules of SPEC v2 sections 1-5, checked against independent references.
+"""The paper rules of docs/rules.md §1-5, checked against independent references.
 
 Every test here recomputes what the rule says in plain numpy / Python (or counts what the
 implementation did through a thin wrapper) and compares; episodes are short (moves <= 30).
@@ -11,7 +11,6 @@ import math
 import numpy as np
 import pytest
 
-import graphsparse_cli.experiments.episode as episode_mod
 import graphsparse_cli.explore.explorer as explorer_mod
 from graphsparse_cli.config import PROFILES, Rules, WorldConfig, make_sim_config
 from graphsparse_cli.experiments.episode import END_COUNTER, END_COVERAGE, END_GROWTH, Episode, run_episode
@@ -925,21 +924,51 @@ def test_select_global_breaks_ties_oldest_first_and_checks_the_score_count():
         select_global(ids, scores[:3], 2)
 
 
-@pytest.mark.parametrize("profile, used", [("paper", "select_global"), ("clean", "select_prune")])
-def test_random_pruner_scope_follows_the_rules(monkeypatch, profile, used):
-    calls = {"select_global": 0, "select_prune": 0}
-    for name in calls:
-        original = getattr(episode_mod, name)
+class _Recorder(RandomPruner):
+    """Random scores, and what each timestep's view held: (ids, xy, scores, budget)."""
 
-        def wrapped(*args, _name=name, _original=original):
-            calls[_name] += 1
-            return _original(*args)
+    def __init__(self) -> None:
+        super().__init__()
+        self.calls: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]] = []
 
-        monkeypatch.setattr(episode_mod, name, wrapped)
-    config = make_sim_config("dense", moves=10, rules=profile)
-    row = run_episode(config, RandomPruner(), 0).row
-    assert row["nodes_pruned"] > 0
-    assert calls[used] > 0 and sum(calls.values()) == calls[used]
+    def retention_scores(self, view):
+        scores = super().retention_scores(view)
+        self.calls.append((view.node_ids.copy(), view.node_xy.copy(), np.asarray(scores).copy(), view.budget))
+        return scores
+
+
+@pytest.mark.parametrize("profile", ["paper", "clean"])
+def test_random_pruner_scope_follows_the_rules(profile):
+    """What was deleted, against an oracle written here: ``global`` (paper) deletes the budget's
+    lowest scores over the whole tree (oldest first on ties); ``patch`` (clean) deletes in each
+    25 px patch only that patch's lowest scores, so it differs from the global choice."""
+    config = make_sim_config("moderate", moves=60, rules=profile)
+    ep = Episode(config, 0)
+    pruner = _Recorder()
+    pruner.reset(0)
+    differs = 0
+    while not ep.done and len(pruner.calls) < 8:
+        alive_before = set(ep.tree.alive_ids().tolist())
+        ep.prune(pruner)
+        deleted = alive_before - set(ep.tree.alive_ids().tolist())
+        ep.advance()
+        if not pruner.calls or len(deleted) == 0:
+            continue
+        ids, xy, scores, budget = pruner.calls[-1]
+        assert len(deleted) == budget
+        ranked = sorted(range(len(ids)), key=lambda k: (scores[k], ids[k]))
+        global_pick = {int(ids[k]) for k in ranked[:budget]}
+        if profile == "paper":
+            assert deleted == global_pick
+            continue
+        patch = [(int((x + 0.5) // 25), int((y + 0.5) // 25)) for x, y in xy]
+        for p in set(patch):
+            mine = [k for k in ranked if patch[k] == p]  # this patch's nodes, lowest score first
+            gone = [int(ids[k]) in deleted for k in mine]
+            assert gone == sorted(gone, reverse=True), f"patch {p}: a kept node scored below a deleted one"
+        differs += deleted != global_pick
+    assert len(pruner.calls) >= 3
+    assert profile == "paper" or differs > 0
 
 
 # --- the authors' fallback path ---------------------------------------------------------------

@@ -367,3 +367,7 @@ def test_two_checkpoints_in_one_folder_are_two_labelled_arms(tmp_path, capsys):
     assert "several learned checkpoints" in text  # Fig. 4 takes one checkpoint: said, not pooled
     assert not (tmp_path / "report" / rep.FIG4).exists()
     assert (tmp_path / "report" / rep.GRAPH_SIZE).exists()
+    names = ["none", "random", "learned@trained", "learned@untrained"]
+    colors = rep.pruner_colors(names)
+    assert len({colors[p] for p in names}) == 4  # every arm its own colour in every figure
+    assert colors["learned@trained"] == rep.PRUNER_COLORS["learned"] and colors["random"] == rep.PRUNER_COLORS["random"]

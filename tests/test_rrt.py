@@ -3,18 +3,26 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from conftest import CLEAN, grown_tree, known_world, sensed_world
+from conftest import BOTH, CLEAN, PAPER, grown_tree, known_world, sensed_world
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from naive import brute_nearest_d2, check_tree, pix, visible_frontier
 
 from graphsparse_cli.explore import rrt
-from graphsparse_cli.sim.knownmap import NEAR_EXPLORED, NEAR_OBSTACLE, mark_free, mark_obstacle, new_known_map, sense
+from graphsparse_cli.sim.knownmap import (
+    NEAR_EXPLORED,
+    NEAR_OBSTACLE,
+    corridor_blocked,
+    mark_free,
+    mark_obstacle,
+    new_known_map,
+    sense,
+)
 from graphsparse_cli.sim.rng import make_state
 from graphsparse_cli.sim.world import make_world
 
-_, DENSE_KM = known_world(0, "dense")
-DENSE_START = make_world(0, rules=CLEAN).start
+# The dense world known whole, under each profile's map rules: (known map, start, rules).
+DENSE = {r.label(): (known_world(0, "dense", r)[1], make_world(0, rules=r).start, r) for r in (PAPER, CLEAN)}
 
 
 @settings(max_examples=30, deadline=None)
@@ -24,9 +32,11 @@ DENSE_START = make_world(0, rules=CLEAN).start
     cell=st.sampled_from([1, 3, 5, 17, 250]),
     kill=st.floats(0.0, 0.9),
     queries=st.lists(st.tuples(st.floats(-20, 270), st.floats(-20, 270)), min_size=1, max_size=40),
+    profile=st.sampled_from(sorted(DENSE)),
 )
-def test_nearest_equals_brute_force(n, seed, cell, kill, queries):
-    tree = grown_tree(DENSE_KM, DENSE_START, n, seed, cell)
+def test_nearest_equals_brute_force(n, seed, cell, kill, queries, profile):
+    km, start, rules = DENSE[profile]
+    tree = grown_tree(km, start, n, seed, cell, rules)
     rng = np.random.default_rng(seed)
     for i in rng.permutation(np.arange(1, tree.n_total))[: int(kill * (tree.n_total - 1))]:
         rrt.delete_node(tree, int(i))
@@ -45,14 +55,16 @@ def test_nearest_equals_brute_force(n, seed, cell, kill, queries):
         max_size=25,
     ),
     seed=st.integers(0, 1000),
+    profile=st.sampled_from(sorted(DENSE)),
 )
-def test_tree_stays_a_tree_under_growth_and_deletion(ops, seed):
-    tree = grown_tree(DENSE_KM, DENSE_START, 1, seed)
+def test_tree_stays_a_tree_under_growth_and_deletion(ops, seed, profile):
+    km, start, rules = DENSE[profile]
+    tree = grown_tree(km, start, 1, seed, rules=rules)
     rng = make_state(np.random.SeedSequence(seed))
     for op, k, pick in ops:
         if op == "grow":
             tree = rrt.reserve(tree, k)
-            rrt.grow(tree, DENSE_KM.flags, rng, k, 1.0, 1000)
+            rrt.grow(tree, km.flags, rng, k, 1.0, 1000)
         else:
             ids = tree.alive_ids()
             if len(ids) < 2:
@@ -71,9 +83,10 @@ def test_tree_stays_a_tree_under_growth_and_deletion(ops, seed):
         check_tree(tree)
 
 
-def test_growth_obeys_the_acceptance_rules():
-    world, km = sensed_world(5)
-    tree = grown_tree(km, world.start, 2000, 1)
+@BOTH
+def test_growth_obeys_the_acceptance_rules(rules):
+    world, km = sensed_world(5, rules=rules)
+    tree = grown_tree(km, world.start, 2000, 1, rules=rules)
     ids = tree.alive_ids()[1:]
     assert tree.n_alive == 2001
     for i in ids:
@@ -83,9 +96,11 @@ def test_growth_obeys_the_acceptance_rules():
         assert math.isclose(math.dist(tree.xy[i], tree.xy[p]), 1.0)
 
 
-def test_invalidation_removes_every_violating_node_and_keeps_a_tree():
-    world, km = sensed_world(2)
-    tree = grown_tree(km, world.start, 3000, 4)
+@BOTH
+def test_invalidation_removes_every_violating_node_and_keeps_a_tree(rules):
+    world, km = sensed_world(2, rules=rules)
+    tree = grown_tree(km, world.start, 3000, 4, rules=rules)
+    clearance, subtree = float(rules.node_clearance), rules.invalidation == "subtree"
     rng = np.random.default_rng(0)
     # Make a patch of obstacles known in the middle of the tree, as a new map update would.
     xy = tree.xy[tree.alive_ids()[1:]]
@@ -93,20 +108,25 @@ def test_invalidation_removes_every_violating_node_and_keeps_a_tree():
         for dx in range(-2, 3):
             mark_obstacle(km, pix(cx) + dx, pix(cy))
     before = tree.n_alive
-    deleted = rrt.invalidate(tree, km, 5.0, False)
+    deleted = rrt.invalidate(tree, km, clearance, subtree)
     assert deleted > 0 and tree.n_alive == before - deleted
     check_tree(tree)
+    # the oracle: every node the map makes invalid, found by scanning the whole tree
     for i in tree.alive_ids()[1:]:
-        assert not rrt.node_invalid(tree, km.flags, km.mode, i)
-    assert rrt.invalidate(tree, km, 5.0, False) == 0  # nothing left to do
+        x, y = tree.xy[i]
+        assert not km.flags[min(pix(y), 249), min(pix(x), 249)] & NEAR_OBSTACLE
+        p = tree.parent[i]
+        assert not corridor_blocked(km.flags, km.mode, x, y, tree.xy[p, 0], tree.xy[p, 1])
+    assert rrt.invalidate(tree, km, clearance, subtree) == 0  # nothing left to do
 
 
-def test_root_is_never_deleted_by_invalidation():
-    world, km = sensed_world(1)
-    tree = grown_tree(km, world.start, 200, 0)
+@BOTH
+def test_root_is_never_deleted_by_invalidation(rules):
+    world, km = sensed_world(1, rules=rules)
+    tree = grown_tree(km, world.start, 200, 0, rules=rules)
     sx, sy = (pix(v) for v in world.start)
     mark_obstacle(km, sx + 1, sy)  # root now violates the clearance
-    rrt.invalidate(tree, km, 5.0, False)
+    rrt.invalidate(tree, km, float(rules.node_clearance), rules.invalidation == "subtree")
     assert tree.alive[rrt.ROOT]
     check_tree(tree)
 

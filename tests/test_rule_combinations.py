@@ -12,6 +12,7 @@ import math
 from dataclasses import asdict
 
 import pytest
+from naive import check_tree
 
 from graphsparse_cli.config import PROFILES, make_sim_config
 from graphsparse_cli.experiments.episode import run_episode
@@ -27,7 +28,6 @@ from graphsparse_cli.experiments.results import (
 from graphsparse_cli.explore import rrt
 from graphsparse_cli.explore.explorer import ARRIVAL_PX, R_X, R_Y
 from graphsparse_cli.prune.registry import make_pruner
-from naive import check_tree
 
 PAPER, CLEAN = asdict(PROFILES["paper"]), asdict(PROFILES["clean"])
 DIFFERENT = [k for k in PAPER if PAPER[k] != CLEAN[k]]

@@ -1,4 +1,4 @@
-"""Rule profiles (SPEC v2): the bundles, overrides, and the clean profile's regression."""
+"""Rule profiles (docs/rules.md §0): the bundles, overrides, and the clean profile's regression."""
 
 from __future__ import annotations
 

@@ -85,19 +85,22 @@ def test_open_field_sees_the_whole_cone():
     assert np.array_equal(fov_mask(km, 125.0, 125.0, 0.0).astype(bool), (km.flags & FREE_SEEN) > 0)
 
 
-def test_masks_equal_brute_force_dilation():
-    world = make_world(4, rules=CLEAN)
-    km = new_known_map(world.obstacles, rules=CLEAN)
+@pytest.mark.parametrize("profile", ["paper", "clean"])
+def test_masks_equal_brute_force_dilation(profile):
+    rules = PROFILES[profile]
+    world = make_world(4, rules=rules)
+    km = new_known_map(world.obstacles, rules=rules)
     rng = np.random.default_rng(1)
     for x, y, h in _poses(world, rng, 25):
         sense(km, x, y, h)
     free = (km.flags & FREE_SEEN) > 0
     obst = (km.flags & OBSTACLE_KNOWN) > 0
     assert obst.any() and free.any()
-    assert np.array_equal((km.flags & NEAR_OBSTACLE) > 0, dilate(obst, 5))
+    lop = rules.disks == "authors"
+    assert np.array_equal((km.flags & NEAR_OBSTACLE) > 0, dilate(obst, rules.node_clearance, lop))
     assert np.array_equal((km.flags & CORRIDOR) > 0, dilate(obst, 1))
-    assert np.array_equal((km.flags & NEAR_EXPLORED) > 0, dilate(free, 7))
-    assert np.array_equal((km.flags & NEAR_FREE) > 0, dilate(free, 2))
+    assert np.array_equal((km.flags & NEAR_EXPLORED) > 0, dilate(free, 7, lop))
+    assert np.array_equal((km.flags & NEAR_FREE) > 0, dilate(free, 2, lop))
     assert km.counters[1] == free.sum()
 
 

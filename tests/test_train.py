@@ -15,11 +15,12 @@ from graphsparse_cli.agent.gtrxl import empty_memory
 from graphsparse_cli.agent.policy import Agent
 from graphsparse_cli.config import make_sim_config
 from graphsparse_cli.train.buffer import Batch, RolloutBuffer
-from graphsparse_cli.train.config import PRESETS, ConfigError, resolve
-from graphsparse_cli.train.env import PruneEnv, Reward, VecEnv
+from graphsparse_cli.train.config import PRESETS, ConfigError, TrainConfig, resolve
+from graphsparse_cli.train.env import PruneEnv, VecEnv
 from graphsparse_cli.train.gae import compute_gae
 from graphsparse_cli.train.loop import BEST, CONFIG, CURVE, LATEST, LOG, train
 from graphsparse_cli.train.ppo import ppo_update, surrogate_loss
+from graphsparse_cli.train.reward import Reward
 
 TINY = PRESETS["tiny"]
 
@@ -62,7 +63,19 @@ def test_a_ppo_update_lowers_the_surrogate_loss():
     stats = ppo_update(agent, opt, batch, cfg)
     after = float(surrogate_loss(agent, batch, cfg)[0].detach())
     assert after < before
-    assert stats.epochs_run >= 1 and stats.approx_kl >= 0.0
+    assert stats.epochs_run >= 1 and stats.approx_kl > 1e-6  # the policy moved, and the KL says so
+
+
+def test_approx_kl_is_zero_when_the_policy_does_not_move():
+    """The KL estimate compares the minibatch's log-probs now with those of the rollout: with a
+    zero learning rate the policy stays where it was and every minibatch's estimate is 0."""
+    torch.manual_seed(0)
+    agent = Agent(TINY.agent)
+    batch = _fixed_batch(agent)
+    opt = torch.optim.SGD(agent.parameters(), lr=0.0)
+    stats = ppo_update(agent, opt, batch, TINY.ppo)
+    assert stats.approx_kl == pytest.approx(0.0, abs=1e-6)
+    assert stats.epochs_run == TINY.ppo.epochs  # no early stop on a zero KL
 
 
 def test_ppo_learns_to_put_gmm_mass_where_the_reward_is():
@@ -112,14 +125,25 @@ def test_ppo_learns_to_put_gmm_mass_where_the_reward_is():
     assert end > start + 1.0, (start, end)
 
 
-def test_env_reward_is_the_papers():
-    """R_t = gain - 0.05 N_a each timestep, + 240 (e^C - 1) at the end, against an Episode
-    driven by hand with the same GMM scores."""
+def test_the_reward_has_the_papers_constants_and_formula():
+    """Hand-computed: R = 1 * gain - 0.05 * N_a, + 240 (e^C - 1) at the end."""
+    paper = Reward()
+    assert (paper.gain_coef, paper.lambda_a, paper.lambda_b) == (1.0, 0.05, 240.0)
+    assert paper(0.01, 2.0, False, 0.5) == pytest.approx(-0.09, abs=1e-12)
+    assert paper(0.01, 2.0, True, 0.5) == pytest.approx(-0.09 + 155.69310497, abs=1e-6)  # 240 * (e^0.5 - 1)
+    assert Reward(2.0, 0.5, 10.0)(0.1, 1.0, True, 0.0) == pytest.approx(-0.3, abs=1e-12)  # e^0 - 1 = 0
+    assert TrainConfig("t").run.lambda_b == 240.0 and TrainConfig("t").run.lambda_a == 0.05
+
+
+def test_env_reward_uses_its_coefficients():
+    """R_t = 2 gain - 0.5 N_a each timestep, + 7 (e^C - 1) at the end (not the paper's numbers,
+    so a constant written into the env instead of its Reward fails), against an Episode driven
+    by hand with the same GMM scores."""
     from graphsparse_cli.experiments.episode import Episode
     from graphsparse_cli.train.env import GMMScores
 
     sim = make_sim_config("dense", moves=15)
-    env = PruneEnv(sim, TINY.agent, Reward(1.0, 0.05, 240.0))
+    env = PruneEnv(sim, TINY.agent, Reward(2.0, 0.5, 7.0))
     frame, _ = env.reset(seed=5)
     assert frame.shape == (250, 250, 1) and frame.dtype == np.uint8
     ref = Episode(sim, 5)
@@ -131,7 +155,7 @@ def test_env_reward_is_the_papers():
         frame, r, terminated, truncated, info = env.step(action)
         ref.prune(scorer)
         t = ref.advance()
-        want = t.gain - 0.05 * t.mean_attempts + (240.0 * (np.exp(ref.coverage) - 1.0) if ref.done else 0.0)
+        want = 2.0 * t.gain - 0.5 * t.mean_attempts + (7.0 * (np.exp(ref.coverage) - 1.0) if ref.done else 0.0)
         assert r == pytest.approx(want, abs=1e-12)
         assert np.array_equal(frame, ref.frame(state="gray"))
         assert truncated is False and terminated == ref.done and info["coverage"] == ref.coverage

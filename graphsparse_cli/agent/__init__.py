@@ -1,4 +1,4 @@
-"""The learned pruner's network (SPEC 6): ViT patch tokens -> GTrXL -> GMM actor and a critic.
+"""The learned pruner's network (docs/rules.md §6): ViT patch tokens -> GTrXL -> GMM actor and a critic.
 
 Nothing here knows about PPO; :mod:`graphsparse_cli.train` trains it and
 :mod:`graphsparse_cli.prune.learned` prunes with it.

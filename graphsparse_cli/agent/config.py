@@ -1,9 +1,10 @@
-"""The agent's architecture as a frozen, validated dataclass (SPEC 6, paper Table II)."""
+"""The agent's architecture as a frozen, validated dataclass (docs/rules.md §6, paper Table II)."""
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
+from graphsparse_cli.config import PATCH_SIZE
 from graphsparse_cli.sim.render import STATES, state_channels
 
 
@@ -18,7 +19,7 @@ def require_positive_fields(obj: object, section: str, names: tuple[str, ...]) -
 class AgentConfig:
     """Architecture of the pruning agent; the defaults are the paper's (Table II).
 
-    state : the state image, ``gray`` (one channel at the SPEC 6 levels, the authors' later
+    state : the state image, ``gray`` (one channel at the docs/rules.md §6 levels, the authors' later
         revision: the default) or ``rgb`` (three channels, their first upload; checkpoints saved
         before this field existed are ``rgb``).
     image_size, patch_size : the state is ``channels x image_size x image_size``, cut into
@@ -35,7 +36,7 @@ class AgentConfig:
 
     state: str = "gray"
     image_size: int = 250
-    patch_size: int = 25
+    patch_size: int = PATCH_SIZE
     d_model: int = 1024
     layers: int = 3
     heads: int = 8

@@ -1,4 +1,4 @@
-"""The action as a Gaussian mixture over the map (paper Methodology, "Action"; SPEC 6).
+"""The action as a Gaussian mixture over the map (paper Methodology, "Action"; docs/rules.md §6).
 
 The policy's action is a raw vector ``a`` of ``5 K`` reals, laid out per component as
 ``[mu_x, mu_y, sigma_x, sigma_y, w]``. It becomes a GMM over the normalised map ``[0, 1]^2`` by

@@ -3,7 +3,7 @@
 Split as ``encode`` (frames and memory -> features, new memory states) and the heads, so the
 memory module sits between the image and the MLPs. The policy is a diagonal Gaussian over the
 raw GMM action vector (:mod:`graphsparse_cli.agent.gmm`) with state-independent learned
-log-stds; log-prob and entropy are of that Gaussian (SPEC 6).
+log-stds; log-prob and entropy are of that Gaussian (docs/rules.md §6).
 """
 
 from __future__ import annotations

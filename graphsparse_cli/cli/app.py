@@ -15,7 +15,7 @@ from graphsparse_cli.cli import render as render_cmd
 from graphsparse_cli.cli import report as report_cmd
 from graphsparse_cli.cli import sweep as sweep_cmd
 from graphsparse_cli.cli import train as train_cmd
-from graphsparse_cli.cli.common import Abort, ClickException
+from graphsparse_cli.cli.common import Abort, TyperException
 
 app = typer.Typer(
     name="gsparse",
@@ -34,13 +34,11 @@ app.command("report")(report_cmd.report_command)
 
 def main(argv: list[str] | None = None) -> None:
     """Console entry point; raises SystemExit with the command's exit code."""
-    command = typer.main.get_command(app)
+    args = sys.argv[1:] if argv is None else argv
     try:
-        rv = command.main(args=argv, prog_name="gsparse", standalone_mode=False)
-    except ClickException as err:
+        rv = app(args=args or ["--help"], prog_name="gsparse", standalone_mode=False)  # bare gsparse: its help
+    except TyperException as err:  # ours and typer's parse errors (its click exceptions derive from it)
         message = err.format_message()
-        if not message:  # bare `gsparse`: the help was printed
-            sys.exit(0)
         print(f"gsparse: error: {message}", file=sys.stderr)
         sys.exit(err.exit_code)
     except Abort:

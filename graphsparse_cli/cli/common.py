@@ -7,20 +7,35 @@ from pathlib import Path
 from typing import Annotated, Iterator, Optional
 
 import typer
-from typer import Abort
+from typer import Abort, TyperException
 
-try:  # typer >= 0.2x vendors its own click
-    from typer._click.exceptions import ClickException, UsageError
-except ImportError:  # pragma: no cover - older typer on real click
-    from click.exceptions import ClickException, UsageError  # type: ignore[no-redef]
-
-__all__ = ["Abort", "ClickException", "UsageError"]
+__all__ = ["Abort", "CommandError", "TyperException", "UsageError"]
 
 from graphsparse_cli.config import PROFILES, Rules, SimConfig, make_rules, make_sim_config, parse_sim_sets
 from graphsparse_cli.experiments.evaluate import Executor, ExecutorError, LocalPool, available_cores
 from graphsparse_cli.experiments.ray_pool import AddressError, RayPool, check_address, ray_available
 from graphsparse_cli.experiments.results import ResultsError, prepare_output_dir
 from graphsparse_cli.prune.registry import PRUNERS
+
+#: The --pruner help text: the registry's names.
+PRUNER_HELP = f"Comma list of pruners: {', '.join(PRUNERS)}."
+
+
+class CommandError(TyperException):
+    """A command that cannot go on: one line on stderr (the message), exit code 1. A
+    :class:`typer.TyperException`, as typer's own parse errors are, so ``gsparse``'s entry point
+    reports both the same way (public API: no import from typer's vendored click)."""
+
+    exit_code = 1
+
+    def format_message(self) -> str:
+        return str(self)
+
+
+class UsageError(CommandError):
+    """Bad input (a value, a path): one line naming what is accepted, exit code 2."""
+
+    exit_code = 2
 
 
 def usage_error(message: str) -> UsageError:
@@ -77,7 +92,7 @@ def warn_rules_mismatch(label: str | None, trained: Rules | None, used: list[Rul
 
 #: ``--rules`` and ``--set`` of eval, render, sweep (and train's ``--rules``).
 RulesOption = Annotated[
-    str, typer.Option(help=f"Rule profile (SPEC v2): {', '.join(PROFILES)}; paper = the authors' later revision.")
+    str, typer.Option(help=f"Rule profile (docs/rules.md §0): {', '.join(PROFILES)}; paper = the authors' later revision.")
 ]
 SetOption = Annotated[
     Optional[list[str]],
@@ -147,7 +162,7 @@ def executor_errors() -> Iterator[None]:
     try:
         yield
     except ExecutorError as err:
-        raise ClickException(str(err)) from None
+        raise CommandError(str(err)) from None
 
 
 def build_config(

@@ -9,6 +9,7 @@ import polars as pl
 import typer
 
 from graphsparse_cli.cli.common import (
+    PRUNER_HELP,
     CheckpointOption,
     ExecutorOption,
     RayAddressOption,
@@ -30,6 +31,7 @@ from graphsparse_cli.cli.common import (
 from graphsparse_cli.config import Density
 from graphsparse_cli.experiments.evaluate import evaluate
 from graphsparse_cli.experiments.summary import format_table, summarize
+from graphsparse_cli.prune.registry import comparison_pairs
 
 DEFAULT_OUT = Path("results") / "eval"
 
@@ -45,7 +47,7 @@ def eval_command(
         Optional[int], typer.Option(help="Growth-attempt budget lambda_R of the clean rules [default: = --moves].")
     ] = None,
     episodes: Annotated[int, typer.Option(help="Episodes per pruner (episode i on world seed + i).")] = 200,
-    pruner: Annotated[str, typer.Option(help="Comma list of pruners: none, random, frontier, learned.")] = "none,random,learned",
+    pruner: Annotated[str, typer.Option(help=PRUNER_HELP)] = "none,random,learned",
     checkpoint: CheckpointOption = None,
     rules: RulesOption = "paper",
     set_: SetOption = None,
@@ -89,13 +91,12 @@ def eval_command(
         summary = summary.sort(pl.col("pruner").replace_strict(order, return_dtype=pl.Int64))
         typer.echo(format_table(summary))
         rows = pl.DataFrame(outcome.rows)
-        subjects = [p for p in ("frontier", "learned") if p in names]
-        by_base = {base: summarize(rows, baseline=base) for base in names if subjects}  # one summary per baseline
-        for subject in subjects:
-            for base in [p for p in names if p != subject and not (subject == "frontier" and p == "learned")]:
-                for r in by_base[base].filter(pl.col("pruner") == subject).iter_rows(named=True):
-                    if r["diff_pp"] is not None and r["diff_se"] is not None:
-                        d, se, n = r["diff_pp"], r["diff_se"], r["n_paired"]
-                        typer.echo(f"{subject} vs {base} (paired): {d:+.2f} +- {se:.2f} pp (SE), n = {n}")
+        pairs = comparison_pairs(names)  # the registry's: frontier and learned against the others
+        by_base = {base: summarize(rows, baseline=base) for base in dict.fromkeys(b for _, b in pairs)}  # one each
+        for subject, base in pairs:
+            for r in by_base[base].filter(pl.col("pruner") == subject).iter_rows(named=True):
+                if r["diff_pp"] is not None and r["diff_se"] is not None:
+                    d, se, n = r["diff_pp"], r["diff_se"], r["n_paired"]
+                    typer.echo(f"{subject} vs {base} (paired): {d:+.2f} +- {se:.2f} pp (SE), n = {n}")
     saved = f"{len(outcome.rows)} episodes in {out}/ (run {outcome.run_id})"
     return run_exit_code(outcome.wall_s, outcome.interrupted, saved, "rerun to start a new run")

@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from graphsparse_cli.cli.common import (
+    PRUNER_HELP,
     CheckpointOption,
     RulesOption,
     SetOption,
@@ -27,7 +28,7 @@ def render_command(
     density: Annotated[Density, typer.Option(help="Obstacle density of the world.")] = Density.dense,
     seed: Annotated[int, typer.Option(help="World seed.")] = 3,
     moves: Annotated[int, typer.Option(help="Move budget lambda_M = lambda_R.")] = 300,
-    pruner: Annotated[str, typer.Option(help="Comma list of pruners: none, random, frontier, learned.")] = "none,random",
+    pruner: Annotated[str, typer.Option(help=PRUNER_HELP)] = "none,random",
     checkpoint: CheckpointOption = None,
     rules: RulesOption = "paper",
     set_: SetOption = None,

@@ -1,4 +1,4 @@
-"""The rule ablation (SPEC v2, beyond the paper): what each implementation rule does to Table I.
+"""The rule ablation (docs/rules.md §0, beyond the paper): what each implementation rule does to Table I.
 
 Input: episode rows of ``gsparse sweep --grid ablation``, i.e. the ``paper`` profile and, per rule
 field, the profile with that one field at its ``clean`` value (rules label
@@ -13,11 +13,11 @@ from __future__ import annotations
 import numpy as np
 import polars as pl
 
+from graphsparse_cli.config import DENSITY_RANK
 from graphsparse_cli.experiments.figures import bar_chart
 
 REFERENCE = "paper"
 CELL_KEYS = ["density", "max_moves"]
-DENSITY_ORDER = {"sparse": 0, "moderate": 1, "dense": 2, "open": 3}
 
 
 def _se(col: str) -> pl.Expr:
@@ -58,7 +58,7 @@ def ablation_frame(episodes: pl.DataFrame) -> pl.DataFrame:
             pl.col("_g").mean().alias("gap_pp"), _se("_g").alias("gap_se"),
         )  # fmt: skip
         .filter(pl.col("rules") != REFERENCE)
-        .with_columns(pl.col("density").replace_strict(DENSITY_ORDER, default=9, return_dtype=pl.Int64).alias("_d"))
+        .with_columns(pl.col("density").replace_strict(DENSITY_RANK, default=9, return_dtype=pl.Int64).alias("_d"))
         .sort("rules", "_d", "max_moves")
         .drop("_d")
     )
@@ -77,7 +77,7 @@ def variant_label(rules: str) -> str:
 def ablation_markdown(frame: pl.DataFrame) -> str:
     """``ablation.md``: the reference, then one table row per variant with every cell's shifts."""
     cells = frame.select(*CELL_KEYS).unique().with_columns(
-        pl.col("density").replace_strict(DENSITY_ORDER, default=9, return_dtype=pl.Int64).alias("_d")
+        pl.col("density").replace_strict(DENSITY_RANK, default=9, return_dtype=pl.Int64).alias("_d")
     ).sort("_d", "max_moves")
     labels = [cell_label(r) for r in cells.iter_rows(named=True)]
     # paper_none / paper_gap are means over each variant's pairs: the reference line takes those
@@ -90,7 +90,7 @@ def ablation_markdown(frame: pl.DataFrame) -> str:
         "Each variant sets one rule field to its `clean` value and keeps every other rule of `paper`. "
         "Cells: pp shift against the full `paper` profile on the same world seeds (paired, +- 1 SE): "
         "`none` coverage shift / `random - none` gap shift. A shift below about 3 pp at n = 100 is within the "
-        "noise of the tree seed (SPEC 8).",
+        "noise of the tree seed (docs/rules.md §8).",
         "",
         "Full profile (`paper`): " + "; ".join(
             f"{c}: none {ref_cells[c]['paper_none']:.1f} %, random - none {ref_cells[c]['paper_gap']:+.1f} pp "
@@ -120,7 +120,7 @@ def ablation_figure(frame: pl.DataFrame, column: str, title: str) -> np.ndarray:
     """Grouped bars: one group per variant, one bar per cell, ``column`` (pp) +- its SE."""
     variants = frame["rules"].unique(maintain_order=True).to_list()
     cells = frame.select(*CELL_KEYS).unique().with_columns(
-        pl.col("density").replace_strict(DENSITY_ORDER, default=9, return_dtype=pl.Int64).alias("_d")
+        pl.col("density").replace_strict(DENSITY_RANK, default=9, return_dtype=pl.Int64).alias("_d")
     ).sort("_d", "max_moves")
     labels = [cell_label(r) for r in cells.iter_rows(named=True)]
     values = np.full((len(variants), len(labels)), np.nan)

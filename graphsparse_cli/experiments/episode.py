@@ -1,4 +1,4 @@
-"""One episode: timesteps of (prune, explore) until a budget ends it (SPEC 5).
+"""One episode: timesteps of (prune, explore) until a budget ends it (docs/rules.md §5).
 
 A *timestep* is one decision of the pruner: prune with the patch-wise rule, then run explorer
 steps until the tree is larger than it was right after pruning (normally one step). The episode
@@ -51,7 +51,7 @@ def _delete_many(tree, ids):
 @dataclass
 class TimestepInfo:
     """What the exploring half of a timestep did; ``gain`` and ``mean_attempts`` are the
-    reward's terms (SPEC 6)."""
+    reward's terms (docs/rules.md §6)."""
 
     moves: int  # explorer steps that moved
     gain: float  # fraction of free space newly observed during the timestep

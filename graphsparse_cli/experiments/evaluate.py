@@ -112,6 +112,7 @@ class LocalPool:
         for attempt in itertools.count():
             source = itertools.chain(lost, source)  # those first, then the rest of the plan
             lost = []
+            others = set(mp.active_children())  # children that are not this pool's workers
             pool = ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"), initializer=_init_worker)
             running: dict[Future, Unit] = {}
 
@@ -142,17 +143,20 @@ class LocalPool:
                         f"a worker process died mid-unit {attempt + 1} times (retries: {self.max_retries}); {RESUME_HINT}"
                     )
             finally:
-                _kill(pool)
+                _kill(pool, others)
 
 
-def _kill(pool: ProcessPoolExecutor) -> None:
-    """Stop a process pool now, its running units included (workers ignore SIGINT)."""
+def _kill(pool: ProcessPoolExecutor, others: set) -> None:
+    """Stop a process pool now, its running units included (workers ignore SIGINT). Its workers
+    are this process's children that were not there before it (``others``): found through
+    ``multiprocessing.active_children``, a public API, not the pool's private table."""
     terminate = getattr(pool, "terminate_workers", None)  # Python >= 3.14
     if terminate is not None:
         terminate()
         return
-    for process in list((getattr(pool, "_processes", None) or {}).values()):
-        process.terminate()
+    for process in mp.active_children():
+        if process not in others:
+            process.terminate()
     pool.shutdown(wait=True, cancel_futures=True)
 
 

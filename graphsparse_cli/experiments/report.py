@@ -38,11 +38,13 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 import graphsparse_cli
+from graphsparse_cli.config import DENSITY_ORDER, DENSITY_RANK
 from graphsparse_cli.experiments import figures
 from graphsparse_cli.experiments.ablation import ablation_figure, ablation_frame, ablation_markdown
 from graphsparse_cli.experiments.render import write_png
 from graphsparse_cli.experiments.results import ResultsError, prepare_output_dir, write_bytes_new
 from graphsparse_cli.experiments.summary import CONFIG_KEYS, base_pruner, label_checkpoints, summarize
+from graphsparse_cli.prune.registry import PRUNERS, comparison_pairs
 
 #: The paper's Table I: final explored area (%), (mean, std), by pruner and (density, lambda_M).
 PAPER_TABLE1: dict[str, dict[tuple[str, int], tuple[float, float]]] = {
@@ -74,11 +76,12 @@ PAPER_PRUNE_FRAC = 0.96
 PAPER_N = {100: 500, 1000: 100, 2000: 100}
 
 BASELINE = "none"
-PRUNER_ORDER = ("none", "random", "frontier", "learned")
-DENSITY_ORDER = ("sparse", "moderate", "dense")
-PRUNER_COLORS: dict[str, figures.Color] = {
-    "none": (70, 70, 70), "random": (14, 127, 255), "frontier": (44, 160, 44), "learned": (180, 119, 31),
-}  # fmt: skip
+PRUNER_ORDER = tuple(PRUNERS)
+PRUNER_COLORS: dict[str, figures.Color] = {name: spec.color for name, spec in PRUNERS.items()}
+#: Colours (BGR) for pruners the registry does not know and for further checkpoint arms.
+EXTRA_COLORS: tuple[figures.Color, ...] = (
+    (189, 103, 148), (75, 86, 140), (194, 119, 227), (34, 189, 188), (207, 190, 23), (127, 127, 127),
+)  # fmt: skip
 MIN_EPISODES = 2  # a std (and an SE) needs two episodes
 
 EPISODE_REQUIRED = [
@@ -210,6 +213,18 @@ def ordered_pruners(seen: list[str]) -> list[str]:
     return sorted(set(names), key=lambda p: (rank.get(base_pruner(p), len(rank)), p))
 
 
+def pruner_colors(seen: list[str]) -> dict[str, figures.Color]:
+    """A distinct colour for every pruner in ``seen``, the same in every figure: the registry's
+    for its names, a pruner's colour for its first checkpoint arm (``learned@a``), the next
+    unused extra colour for later arms and unknown pruners."""
+    out: dict[str, figures.Color] = {}
+    for p in ordered_pruners(seen):
+        own = PRUNER_COLORS.get(p, PRUNER_COLORS.get(base_pruner(p)))
+        free = [c for c in (own, *EXTRA_COLORS) if c is not None and c not in out.values()]
+        out[p] = free[0] if free else EXTRA_COLORS[len(out) % len(EXTRA_COLORS)]
+    return out
+
+
 def config_frame(episodes: pl.DataFrame) -> pl.DataFrame:
     """One row per config (the :data:`CONFIG_KEYS` values), sorted, with a ``config`` label column.
 
@@ -218,9 +233,8 @@ def config_frame(episodes: pl.DataFrame) -> pl.DataFrame:
     vary between the dataset's configs.
     """
     configs = with_rules(episodes).select(CONFIG_KEYS).unique()
-    rank = {d: i for i, d in enumerate(DENSITY_ORDER)}
     configs = configs.with_columns(
-        pl.col("density").replace_strict(rank, default=len(rank), return_dtype=pl.Int64).alias("_rank")
+        pl.col("density").replace_strict(DENSITY_RANK, default=len(DENSITY_RANK), return_dtype=pl.Int64).alias("_rank")
     ).sort(["rules", "_rank", "density", "max_moves", "max_growth_attempts", "prune_frac", "time_limit_s"], nulls_last=False)
     varies = {k: configs[k].n_unique() > 1 for k in ("rules", "prune_frac", "time_limit_s")}
     varies["max_growth_attempts"] = bool((configs["max_growth_attempts"] != configs["max_moves"]).any())
@@ -380,7 +394,7 @@ def figure3(table: pl.DataFrame) -> np.ndarray | None:
     return figures.bar_chart(
         [figure_label(c) for c in configs], series, values, errors,
         title=title, subtitle=subtitle, y_label="difference from none (pp)",
-        colors=[PRUNER_COLORS.get(p, figures.PALETTE[i % 5]) for i, p in enumerate(series)],
+        colors=[pruner_colors(series)[p] for p in series],
         size=(max(900, min(1200, 160 + 110 * len(configs))), 620),
     )  # fmt: skip
 
@@ -455,8 +469,8 @@ def with_config_order(frame: pl.DataFrame, configs: pl.DataFrame) -> pl.DataFram
     return frame.join(configs.select([*CONFIG_KEYS, "config"]).with_row_index("_c"), on=CONFIG_KEYS, nulls_equal=True)
 
 
-#: (pruner, baseline) pairs of the paired-differences table, when both have rows.
-PAIRS = (("frontier", "none"), ("frontier", "random"), ("learned", "none"), ("learned", "random"), ("learned", "frontier"))
+#: (pruner, baseline) pairs of the paired-differences table, when both have rows (the registry's).
+PAIRS = tuple(comparison_pairs())
 
 
 def pairs_frame(episodes: pl.DataFrame, configs: pl.DataFrame) -> pl.DataFrame:
@@ -541,7 +555,9 @@ def graph_size_curves(traces: pl.DataFrame, episodes: pl.DataFrame, bins: int = 
     episode_keys = CONFIG_KEYS + ["pruner", "run_id", "episode", "seed"]
     keyed = (
         traces.select(TRACE_JOIN + ["moves", "nodes"])
-        .join(episodes.select(TRACE_JOIN + ["_arm"] + [k for k in CONFIG_KEYS if k not in TRACE_JOIN]), on=TRACE_JOIN, how="inner")
+        .join(
+            episodes.select(TRACE_JOIN + ["_arm"] + [k for k in CONFIG_KEYS if k not in TRACE_JOIN]), on=TRACE_JOIN, how="inner"
+        )
         .drop("pruner")
         .rename({"_arm": "pruner"})
     )
@@ -573,16 +589,16 @@ def graph_size_curves(traces: pl.DataFrame, episodes: pl.DataFrame, bins: int = 
 def graph_size_figure(curves: pl.DataFrame, configs: pl.DataFrame, pruners: list[str]) -> np.ndarray:
     """A grid of small line plots, one per config, one line per pruner, with a shared legend."""
     present = [p for p in pruners if p in set(curves["pruner"].to_list())]
+    colors = pruner_colors(present)
     panels = []
     for i_cfg, cfg in enumerate(configs.iter_rows(named=True)):
         key = configs.slice(i_cfg, 1).select(CONFIG_KEYS)
         mine = curves.join(key, on=CONFIG_KEYS, how="semi", nulls_equal=True)
         series = []
-        for i, p in enumerate(present):
+        for p in present:
             rows = mine.filter(pl.col("pruner") == p)
             if rows.height:
-                color = PRUNER_COLORS.get(p, figures.PALETTE[i % len(figures.PALETTE)])
-                series.append(figures.Series(p, rows["move_bin"].to_numpy(), rows["nodes"].to_numpy(), color))
+                series.append(figures.Series(p, rows["move_bin"].to_numpy(), rows["nodes"].to_numpy(), colors[p]))
         title = cfg["config"] + ("" if series else " (no trace rows)")
         panels.append(
             figures.line_plot(
@@ -590,7 +606,7 @@ def graph_size_figure(curves: pl.DataFrame, configs: pl.DataFrame, pruners: list
                 legend=False, font=0.8, x_range=(0.0, float(cfg["max_moves"])),
             )
         )  # fmt: skip
-    legend = [(p, PRUNER_COLORS.get(p, figures.PALETTE[i % len(figures.PALETTE)])) for i, p in enumerate(present)]
+    legend = [(p, colors[p]) for p in present]
     title = "Graph size over the episode: mean alive nodes vs moves made"
     return figures.panel_grid(panels, cols=3, title=title, legend=legend)
 
@@ -710,7 +726,7 @@ def report_markdown(
         f"{m['cores']} logical cores, {m['os']}, Python {m['python']}.",
         f"- Package version: report by graphsparse-cli {graphsparse_cli.__version__}; rows written by {versions}.",
         f"- Checkpoints: {checkpoints_text(episodes)}.",
-        f"- Rules: {', '.join(sorted(episodes['rules'].unique().to_list()))} (SPEC v2; `paper` is the default). "
+        f"- Rules: {', '.join(sorted(episodes['rules'].unique().to_list()))} (docs/rules.md §0; `paper` is the default). "
         + rules_of_checkpoints(episodes),
         f"- Wall-clock limit: {time_limit_text(episodes)}.",
         f"- Episodes per cell: n = {n_cells.min()} to {n_cells.max()} (each cell below gives its n); "

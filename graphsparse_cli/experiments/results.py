@@ -29,12 +29,10 @@ import pyarrow.parquet as pq
 
 def _rule_columns() -> list[tuple[str, pa.DataType, str]]:
     """One column per rule field (``rule_<field>``), typed as the field."""
-    from dataclasses import fields
+    from graphsparse_cli.config import rule_types
 
-    from graphsparse_cli.config import Rules
-
-    kinds = {"bool": pa.bool_(), "int": pa.int64(), "float": pa.float64(), "str": pa.string()}
-    return [(f"rule_{f.name}", kinds[str(f.type)], f"rule field {f.name} (SPEC v2)") for f in fields(Rules)]
+    kinds = {bool: pa.bool_(), int: pa.int64(), float: pa.float64(), str: pa.string()}
+    return [(f"rule_{name}", kinds[kind], f"rule field {name} (docs/rules.md)") for name, kind in rule_types().items()]
 
 
 #: (column, type, meaning). The README's schema section is generated from these lists.

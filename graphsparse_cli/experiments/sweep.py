@@ -12,7 +12,7 @@ finishes exactly the rest. The config hash covers every simulation setting (budg
 fraction, time limit), so changing any of them starts new cells instead of mixing them. A lock
 file keeps a second sweep out of a folder while one is writing to it.
 
-Grids (SPEC 7):
+Grids (docs/rules.md §7):
 
 - ``table1``: sparse / moderate / dense at 100 moves with n = 500, dense at 1000 and 2000 moves
   with n = 100; pruners none, random, frontier, learned.

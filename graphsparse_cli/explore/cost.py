@@ -1,4 +1,4 @@
-"""A cost model of the authors' explorer step, to emulate their 30 s timeout (SPEC 5, issue 9).
+"""A cost model of the authors' explorer step, to emulate their 30 s timeout (docs/rules.md §5, issue 9).
 
 Their step (``rrt_fast::RrtInc::step``) ends the episode when it has run more than 30 s, or when
 the episode's finished steps add up to more than 30 whole seconds (each step's time truncated to

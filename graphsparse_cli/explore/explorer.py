@@ -1,4 +1,4 @@
-"""The frontier explorer over the global RRT (SPEC 4).
+"""The frontier explorer over the global RRT (docs/rules.md §4).
 
 One explorer step ("move"):
 
@@ -12,9 +12,9 @@ One explorer step ("move"):
    farthest path node still in line of sight (corner cutting);
 4. travel in 1 px sub-steps, sensing after each; stop early when a newly known obstacle blocks
    the remaining line, or on collision (back off 2 px); then invalidate the nodes the map updates
-   of the move made invalid (SPEC 3), so that the tree a pruner sees is always valid.
+   of the move made invalid (docs/rules.md §3), so that the tree a pruner sees is always valid.
 
-Our rules where SPEC is silent: the robot's tree node (start of a fallback path, protected from
+Our rules where the paper and the authors' code are silent: the robot's tree node (start of a fallback path, protected from
 pruning) is the alive node nearest to the robot; a move that runs out of the episode's growth
 attempts while searching ends without moving and is not counted.
 """
@@ -49,7 +49,7 @@ from graphsparse_cli.sim.world import STREAM_TREE, World, episode_streams
 
 # Travel outcomes.
 ARRIVED, BLOCKED, COLLIDED, WEDGED = 0, 1, 2, 3
-#: The authors' travel (SPEC 4 [paper]): unit steps per try, the wiggle angle step, the
+#: The authors' travel (docs/rules.md §4, paper rules): unit steps per try, the wiggle angle step, the
 #: corridor re-check period (their VIEW_DIST - 4), arrival tolerance, re-anchoring radius.
 TRY_STEPS, WIGGLE_DEG, RECHECK_EVERY, ARRIVAL_PX, ANCHOR_PX = 3, 15, 17, 1.5, 30.0
 N_SCAN_TURNS = 10
@@ -140,7 +140,7 @@ def _ground_obstacle(flags, x, y):
 
 @njit(cache=True)
 def travel_authors(km, robot, fx, fy, tx, ty, walk_off):
-    """The authors' ``goto`` (SPEC 4 [paper]) from node geometry (fx, fy) to (tx, ty); mutates
+    """The authors' ``goto`` (docs/rules.md §4, paper rules) from node geometry (fx, fy) to (tx, ty); mutates
     ``robot``; returns ARRIVED (the loop ran out), BLOCKED or WEDGED.
 
     Heading theta and distance r come from (fx, fy). round(r) iterations of: a try of
@@ -266,7 +266,7 @@ def _half_path(tree, flags, mode, start, buf):
 
 @njit(cache=True)
 def authors_fallback_path(tree, flags, mode, a, b, out):
-    """The authors' fallback path from node ``a`` to node ``b`` (SPEC 4 [paper], their
+    """The authors' fallback path from node ``a`` to node ``b`` (docs/rules.md §4, paper rules, their
     ``RrtInc::step``): both half paths to the root (:func:`_half_path`), read root first, are
     joined after their last common entry (compared up to the first difference; the root at
     least, since the kept nodes of the two walks rarely coincide), so the robot mostly travels
@@ -392,7 +392,7 @@ class Explorer:
             return int(self.node)
         return int(rrt.nearest(self.tree, self.robot[R_X], self.robot[R_Y]))
 
-    # -- the steps of SPEC 4 ------------------------------------------------------------------
+    # -- the steps of docs/rules.md §4 ----------------------------------------------------------
     def grow(self, k: int, check_reach: bool = True) -> int:
         self.tree = rrt.reserve(self.tree, k)
         cfg = self.config.tree
@@ -403,7 +403,7 @@ class Explorer:
         return int(rrt.invalidate(self.tree, self.km, float(rules.node_clearance), rules.invalidation == "subtree"))
 
     def _reanchor(self) -> None:
-        """SPEC 4.2 [paper]: an off-tree robot joins the tree under the nearest node < 30 px away
+        """docs/rules.md §4, paper rules: an off-tree robot joins the tree under the nearest node < 30 px away
         with a clear corridor. Our rule: only inside the map (the grid index holds no node
         outside it); outside, the robot stays off the tree until it walks back."""
         if self.node != rrt.NONE and self.tree.alive[self.node]:
@@ -447,7 +447,8 @@ class Explorer:
         ))  # fmt: skip
 
     def _search_newest(self, fx: float, fy: float, exclude: int) -> int:
-        return int(rrt.newest_visible_frontier(self.tree, self.km.flags, self.km.mode, fx, fy, exclude, self.rules.visited_exclusion))
+        km = self.km
+        return int(rrt.newest_visible_frontier(self.tree, km.flags, km.mode, fx, fy, exclude, self.rules.visited_exclusion))
 
     def _move_authors(self, fx: float, fy: float, tx: float, ty: float) -> int:
         return int(travel_authors(self.km, self.robot, fx, fy, tx, ty, self.rules.walk_off))
@@ -509,7 +510,7 @@ class Explorer:
         return attempts >= ep.giveup_attempts and self.counter + 1 + attempts >= ep.max_moves
 
     def step(self) -> MoveResult:
-        """One explorer step (SPEC 4), priced by the authors' cost model on the way."""
+        """One explorer step (docs/rules.md §4), priced by the authors' cost model on the way."""
         meta = self.tree.meta
         tries, failures = int(meta[rrt.M_TRIES]), int(meta[rrt.M_GROWTH_FAILURES])
         result = self._step()
@@ -558,6 +559,6 @@ class Explorer:
             self.growth_attempts += 1
         self.moves += 1
         self.counter += 1 + attempts
-        # SPEC 3: invalidate after every map update, so the pruner never sees invalid nodes.
+        # docs/rules.md §3: invalidate after every map update, so the pruner never sees invalid nodes.
         invalidated += self.invalidate()
         return MoveResult(True, attempts, int(outcome), fallback, invalidated)

@@ -1,4 +1,4 @@
-"""The global RRT of the explorer (SPEC 3) as a structure of arrays with a uniform-grid index.
+"""The global RRT of the explorer (docs/rules.md §3) as a structure of arrays with a uniform-grid index.
 
 Node ``i`` is row ``i`` of every per-node array; ids are never reused, so an id is also the
 node's birth order (newest = highest id). The root is node 0 and is never deleted. Children are
@@ -76,7 +76,7 @@ class Tree(NamedTuple):
     path : int32[2 * cap]        a path's node ids: :func:`tree_path` (at most cap) and the
                                  authors' fallback path (two half paths, at most cap each)
     stamp : int32[cap]           scratch marks for path search
-    visited : uint8[cap]         1 on nodes the robot ended a move on (SPEC 4 [paper])
+    visited : uint8[cap]         1 on nodes the robot ended a move on (docs/rules.md §4, paper rules)
     meta : int64[N_META]         counters, see the M_* indices
     params : float64[5]          cell size, edge-length upper bound, map width, map height,
                                  bounds rule (1: the authors', samples in [0, W) and nodes
@@ -511,7 +511,7 @@ def _nearest(cell_count, cell_ids, cell_xy, pyramid, stack, g, levels, cs, qx, q
 
 @njit(cache=True)
 def grow(tree, flags, rng, k, step, max_tries, check_reach=True):
-    """Grow ``k`` nodes (SPEC 3); returns how many hit the ``max_tries`` bound instead.
+    """Grow ``k`` nodes (docs/rules.md §3); returns how many hit the ``max_tries`` bound instead.
 
     One try: sample a point uniformly over the map, find the nearest alive node, place a node
     ``step`` px from it toward the sample; accept if it lies inside the map and its pixel has no
@@ -606,7 +606,7 @@ def grow(tree, flags, rng, k, step, max_tries, check_reach=True):
 
 @njit(cache=True)
 def node_invalid(tree, flags, mode, i):
-    """SPEC 3 invalidation test: known obstacle within the clearance, or parent edge blocked
+    """docs/rules.md §3 invalidation test: known obstacle within the clearance, or parent edge blocked
     (the corridor rule of ``mode``, km.mode)."""
     x = tree.xy[i, 0]
     y = tree.xy[i, 1]
@@ -662,7 +662,7 @@ def invalidate(tree, km, clearance, subtree):
     Candidates are the nodes of the cells within ``max(clearance, edge bound + 2)`` px (+ pixel
     rounding) of an obstacle made known since the last call, plus every node whose parent edge
     changed by re-parenting (the dirty list). ``subtree``: an invalid node goes with its whole
-    subtree (SPEC 3 [paper]); otherwise its children are re-parented and checked in turn. On
+    subtree (docs/rules.md §3, paper rules); otherwise its children are re-parented and checked in turn. On
     return no alive node violates the rule. Consumes ``km.new_obstacles``.
     """
     flags = km.flags
@@ -728,7 +728,7 @@ def invalidate(tree, km, clearance, subtree):
 
 @njit(cache=True)
 def is_frontier(tree, flags, i):
-    """A frontier node has no observed free pixel within the frontier radius (SPEC 3)."""
+    """A frontier node has no observed free pixel within the frontier radius (docs/rules.md §3)."""
     return not flags[node_pixel(tree.xy[i, 1], flags.shape[0]), node_pixel(tree.xy[i, 0], flags.shape[1])] & NEAR_FREE
 
 
@@ -804,7 +804,7 @@ def hash_priority(i, salt):
 def hashed_visible_frontier(tree, flags, mode, rx, ry, robot_node, skip_visited, salt):
     """The first frontier node in the hash order (:func:`hash_priority` with the episode's
     ``salt``, uint64) that is a candidate and has a clear corridor; NONE if none. Emulates the
-    authors' iteration over a hash map (SPEC 4 [paper]); O(F log F) in the frontier size F."""
+    authors' iteration over a hash map (docs/rules.md §4, paper rules); O(F log F) in the frontier size F."""
     n = compact_frontier(tree, flags)
     if n == 0:
         return NONE
@@ -851,7 +851,7 @@ def nearest_frontier(tree: "Tree", flags: np.ndarray, rx: float, ry: float) -> i
 @njit(cache=True)
 def anchor_node(tree, flags, mode, rx, ry, radius):
     """The node nearest to (rx, ry) at distance < ``radius`` with a clear corridor to it (the
-    authors' re-anchoring, SPEC 4 [paper]); NONE if none. Scans the grid cells in range."""
+    authors' re-anchoring, docs/rules.md §4, paper rules); NONE if none. Scans the grid cells in range."""
     g = tree.meta[M_GRID]
     cs = tree.params[P_CELL]
     cr = int(math.ceil(radius / cs))

@@ -1,4 +1,4 @@
-"""The pruner interface and the patch-wise retention rule shared by every pruner (SPEC 5).
+"""The pruner interface and the patch-wise retention rule shared by every pruner (docs/rules.md §5).
 
 A pruner only *scores*: it returns a retention score for every prunable node. Which nodes go is
 decided here, identically for all pruners:
@@ -120,7 +120,7 @@ class RandomPruner(Pruner):
 
 
 def prune_budget(size_now: int, size_after_last_prune: int, prune_frac: float, prunable: int) -> int:
-    """``floor(lambda_f * growth)`` since the last prune, within ``[0, prunable]`` (SPEC 5)."""
+    """``floor(lambda_f * growth)`` since the last prune, within ``[0, prunable]`` (docs/rules.md §5)."""
     growth = size_now - size_after_last_prune
     if growth <= 0 or prune_frac <= 0.0:
         return 0

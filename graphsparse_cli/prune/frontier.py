@@ -2,14 +2,14 @@
 
 Neither the paper nor the authors' code has one; it is what the headroom study
 (``benchmarks/bench_headroom.py``, README "Headroom under the paper rules") found best among
-rules with no learned parameter. Under the patch-wise rule (SPEC 5) a pruner only chooses
+rules with no learned parameter. Under the patch-wise rule (docs/rules.md §5) a pruner only chooses
 *which* nodes of a patch go, so the score ranks nodes inside a patch:
 
 1. **frontier**: the node's unknown pixels, counted in the (2 r + 1)^2 box around its pixel
    (r = 4 px; outside the map counts as known). A node poking into unknown space is where the
    next frontier target and the next growth come from.
 2. **guard** (``guard=True``, on): a node is kept first (score + ``GUARD``) when deleting it
-   would re-parent a child across a known obstacle (the corridor test of SPEC 3 between the
+   would re-parent a child across a known obstacle (the corridor test of docs/rules.md §3 between the
    node's parent and the child): the explorer would invalidate that child, with its subtree under
    the ``subtree`` rule, at its next step. The test takes one deletion at a time (the node's
    own parent), as if the node went alone; a parent pruned in the same timestep is not foreseen.

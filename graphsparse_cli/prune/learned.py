@@ -1,4 +1,4 @@
-"""The learned pruner (SPEC 6): the trained agent's GMM, scored at each node.
+"""The learned pruner (docs/rules.md §6): the trained agent's GMM, scored at each node.
 
 At every pruning decision the agent reads the rendered state, its GTrXL memory of this episode's
 earlier timesteps (emptied by :meth:`reset`), and outputs GMM parameters; the retention score of

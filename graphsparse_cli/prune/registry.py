@@ -1,12 +1,35 @@
-"""The pruner registry: name -> factory. It sits above the pruners (``base`` never imports the
-learned pruner), so the layers point one way: base <- learned <- registry <- experiments."""
+"""The pruner registry: name -> what the tool knows of that pruner (how to build it, its colour
+in figures, which paired differences are reported for it). It sits above the pruners (``base``
+never imports the learned pruner), so the layers point one way: base <- learned <- registry <-
+experiments. A new pruner is one entry here; the CLI, the sweeps, the eval summary and every
+report table and figure read it.
+"""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Callable
 
 from graphsparse_cli.prune.base import NonePruner, Pruner, RandomPruner
 from graphsparse_cli.prune.frontier import FrontierPruner
+
+#: A colour in figures, (B, G, R) as OpenCV draws.
+Color = tuple[int, int, int]
+
+
+@dataclass(frozen=True)
+class PrunerSpec:
+    """One registered pruner.
+
+    build : checkpoint (or None) -> a fresh pruner; only ``learned`` reads the checkpoint.
+    color : its colour in every figure.
+    compare_with : the pruners it is paired against, besides the table's baseline (``none``),
+        in ``gsparse eval``'s summary and the report's paired-differences table.
+    """
+
+    build: Callable[[str | None], Pruner]
+    color: Color
+    compare_with: tuple[str, ...] = ()
 
 
 def _learned(checkpoint: str | None) -> Pruner:
@@ -16,13 +39,20 @@ def _learned(checkpoint: str | None) -> Pruner:
     return LearnedPruner(checkpoint)
 
 
-#: name -> factory taking the checkpoint (only ``learned`` reads it).
-PRUNERS: dict[str, Callable[[str | None], Pruner]] = {
-    "none": lambda checkpoint=None: NonePruner(),
-    "random": lambda checkpoint=None: RandomPruner(),
-    "frontier": lambda checkpoint=None: FrontierPruner(),
-    "learned": _learned,
+#: name -> spec, in the order of every table and legend.
+PRUNERS: dict[str, PrunerSpec] = {
+    "none": PrunerSpec(lambda checkpoint=None: NonePruner(), (70, 70, 70)),
+    "random": PrunerSpec(lambda checkpoint=None: RandomPruner(), (14, 127, 255)),
+    "frontier": PrunerSpec(lambda checkpoint=None: FrontierPruner(), (44, 160, 44), ("none", "random")),
+    "learned": PrunerSpec(_learned, (180, 119, 31), ("none", "random", "frontier")),
 }
+
+
+def comparison_pairs(names: list[str] | None = None) -> list[tuple[str, str]]:
+    """(pruner, baseline) pairs whose paired difference is reported, in registry order; with
+    ``names``, only pairs of which both are among them."""
+    pairs = [(p, b) for p, spec in PRUNERS.items() for b in spec.compare_with]
+    return [(p, b) for p, b in pairs if names is None or (p in names and b in names)]
 
 
 def make_pruner(name: str, checkpoint: str | None = None) -> Pruner:
@@ -30,6 +60,4 @@ def make_pruner(name: str, checkpoint: str | None = None) -> Pruner:
     (None or ``shipped:<file>`` = the checkpoint shipped in the package)."""
     if name not in PRUNERS:
         raise ValueError(f"unknown pruner {name!r}; accepted: {', '.join(PRUNERS)}")
-    return PRUNERS[name](checkpoint)
-
-
+    return PRUNERS[name].build(checkpoint)

@@ -1,18 +1,18 @@
-"""The robot's known map, field-of-view sensing and collisions (SPEC 2).
+"""The robot's known map, field-of-view sensing and collisions (docs/rules.md §2).
 
 All map state lives in one ``uint8[H, W]`` array of bit flags, indexed ``[y, x]``. Besides the
 ground truth and what is known, it carries the dilated masks that the tree needs, kept up to date
 incrementally whenever a pixel becomes known, so that every tree rule is one lookup:
 
-- ``NEAR_OBSTACLE``: a known obstacle within the node clearance (rules: 2 or 5 px; SPEC 3, invalidation)
-- ``NEAR_EXPLORED``: an observed free pixel within ``explored_reach`` (7) px (SPEC 3 (c))
+- ``NEAR_OBSTACLE``: a known obstacle within the node clearance (rules: 2 or 5 px; docs/rules.md §3, invalidation)
+- ``NEAR_EXPLORED``: an observed free pixel within ``explored_reach`` (7) px (docs/rules.md §3)
 - ``NEAR_FREE``: an observed free pixel within ``frontier_radius`` (2) px (not a frontier)
 - ``CORRIDOR``: a known obstacle within 1 px, i.e. inside a 2 px wide corridor (line of sight)
 
 Distances are Euclidean between pixel centres; a continuous position belongs to the pixel
 ``floor(v + 0.5)`` in each axis.
 
-Sensing (our rule where SPEC 2 allows): every pixel of the 21 px / 120 degree cone gets its own
+Sensing (our rule where docs/rules.md §2 allows): every pixel of the 21 px / 120 degree cone gets its own
 integer (Bresenham) ray from the robot's pixel. A ray whose cells before its target are all free
 observes the target: free -> observed free, obstacle -> known obstacle. A ray that meets an
 obstacle first marks that first obstacle pixel known and observes nothing behind it. Pixels
@@ -47,7 +47,7 @@ N_MODES = 3
 RAY_BRESENHAM, RAY_AUTHORS = 0, 1
 CORRIDOR_2PX, CORRIDOR_AUTHORS = 0, 1
 
-#: The touch rule's offsets (SPEC 2 [paper]): an obstacle pixel here from an observed free
+#: The touch rule's offsets (docs/rules.md §2, paper rules): an obstacle pixel here from an observed free
 #: pixel becomes known: the 8 neighbours and 2 and 3 px along each axis.
 TOUCH_OFFSETS = np.array(
     [(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if dx or dy]
@@ -440,7 +440,7 @@ def authors_line_blocked(flags, bit, ax, ay, bx, by, width2):
 
 @njit(cache=True)
 def corridor_blocked(flags, mode, x0, y0, x1, y1):
-    """The corridor test of SPEC 3 / 4 under the corridor rule ``mode`` (km.mode): the 2 px
+    """The corridor test of docs/rules.md §3 / 4 under the corridor rule ``mode`` (km.mode): the 2 px
     corridor (:func:`segment_blocked`) or the authors' line of width 2 between the rounded
     pixels (their ``Node::pnt32``), blocked by known obstacles."""
     if mode[MODE_CORRIDOR] == CORRIDOR_AUTHORS:
@@ -455,7 +455,7 @@ def _cast_authors(
     flags, counters, new_obstacles, clearance, corridor, reach, frontier, touch,
     radius, half_angle, fov_out, x, y, heading, mark, write_fov,
 ):  # fmt: skip
-    """Sensing with the authors' rules (SPEC 2 [paper]): the cone is their ``fov``: the pixels of
+    """Sensing with the authors' rules (docs/rules.md §2, paper rules): the cone is their ``fov``: the pixels of
     the lopsided disk of ``radius`` around the truncated robot pixel that lie within ``radius``
     of the continuous position and within the half angle of the heading; a cone pixel is
     observed when their line (width 1) from the truncated robot pixel to it holds no obstacle

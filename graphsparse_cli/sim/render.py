@@ -1,11 +1,11 @@
-"""Frames: the known map with the graph drawn over it (SPEC 6 colours).
+"""Frames: the known map with the graph drawn over it (docs/rules.md §6 colours).
 
 One renderer serves both the learned pruner's state and what people look at (PNG panels, MP4).
 The frame is ``uint8[H, W, 3]`` in RGB: unknown black, observed free gray, known obstacle
 magenta, the current field of view yellow, tree edges and nodes blue, the robot red (a disk of
 radius 2 px, drawn last). The agent's state of the authors' later revision is one grayscale
 channel, ``uint8[H, W, 1]`` (``state="gray"``): unknown 0, edge 40, node 80, explored 120, field
-of view 160, known obstacle 200, robot 255 (SPEC 6); one kernel draws both through a palette.
+of view 160, known obstacle 200, robot 255 (docs/rules.md §6); one kernel draws both through a palette.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ ROBOT = (255, 0, 0)
 ROBOT_RADIUS = 2
 
 
-#: The grayscale state of the authors' later revision (SPEC 6), one channel.
+#: The grayscale state of the authors' later revision (docs/rules.md §6), one channel.
 GRAY_UNKNOWN, GRAY_EDGE, GRAY_NODE, GRAY_FREE, GRAY_FOV, GRAY_OBSTACLE, GRAY_ROBOT = 0, 40, 80, 120, 160, 200, 255
 GRAY_LEVELS = (GRAY_UNKNOWN, GRAY_EDGE, GRAY_NODE, GRAY_FREE, GRAY_FOV, GRAY_OBSTACLE, GRAY_ROBOT)
 
@@ -40,7 +40,7 @@ STATES = tuple(PALETTES)
 
 
 def state_channels(state: str) -> int:
-    """Channels of a state format: 3 for ``rgb`` (the first upload), 1 for ``gray`` (SPEC 6)."""
+    """Channels of a state format: 3 for ``rgb`` (the first upload), 1 for ``gray`` (docs/rules.md §6)."""
     if state not in PALETTES:
         raise ValueError(f"unknown state format {state!r}; accepted: {', '.join(STATES)}")
     return PALETTES[state].shape[1]
@@ -109,7 +109,7 @@ def render_frame(
     robot_xy: tuple[float, float], heading: float, out: np.ndarray | None = None, state: str = "rgb",
 ) -> np.ndarray:
     """Render the known map, the graph and the robot into ``out``: uint8[H, W, 3] in RGB, or
-    uint8[H, W, 1] in the grayscale levels of SPEC 6 with ``state="gray"``.
+    uint8[H, W, 1] in the grayscale levels of docs/rules.md §6 with ``state="gray"``.
 
     The graph comes as arrays (the renderer knows no tree type): ``node_xy`` float64[cap, 2]
     and ``node_parent`` int32[cap] indexed by node id (-1: no parent), ``node_ids`` int32[n] the

@@ -1,4 +1,4 @@
-"""Seeded worlds: rectangles and spicy thin walls (SPEC 1).
+"""Seeded worlds: rectangles and spicy thin walls (docs/rules.md §1).
 
 A world is a pure function of one integer seed and a :class:`WorldConfig`. The seed is split with
 ``numpy.random.SeedSequence`` into independent streams, so the world, the start, the RRT samples
@@ -59,7 +59,7 @@ class World:
 
 
 def make_world(seed: int, config: WorldConfig | None = None, rules: Rules | None = None) -> World:
-    """Generate the world of ``seed`` (SPEC 1) under ``rules`` (its start rule and clearing).
+    """Generate the world of ``seed`` (docs/rules.md §1) under ``rules`` (its start rule and clearing).
 
     Rectangle classes (low / mid / high): a uniform integer count in the class's inclusive range,
     top-left corners uniform in ``[corner_min, size)^2``, widths and heights uniform integers in
@@ -108,7 +108,7 @@ def wall_length(u: float) -> int:
 
 
 def spicy_walls(rng: np.random.Generator, config: WorldConfig) -> tuple[np.ndarray, np.ndarray]:
-    """The ``dense`` (authors' "spicy") world of SPEC 1: thin walls, then a closing.
+    """The ``dense`` (authors' "spicy") world of docs/rules.md §1: thin walls, then a closing.
 
     Each wall is horizontal or vertical (p = 1/2), ``wall_thickness`` (2) px thick and
     :func:`wall_length` long, its top-left corner uniform over ``[0, size - w) x [0, size - h)``.

@@ -1,4 +1,4 @@
-"""Training configuration: PPO hyperparameters, the run, and the presets (SPEC 6, Table II).
+"""Training configuration: PPO hyperparameters, the run, and the presets (docs/rules.md §6, Table II).
 
 Presets
 -------
@@ -15,7 +15,7 @@ Presets
 
 Every field can be overridden from a TOML file (sections ``[agent]``, ``[ppo]``, ``[run]``,
 ``[sim]``) and then from ``--set section.field=value``; the resolved config is saved with the
-run. ``[sim]`` holds the simulation rules (SPEC v2, :class:`graphsparse_cli.config.Rules`): the
+run. ``[sim]`` holds the simulation rules (docs/rules.md §0, :class:`graphsparse_cli.config.Rules`): the
 ``paper`` profile by default (``gsparse train --rules clean`` for the v1 rules). A saved config
 without it comes from before the profiles existed, when every run used the ``clean`` rules.
 """
@@ -30,11 +30,12 @@ from pathlib import Path
 
 from graphsparse_cli.agent.config import AgentConfig, require_positive_fields
 from graphsparse_cli.config import PROFILES, Density, Rules
+from graphsparse_cli.train.reward import Reward
 
 
 @dataclass(frozen=True)
 class PPOConfig:
-    """PPO + GAE; defaults are Table II and the authors' extras (SPEC 6)."""
+    """PPO + GAE; defaults are Table II and the authors' extras (docs/rules.md §6)."""
 
     learning_rate: float = 1e-4
     anneal_lr: bool = True
@@ -71,7 +72,7 @@ class PPOConfig:
 class RunConfig:
     """The training run: data, budget, reward and bookkeeping.
 
-    Training worlds are drawn at random (from ``seed``) in ``[TRAIN_SEED_BASE, 2^62)``; the
+    Training worlds are drawn at random (from ``seed``) in ``[TRAIN_SEED_BASE, TRAIN_SEED_END)``; the
     held-out evaluation worlds that pick the best checkpoint are ``VALIDATION_SEED_BASE + i``.
     Both lie far above the seeds ``gsparse eval`` and ``gsparse sweep`` use by default
     (0 .. n - 1), so the reported numbers are on worlds training never saw nor selected on.
@@ -82,9 +83,9 @@ class RunConfig:
     moves: int = 100
     envs: int = 8
     seed: int = 1
-    gain_coef: float = 1.0
-    lambda_a: float = 0.05
-    lambda_b: float = 240.0
+    gain_coef: float = Reward.gain_coef
+    lambda_a: float = Reward.lambda_a
+    lambda_b: float = Reward.lambda_b
     eval_every: int = 10
     eval_episodes: int = 32
     checkpoint_every: int = 1
@@ -96,7 +97,10 @@ class RunConfig:
             raise ValueError(f"run.seed must be >= 0, got {self.seed}")
 
 
+#: World seeds: training worlds are drawn in [TRAIN_SEED_BASE, TRAIN_SEED_END), validation
+#: worlds are VALIDATION_SEED_BASE + i; both far above the seeds eval and sweep use (0 .. n - 1).
 TRAIN_SEED_BASE = 1 << 40
+TRAIN_SEED_END = 1 << 62
 VALIDATION_SEED_BASE = 1 << 36
 
 

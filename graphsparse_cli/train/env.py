@@ -1,4 +1,4 @@
-"""The pruning MDP (SPEC 5-6): one class, :class:`PruneEnv`, with the Gymnasium API.
+"""The pruning MDP (docs/rules.md §5-6): one class, :class:`PruneEnv`, with the Gymnasium API.
 
 ``reset(seed=s) -> (frame, info)`` starts an episode on world ``s`` (the world ``gsparse eval``
 runs as episode ``s - seed``; without a seed, a training world is drawn from the env's own
@@ -9,7 +9,7 @@ returns the paper's reward::
     R_t = gain_coef * gain - lambda_A * N_a             (+ lambda_B * (e^C - 1) at the end)
 
 ``gain`` is the fraction of free space newly observed during the timestep, ``N_a`` the growth
-attempts averaged over its moves, ``C`` the final coverage fraction. Every episode end (SPEC 5:
+attempts averaged over its moves, ``C`` the final coverage fraction. Every episode end (docs/rules.md §5:
 the budget, the coverage goal, a step that gave up) is a termination: the budgets are part of
 the task; only the opt-in wall-clock limit (``time_limit_s``) ends an episode as ``truncated``.
 ``info``: ``coverage`` (fraction), ``nodes`` (alive), ``pruned`` (this timestep),
@@ -28,7 +28,6 @@ trainer over one-way OS pipes; nothing touches files or sockets.
 
 from __future__ import annotations
 
-import math
 import multiprocessing as mp
 import pickle
 from dataclasses import dataclass
@@ -40,6 +39,8 @@ from graphsparse_cli.agent.gmm import require_finite
 from graphsparse_cli.config import SimConfig
 from graphsparse_cli.experiments.episode import END_TIME, Episode
 from graphsparse_cli.prune.gmm import GMMScores
+from graphsparse_cli.train.config import TRAIN_SEED_BASE, TRAIN_SEED_END
+from graphsparse_cli.train.reward import Reward
 
 try:  # the optional [gym] extra
     import gymnasium
@@ -48,17 +49,10 @@ except ImportError:  # pragma: no cover - exercised by installs without the extr
     gymnasium = None
     spaces = None
 
-__all__ = ["GMMScores", "PruneEnv", "Reward", "StepInfo", "VecEnv"]
+__all__ = ["GMMScores", "PruneEnv", "StepInfo", "VecEnv"]
 
 #: Worlds of unseeded resets: the training range (``train.config.TRAIN_SEED_BASE`` and up).
-UNSEEDED_WORLDS = (1 << 40, 1 << 62)
-
-
-@dataclass(frozen=True)
-class Reward:
-    gain_coef: float = 1.0
-    lambda_a: float = 0.05
-    lambda_b: float = 240.0
+UNSEEDED_WORLDS = (TRAIN_SEED_BASE, TRAIN_SEED_END)
 
 
 @dataclass
@@ -108,10 +102,7 @@ class PruneEnv(gymnasium.Env if gymnasium is not None else object):
         self.scorer.action = require_finite(np.asarray(action, dtype=np.float64))
         _, pruned = ep.prune(self.scorer)
         info = ep.advance()
-        r = self.reward
-        reward = r.gain_coef * info.gain - r.lambda_a * info.mean_attempts
-        if ep.done:
-            reward += r.lambda_b * (math.exp(ep.coverage) - 1.0)
+        reward = self.reward(info.gain, info.mean_attempts, ep.done, ep.coverage)
         # A wall-clock limit (opt-in, time_limit_s) cuts the task short: truncated; every other end is the task's.
         cut = ep.end_reason == END_TIME
         return ep.frame(self._frame, self.state).copy(), float(reward), ep.done and not cut, cut, self._info(pruned)

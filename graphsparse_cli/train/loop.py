@@ -52,10 +52,11 @@ from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
 from graphsparse_cli.agent.policy import Agent, check_finite
 from graphsparse_cli.config import SimConfig, make_sim_config
 from graphsparse_cli.train.buffer import RolloutBuffer
-from graphsparse_cli.train.config import TRAIN_SEED_BASE, VALIDATION_SEED_BASE, TrainConfig
-from graphsparse_cli.train.env import PruneEnv, Reward, VecEnv
+from graphsparse_cli.train.config import TRAIN_SEED_BASE, TRAIN_SEED_END, VALIDATION_SEED_BASE, TrainConfig
+from graphsparse_cli.train.env import PruneEnv, VecEnv
 from graphsparse_cli.train.gae import compute_gae
 from graphsparse_cli.train.ppo import fit_value, ppo_update
+from graphsparse_cli.train.reward import Reward
 
 LATEST = "latest.pt"
 BEST = "best.pt"
@@ -116,13 +117,13 @@ class TrainResult:
 
 
 class WorldSeeds:
-    """Training world seeds: uniform in [TRAIN_SEED_BASE, 2^62), from the run seed."""
+    """Training world seeds: uniform in [TRAIN_SEED_BASE, TRAIN_SEED_END), from the run seed."""
 
     def __init__(self, seed: int) -> None:
         self.rng = np.random.default_rng([seed, 0x7E57])
 
     def next(self) -> int:
-        return int(TRAIN_SEED_BASE + self.rng.integers(0, (1 << 62) - TRAIN_SEED_BASE))
+        return int(TRAIN_SEED_BASE + self.rng.integers(0, TRAIN_SEED_END - TRAIN_SEED_BASE))
 
 
 def validation_seeds(n: int) -> list[int]:
