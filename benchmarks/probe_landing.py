@@ -2,17 +2,20 @@
 
 Runs ``--episodes`` random-pruner episodes per rule set and counts the landings (steps that
 moved) whose recorded node (``Explorer.node``) lies more than 1.5 px from the robot. A correct
-explorer records no node (NONE) when the robot stopped short. Prints one line per rule set.
+explorer records no node (NONE) when the robot stopped short. Prints one line per rule set, then
+``landings_off: <total>``. ``--all`` adds every single-field change of both profiles (``paper``
+with one field at its ``clean`` value and the reverse), on sparse and dense worlds.
 
-    python benchmarks/probe_landing.py --episodes 5
+    python benchmarks/probe_landing.py --episodes 5 [--all]
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+from dataclasses import asdict
 
-from graphsparse_cli.config import make_rules, make_sim_config
+from graphsparse_cli.config import PROFILES, make_rules, make_sim_config
 from graphsparse_cli.experiments.episode import Episode
 from graphsparse_cli.explore import rrt
 from graphsparse_cli.explore.explorer import ARRIVAL_PX, R_X, R_Y
@@ -59,16 +62,28 @@ def probe(profile: str, density: str, sets: dict[str, str], episodes: int, moves
     return landings, off, worst
 
 
+def combinations() -> list[tuple[str, str, dict[str, str]]]:
+    """Both profiles with each differing field flipped to the other's value, sparse and dense."""
+    paper, clean = asdict(PROFILES["paper"]), asdict(PROFILES["clean"])
+    flips = [("paper", k, clean[k]) for k in paper if paper[k] != clean[k]]
+    flips += [("clean", k, paper[k]) for k in paper if paper[k] != clean[k]]
+    return [(p, d, {k: str(v)}) for p, k, v in flips for d in ("sparse", "dense")]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=5)
     parser.add_argument("--moves", type=int, default=100)
+    parser.add_argument("--all", action="store_true", help="every single-field change of both profiles too")
     args = parser.parse_args()
-    for profile, density, sets in CASES:
+    total = 0
+    for profile, density, sets in CASES + (combinations() if args.all else []):
         landings, off, worst = probe(profile, density, sets, args.episodes, args.moves)
+        total += off
         label = make_rules(profile, sets).label()
-        print(f"{label:<22} {density:<9} {args.moves:>5} moves: {off} of {landings} landings > {ARRIVAL_PX} px off, "
-              f"largest {worst:.0f} px")
+        print(f"{label:<36} {density:<9} {args.moves:>5} moves: {off} of {landings} landings > {ARRIVAL_PX} px off, "
+              f"largest {worst:.0f} px", flush=True)
+    print(f"landings_off: {total}")
 
 
 if __name__ == "__main__":
