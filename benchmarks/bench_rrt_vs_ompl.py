@@ -10,8 +10,8 @@ Each of ``--repeats`` rounds grows OMPL to about ``--nodes`` new nodes, then our
 count (both rates fall as the tree grows, so compare at equal sizes only); the printed ratio
 is the median of the per-round ratios.
 
-Run:  cd /work/main && /work/venv/bin/python benchmarks/bench_rrt_vs_ompl.py \
-      [--seed 0] [--nodes 50000] [--repeats 5] [--density dense] [--clearance 2]
+Run from the repository root, with the ``[bench]`` extra installed (``pip install -e '.[bench]'``):
+      python benchmarks/bench_rrt_vs_ompl.py [--seed 0] [--nodes 50000] [--repeats 5] [--density dense] [--clearance 2]
 Last line: ``rrt_growth_speedup_vs_ompl: <ours / ompl>x``.
 """
 

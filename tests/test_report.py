@@ -371,3 +371,13 @@ def test_two_checkpoints_in_one_folder_are_two_labelled_arms(tmp_path, capsys):
     colors = rep.pruner_colors(names)
     assert len({colors[p] for p in names}) == 4  # every arm its own colour in every figure
     assert colors["learned@trained"] == rep.PRUNER_COLORS["learned"] and colors["random"] == rep.PRUNER_COLORS["random"]
+
+
+def test_a_folder_of_datasets_names_them_and_writes_nothing(tmp_path):
+    write_dataset(tmp_path / "results" / "sweep", synthetic_rows())
+    write_dataset(tmp_path / "results" / "eval", synthetic_rows())
+    with pytest.raises(UsageError) as info:
+        report_command(results=tmp_path / "results", out=tmp_path / "report")
+    said = info.value.format_message()
+    assert "datasets below it" in said and str(tmp_path / "results" / "sweep") in said and str(tmp_path / "results" / "eval") in said
+    assert info.value.exit_code == 2 and not (tmp_path / "report").exists()

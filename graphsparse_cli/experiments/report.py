@@ -157,6 +157,10 @@ def read_kind(results_dir: Path, prefix: str, required: list[str]) -> pl.DataFra
     pattern = f"{prefix}-*.parquet"
     files = sorted(results_dir.glob(pattern))
     if not files:
+        below = sorted({str(f.parent) for f in results_dir.rglob(pattern)})
+        if below:  # a folder of datasets: name them (pooling several datasets would mix their runs)
+            shown = ", ".join(below[:6]) + (f" and {len(below) - 6} more" if len(below) > 6 else "")
+            raise ResultsError(f"no {pattern} files in {results_dir} itself; datasets below it: {shown}; pass one as --results")
         raise ResultsError(f"no {pattern} files in {results_dir}; run gsparse sweep or gsparse eval with --out {results_dir}")
     for path in files:  # schemas first (metadata only), to name the file that lacks a column
         try:
