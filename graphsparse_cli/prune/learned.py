@@ -12,7 +12,6 @@ With no checkpoint given, the one shipped in the package is used (:mod:`.shipped
 
 from __future__ import annotations
 
-import multiprocessing as mp
 from pathlib import Path
 
 import numpy as np
@@ -29,9 +28,16 @@ from graphsparse_cli.prune.shipped import checkpoint_label, checkpoint_path
 class LearnedPruner(GMMScores):
     name = "learned"
 
-    def __init__(self, checkpoint: str | Path | None = None, device: str = "cpu", label: str | None = None) -> None:
+    def __init__(
+        self, checkpoint: str | Path | None = None, device: str = "cpu", label: str | None = None, threads: int | None = 1
+    ) -> None:
         """``label``: what rows record as the checkpoint [default: the label of ``checkpoint``];
-        the Ray executor loads a copy of the driver's file and keeps the driver's label."""
+        the Ray executor loads a copy of the driver's file and keeps the driver's label.
+        ``threads``: torch threads for this process (``torch.set_num_threads``, process-wide),
+        1 by default: one decision of the shipped checkpoint takes about as long on one thread
+        as on two when the machine is quiet (1.8 vs 1.6 ms on 2 cores) and a third as long
+        beside a busy core (2.1 vs 6.2 ms; ``benchmarks/bench_decision_load.py``); in a pool
+        every worker is one process on one core anyway. None leaves the process's setting."""
         agent, ckpt = load_agent(checkpoint_path(checkpoint), device)
         super().__init__(agent.cfg)
         self.agent = agent
@@ -39,8 +45,8 @@ class LearnedPruner(GMMScores):
         self.checkpoint = label if label is not None else checkpoint_label(checkpoint)
         self.trained = ckpt["meta"]
         self.trained_rules = rules_of(ckpt)
-        if mp.parent_process() is not None:
-            torch.set_num_threads(1)  # one per worker process: the pool already uses every core
+        if threads is not None:
+            torch.set_num_threads(threads)
         self.reset(0)
 
     def reset(self, seed: int) -> None:
