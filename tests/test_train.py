@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 
 import numpy as np
 import polars as pl
@@ -210,6 +211,26 @@ def test_killed_and_resumed_run_matches_an_uninterrupted_one(tmp_path):
     a = read_checkpoint(tmp_path / "whole" / LATEST)["model"]
     b = read_checkpoint(tmp_path / "cut" / LATEST)["model"]
     assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+@pytest.mark.parametrize("processes", [False, True])
+def test_timings_split_the_updates_and_change_nothing(tmp_path, processes):
+    cfg = resolve("tiny", sets=["run.timesteps=64"])
+    plain = train(cfg, tmp_path / "plain", device="cpu", progress=False, processes=processes)
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    timed = train(cfg, tmp_path / "timed", device="cpu", progress=False, processes=processes, timings=timings)
+    outer = time.perf_counter() - t0
+    drop = ["wall_s", "sps"]
+    assert timed.log.drop(drop).equals(plain.log.drop(drop))
+    assert set(timings) == {"policy", "env_wait", "update", "other", "env_sim", "env_render", "env_idle"}
+    assert all(v >= 0.0 for v in timings.values())
+    assert timings["policy"] > 0 and timings["update"] > 0 and timings["env_sim"] > 0 and timings["env_render"] > 0
+    assert (timings["env_idle"] > 0) == processes  # only a worker waits for the trainer
+    split = timings["policy"] + timings["env_wait"] + timings["update"] + timings["other"]
+    # the parts cover the updates (whose logged wall time stops before the checkpoint is written),
+    # and not the warm-up or the start
+    assert 0.95 * timed.wall_s <= split < outer
 
 
 def test_config_overrides_and_errors(tmp_path):

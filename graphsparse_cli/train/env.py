@@ -30,7 +30,8 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import pickle
-from dataclasses import dataclass
+import time
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -56,6 +57,17 @@ UNSEEDED_WORLDS = (TRAIN_SEED_BASE, TRAIN_SEED_END)
 
 
 @dataclass
+class EnvTimes:
+    """Where an environment's time went, in s: ``sim`` (pruning and exploring, episode starts
+    included), ``render`` (the state image), ``idle`` (a worker waiting for the trainer's next
+    command; 0 in process). Read by ``benchmarks/bench_train.py``; results do not depend on it."""
+
+    sim: float = 0.0
+    render: float = 0.0
+    idle: float = 0.0
+
+
+@dataclass
 class StepInfo:
     coverage: float  # fraction, after the step
     done: bool
@@ -77,6 +89,7 @@ class PruneEnv(gymnasium.Env if gymnasium is not None else object):
         self.state = agent.state
         self._frame = np.zeros((sim.world.size, sim.world.size, agent.channels), dtype=np.uint8)
         self._worlds = np.random.default_rng()
+        self.times = EnvTimes()
         if spaces is not None:
             self.observation_space = spaces.Box(0, 255, self._frame.shape, np.uint8)
             self.action_space = spaces.Box(-np.inf, np.inf, (agent.action_dim,), np.float32)
@@ -91,21 +104,31 @@ class PruneEnv(gymnasium.Env if gymnasium is not None else object):
         else:
             world = int(seed)
             self._worlds = np.random.default_rng([world, 0x9E37])
+        t0 = time.perf_counter()
         self.episode = Episode(self.sim, world)
         self.scorer.reset(world)
-        return self.episode.frame(self._frame, self.state).copy(), self._info(0)
+        return self._observe(t0), self._info(0)
+
+    def _observe(self, t0: float) -> np.ndarray:
+        """The state image of the episode now; the time since ``t0`` was simulation."""
+        t1 = time.perf_counter()
+        frame = self.episode.frame(self._frame, self.state).copy()
+        self.times.sim += t1 - t0
+        self.times.render += time.perf_counter() - t1
+        return frame
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         ep = self.episode
         if ep is None or ep.done:
             raise RuntimeError("reset() before step(): the episode has ended")
+        t0 = time.perf_counter()
         self.scorer.action = require_finite(np.asarray(action, dtype=np.float64))
         _, pruned = ep.prune(self.scorer)
         info = ep.advance()
         reward = self.reward(info.gain, info.mean_attempts, ep.done, ep.coverage)
         # A wall-clock limit (opt-in, time_limit_s) cuts the task short: truncated; every other end is the task's.
         cut = ep.end_reason == END_TIME
-        return ep.frame(self._frame, self.state).copy(), float(reward), ep.done and not cut, cut, self._info(pruned)
+        return self._observe(t0), float(reward), ep.done and not cut, cut, self._info(pruned)
 
     def _info(self, pruned: int) -> dict:
         ep = self.episode
@@ -137,8 +160,14 @@ def _step(env: PruneEnv, action: np.ndarray) -> tuple[np.ndarray, float, StepInf
     return frame, reward, step_info(info, terminated or truncated)
 
 
+def _times(env: PruneEnv) -> dict[str, float]:
+    return asdict(env.times)
+
+
 #: What the trainer asks of an environment, by name (the same in a worker and in process).
-_COMMANDS = {"reset": _reset, "step": _step, "get_state": PruneEnv.get_state, "set_state": PruneEnv.set_state}
+_COMMANDS = {
+    "reset": _reset, "step": _step, "get_state": PruneEnv.get_state, "set_state": PruneEnv.set_state, "times": _times,
+}  # fmt: skip
 
 
 def _worker(conn_in, conn_out, sim: SimConfig, agent: AgentConfig, reward: Reward) -> None:
@@ -147,7 +176,9 @@ def _worker(conn_in, conn_out, sim: SimConfig, agent: AgentConfig, reward: Rewar
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the trainer handles Ctrl-C and closes us
     env = PruneEnv(sim, agent, reward)
     while True:
+        t0 = time.perf_counter()
         cmd, args = conn_in.recv()
+        env.times.idle += time.perf_counter() - t0
         if cmd == "close":
             conn_out.send(("ok", None))
             return
@@ -205,6 +236,10 @@ class VecEnv:
 
     def get_states(self) -> list[bytes]:
         return self._call("get_state", [()] * self.n)
+
+    def times(self) -> list[dict[str, float]]:
+        """Each environment's :class:`EnvTimes` so far, as a dict."""
+        return self._call("times", [()] * self.n)
 
     def close(self) -> None:
         if self.processes:

@@ -293,8 +293,16 @@ def train(
     processes: bool | None = None,
     interrupt_at: int | None = None,
     log_fn: Callable[[dict], None] | None = None,
+    timings: dict[str, float] | None = None,
 ) -> TrainResult:
     """Train (or, with ``resume``, continue training) the learned pruner in ``run_dir``.
+
+    timings : filled, when given, with where the updates' wall time went, in s (the warm-up
+        left out): ``policy`` (forward passes of the rollout), ``env_wait`` (the trainer
+        waiting for its environments: steps and resets), ``update`` (GAE and PPO), ``other``
+        (validation, checkpoints, the log), and the environments' own ``env_sim``,
+        ``env_render`` and ``env_idle`` (:class:`~graphsparse_cli.train.env.EnvTimes`, summed
+        over environments). ``benchmarks/bench_train.py`` reads it; nothing else changes.
 
     processes : run each environment in a worker process [default: when ``run.envs`` > 1].
     interrupt_at : raise KeyboardInterrupt once this many timesteps are collected (tests use it
@@ -356,17 +364,20 @@ def train(
 
         buffer = RolloutBuffer(steps, n, acfg, dev)
         recent: deque = deque(state.recent, maxlen=RECENT)
+        clock = _Clock(timings, envs)
         while state.update < n_updates:
             t_start = time.perf_counter()
             if ppo.anneal_lr:
                 optimizer.param_groups[0]["lr"] = ppo.learning_rate * (1.0 - state.update / n_updates)
             finished = 0
             for t in range(steps):
+                clock.lap("other")
                 fr = torch.from_numpy(np.stack(frames)).to(dev)
                 with torch.no_grad():
                     step = agent.get_action_and_value(fr, memory, valid)
                 buffer.add(t, fr, memory, valid, step.action, step.log_prob, step.value)
                 memory, valid = roll_memory(memory, valid, step.entered)
+                clock.lap("policy")
                 results = envs.step(check_finite(step.action))
                 for i, (f, r, info) in enumerate(results):
                     buffer.rewards[t, i] = r / state.reward_scale
@@ -381,6 +392,7 @@ def train(
                         memory[i] = 0.0  # a new episode starts with an empty memory
                         valid[i] = False
                     frames[i] = f
+                clock.lap("env_wait")
                 state.timesteps += n
                 bar.update(n)
                 if interrupt_at is not None and state.timesteps >= interrupt_at:
@@ -388,8 +400,10 @@ def train(
             with torch.no_grad():
                 fr = torch.from_numpy(np.stack(frames)).to(dev)
                 last_value = agent.get_value(fr, memory, valid)
+            clock.lap("policy")
             buffer.compute_returns_and_advantage(last_value, ppo.gamma, ppo.gae_lambda)
             stats = ppo_update(agent, optimizer, buffer.flat(), ppo)
+            clock.lap("update")
             state.update += 1
             state.recent = list(recent)
             val = None
@@ -426,11 +440,37 @@ def train(
                 ok, png = cv2.imencode(".png", learning_curve(df, title))
                 if ok:
                     _write_atomic_bytes(png.tobytes(), run_dir / CURVE)
+        clock.close()
     finally:
         bar.close()
         envs.close()
         signal.signal(signal.SIGTERM, old_sigterm)
     return TrainResult(run_dir, state.update, state.timesteps, state.wall_s, state.best_coverage, log_frame(state.log))
+
+
+class _Clock:
+    """Adds the time since the last lap to ``timings[name]`` (nothing when ``timings`` is None);
+    :meth:`close` adds the environments' own times since the clock started."""
+
+    def __init__(self, timings: dict[str, float] | None, envs: VecEnv) -> None:
+        self.timings, self.envs = timings, envs
+        if timings is not None:
+            self.start_envs = envs.times()
+            self.last = time.perf_counter()
+
+    def lap(self, name: str) -> None:
+        if self.timings is not None:
+            now = time.perf_counter()
+            self.timings[name] = self.timings.get(name, 0.0) + now - self.last
+            self.last = now
+
+    def close(self) -> None:
+        if self.timings is None:
+            return
+        self.lap("other")
+        for before, after in zip(self.start_envs, self.envs.times()):
+            for key, value in after.items():
+                self.timings[f"env_{key}"] = self.timings.get(f"env_{key}", 0.0) + value - before[key]
 
 
 def _save_latest(
