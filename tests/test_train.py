@@ -265,3 +265,31 @@ def test_train_config_carries_the_rules_and_old_configs_read_as_clean():
         resolve("tiny", rules="fancy")
     with pytest.raises(ConfigError, match="unknown setting sim.warp"):
         resolve("tiny", sets=["sim.warp=1"])
+
+
+def _scalars(run_dir) -> dict[str, list[tuple[int, float]]]:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(run_dir / "tensorboard"))
+    acc.Reload()
+    return {tag: [(e.step, e.value) for e in acc.Scalars(tag)] for tag in acc.Tags()["scalars"]}
+
+
+def test_tensorboard_scalars_hold_every_logged_field_once_across_a_resume(tmp_path):
+    pytest.importorskip("tensorboard")
+    # checkpoints every 2nd update: the run killed in update 4 has logged update 3 past its checkpoint
+    cfg = resolve("tiny", sets=["run.timesteps=128", "run.eval_every=1", "run.checkpoint_every=2"])
+    whole = train(cfg, tmp_path / "whole", device="cpu", progress=False, processes=False)
+    with pytest.raises(KeyboardInterrupt):
+        train(cfg, tmp_path / "cut", device="cpu", progress=False, processes=False, interrupt_at=112)
+    assert [s for s, _ in _scalars(tmp_path / "cut")["train/policy_loss"]] == [32, 64, 96]
+    train(cfg, tmp_path / "cut", resume=True, device="cpu", progress=False, processes=False)
+    a, b = _scalars(tmp_path / "whole"), _scalars(tmp_path / "cut")
+    numeric = [c for c in whole.log.columns if c != "timesteps" and whole.log[c].dtype.is_numeric()]
+    assert {f"train/{c}" for c in numeric} <= set(a) and "validation/coverage_pct" in a
+    steps = whole.log["timesteps"].to_list()
+    assert [s for s, _ in a["train/policy_loss"]] == steps
+    assert [v for _, v in a["train/policy_loss"]] == pytest.approx(whole.log["policy_loss"].to_list(), rel=1e-6)
+    for tag in ("train/policy_loss", "train/value_loss", "validation/coverage_pct"):  # the resumed run: each update once
+        assert [s for s, _ in b[tag]] == [s for s, _ in a[tag]]
+        assert [v for _, v in b[tag]] == pytest.approx([v for _, v in a[tag]], rel=1e-6)

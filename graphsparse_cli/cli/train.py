@@ -46,6 +46,7 @@ def train_command(
     from graphsparse_cli.agent.checkpoint import CheckpointError
     from graphsparse_cli.agent.policy import Agent, parameter_count
     from graphsparse_cli.train.loop import LATEST, check_resume, resolve_device, train
+    from graphsparse_cli.train.tensorboard import tensorboard_available
 
     if device not in ("auto", "cpu", "cuda"):
         raise usage_error(f"--device must be auto, cpu or cuda, got {device!r}")
@@ -93,4 +94,5 @@ def train_command(
         return 130
     best = f"best validation coverage {result.best_coverage:.2f} %" if result.updates else "no update run"
     typer.echo(f"{result.updates} updates, {result.timesteps:,} timesteps; {best}")
-    return run_exit_code(result.wall_s, False, f"{run_dir}/ (latest.pt, best.pt, train_log.parquet, learning_curve.png)", "")
+    files = "latest.pt, best.pt, train_log.parquet, learning_curve.png" + (", tensorboard/" if tensorboard_available() else "")
+    return run_exit_code(result.wall_s, False, f"{run_dir}/ ({files})", "")

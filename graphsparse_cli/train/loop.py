@@ -57,6 +57,7 @@ from graphsparse_cli.train.env import PruneEnv, VecEnv
 from graphsparse_cli.train.gae import compute_gae
 from graphsparse_cli.train.ppo import fit_value, ppo_update
 from graphsparse_cli.train.reward import Reward
+from graphsparse_cli.train.tensorboard import ScalarLog
 
 LATEST = "latest.pt"
 BEST = "best.pt"
@@ -335,6 +336,7 @@ def train(
     envs = VecEnv(n, sim, acfg, reward, use_processes)
     old_sigterm = signal.signal(signal.SIGTERM, _raise_interrupt)
     bar = tqdm(total=n_updates * ppo.update_timesteps, disable=not progress, unit="ts", dynamic_ncols=True, smoothing=0.1)
+    scalars: ScalarLog | None = None
     try:
         memory, valid = empty_memory(n, acfg, dev)
         frames: list[np.ndarray] = []
@@ -365,6 +367,7 @@ def train(
         buffer = RolloutBuffer(steps, n, acfg, dev)
         recent: deque = deque(state.recent, maxlen=RECENT)
         clock = _Clock(timings, envs)
+        scalars = ScalarLog(run_dir, state.timesteps)
         while state.update < n_updates:
             t_start = time.perf_counter()
             if ppo.anneal_lr:
@@ -427,6 +430,7 @@ def train(
                 "ep_return": float(np.mean([g for _, g in recent])) if recent else float("nan"), "val_coverage_pct": val,
             }  # fmt: skip
             state.log.append(row)
+            scalars.add(row)
             if log_fn is not None:
                 log_fn(row)
             bar.set_postfix_str(
@@ -436,12 +440,15 @@ def train(
                 # The checkpoint first: the log on disk never runs ahead of what --resume restores.
                 _save_latest(agent, optimizer, cfg, state, seeds, envs, memory, valid, dev, latest)
                 df = write_log(state.log, run_dir)
+                scalars.flush()
                 title = f"gsparse train: {cfg.preset} preset, {run.density.value} {run.moves} moves, seed {run.seed}"
                 ok, png = cv2.imencode(".png", learning_curve(df, title))
                 if ok:
                     _write_atomic_bytes(png.tobytes(), run_dir / CURVE)
         clock.close()
     finally:
+        if scalars is not None:
+            scalars.close()
         bar.close()
         envs.close()
         signal.signal(signal.SIGTERM, old_sigterm)
