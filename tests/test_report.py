@@ -379,5 +379,6 @@ def test_a_folder_of_datasets_names_them_and_writes_nothing(tmp_path):
     with pytest.raises(UsageError) as info:
         report_command(results=tmp_path / "results", out=tmp_path / "report")
     said = info.value.format_message()
-    assert "datasets below it" in said and str(tmp_path / "results" / "sweep") in said and str(tmp_path / "results" / "eval") in said
+    assert "datasets below it" in said
+    assert str(tmp_path / "results" / "sweep") in said and str(tmp_path / "results" / "eval") in said
     assert info.value.exit_code == 2 and not (tmp_path / "report").exists()
