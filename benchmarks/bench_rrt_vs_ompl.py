@@ -6,13 +6,17 @@ iff its pixel ``floor(v + 0.5)`` is inside the map and has no obstacle within ``
 (default 2, the paper rules' node clearance; Euclidean, pixel centres). Step / range 1 px, no goal bias, an unreachable
 goal (OMPL adds a sample nearer than 1 px as is; ours always steps 1 px). Timed: the growth
 loop only (sampling, nearest neighbour, validity, failed tries included), as new nodes/s.
-Each of ``--repeats`` rounds grows OMPL to about ``--nodes`` new nodes, then ours to the same
-count (both rates fall as the tree grows, so compare at equal sizes only); the printed ratio
-is the median of the per-round ratios.
+For each size of ``--nodes`` (a comma list), each of ``--repeats`` rounds grows OMPL to about
+that many new nodes, then ours to the same count (both rates change as the tree grows, so
+compare at equal sizes only); the printed ratio is the median of the per-round ratios. Ours
+also reports its tries per node (samples until a valid node: the failed tries are what makes
+small trees slow, since a compact tree near walls steps into their clearance more often).
 
 Run from the repository root, with the ``[bench]`` extra installed (``pip install -e '.[bench]'``):
-      python benchmarks/bench_rrt_vs_ompl.py [--seed 0] [--nodes 50000] [--repeats 5] [--density dense] [--clearance 2]
-Last line: ``rrt_growth_speedup_vs_ompl: <ours / ompl>x``.
+      python benchmarks/bench_rrt_vs_ompl.py [--seed 0] [--nodes 1000,2000,5000,60000] [--repeats 5]
+      [--density dense] [--clearance 2]
+One line per size ``rrt_growth_speedup_vs_ompl@<nodes>: <ours / ompl>x``; the last line
+``rrt_growth_speedup_vs_ompl: <ours / ompl>x`` is the first size's.
 """
 
 from __future__ import annotations
@@ -68,7 +72,8 @@ def valid_mask(obstacles: np.ndarray, clearance: float) -> np.ndarray:
     return ~near
 
 
-def bench_ours(world, n_nodes: int, tcfg: TreeConfig, clearance: int) -> tuple[int, float]:
+def bench_ours(world, n_nodes: int, tcfg: TreeConfig, clearance: int) -> tuple[int, float, float]:
+    """(nodes grown, growth seconds, tries per node)."""
     # the clean rules' Euclidean disks, at the given clearance: the same rule as OMPL's checker
     km = new_known_map(world.obstacles, tree=tcfg, rules=PROFILES["clean"].override({"node_clearance": clearance}))
     _reveal_all(km)
@@ -88,7 +93,7 @@ def bench_ours(world, n_nodes: int, tcfg: TreeConfig, clearance: int) -> tuple[i
         fails = rrt.grow(tree, flags, rng, k, 1.0, 1000)
         elapsed += time.perf_counter() - t0
         assert fails == 0, fails
-    return tree.n_total - 1, elapsed
+    return tree.n_total - 1, elapsed, float(tree.meta[rrt.M_TRIES]) / (tree.n_total - 1)
 
 
 def bench_ompl(world, n_nodes: int, clearance: float) -> tuple[int, float]:
@@ -142,7 +147,7 @@ def bench_ompl(world, n_nodes: int, clearance: float) -> tuple[int, float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--nodes", type=int, default=50_000, help="tree size to grow (both)")
+    ap.add_argument("--nodes", default="1000,2000,5000,60000", help="comma list of tree sizes to grow (both)")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--density", default="dense", choices=["sparse", "moderate", "dense", "open"])
     ap.add_argument("--clearance", type=int, default=2)
@@ -153,18 +158,23 @@ def main() -> None:
     world = make_world(args.seed, WorldConfig(density=args.density))
     print(f"world: seed {args.seed}, {args.density}, {world.obstacles.shape[1]}x{world.obstacles.shape[0]}"
           f", start {world.start}, clearance {args.clearance} px, step 1 px")
-    rate_o, rate_u = [], []
-    for _ in range(args.repeats):  # interleaved, so both sides see the same machine load
-        n, t = bench_ompl(world, args.nodes, args.clearance)
-        rate_o.append(n / t)
-        n_u, t_u = bench_ours(world, n, tcfg, args.clearance)
-        rate_u.append(n_u / t_u)
-        print(f"  {n} nodes: ompl {t:.3f} s = {n / t:,.0f} nodes/s, "
-              f"ours {t_u:.3f} s = {n_u / t_u:,.0f} nodes/s")
-    print(f"ompl RRT (Python checker): {np.median(rate_o):,.0f} nodes/s (median)")
-    print(f"ours rrt.grow (numba):     {np.median(rate_u):,.0f} nodes/s (median)")
-    ratio = float(np.median(np.array(rate_u) / np.array(rate_o)))
-    print(f"rrt_growth_speedup_vs_ompl: {ratio:.1f}x")
+    ratios = []
+    for size in [int(v) for v in args.nodes.split(",")]:
+        rate_o, rate_u, tries = [], [], []
+        for _ in range(args.repeats):  # interleaved, so both sides see the same machine load
+            n, t = bench_ompl(world, size, args.clearance)
+            rate_o.append(n / t)
+            n_u, t_u, per = bench_ours(world, n, tcfg, args.clearance)
+            rate_u.append(n_u / t_u)
+            tries.append(per)
+            print(f"  {n} nodes: ompl {t:.3f} s = {n / t:,.0f} nodes/s, "
+                  f"ours {t_u:.3f} s = {n_u / t_u:,.0f} nodes/s ({per:.2f} tries per node)")
+        ratio = float(np.median(np.array(rate_u) / np.array(rate_o)))
+        ratios.append(ratio)
+        print(f"~{size} nodes: ompl RRT (Python checker) {np.median(rate_o):,.0f} nodes/s, ours rrt.grow (numba) "
+              f"{np.median(rate_u):,.0f} nodes/s, {np.median(tries):.2f} tries per node (medians)")
+        print(f"rrt_growth_speedup_vs_ompl@{size}: {ratio:.1f}x", flush=True)
+    print(f"rrt_growth_speedup_vs_ompl: {ratios[0]:.1f}x")
     sys.stdout.flush()  # OMPL 2.0.1's nanobind module prints "leaked objects" warnings at
     os._exit(0)  # interpreter exit; skip the teardown so they do not follow the result line
 
