@@ -42,6 +42,7 @@ from graphsparse_cli.experiments.episode import END_TIME, Episode
 from graphsparse_cli.prune.gmm import GMMScores
 from graphsparse_cli.train.config import TRAIN_SEED_BASE, TRAIN_SEED_END
 from graphsparse_cli.train.reward import Reward
+from graphsparse_cli.workers import single_threaded_children
 
 try:  # the optional [gym] extra
     import gymnasium
@@ -203,7 +204,8 @@ class VecEnv:
             cmd_r, cmd_w = ctx.Pipe(duplex=False)
             res_r, res_w = ctx.Pipe(duplex=False)
             p = ctx.Process(target=_worker, args=(cmd_r, res_w, sim, agent, reward), daemon=True)
-            p.start()
+            with single_threaded_children():  # one core per worker: see graphsparse_cli.workers
+                p.start()
             self._to.append(cmd_w)
             self._from.append(res_r)
             self._procs.append(p)

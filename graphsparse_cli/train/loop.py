@@ -368,8 +368,11 @@ def train(
         recent: deque = deque(state.recent, maxlen=RECENT)
         clock = _Clock(timings, envs)
         scalars = ScalarLog(run_dir, state.timesteps)
+        update_threads = torch.get_num_threads()
         while state.update < n_updates:
             t_start = time.perf_counter()
+            if use_processes:  # the rollout on one thread: see ROLLOUT_THREADS
+                torch.set_num_threads(ROLLOUT_THREADS)
             if ppo.anneal_lr:
                 optimizer.param_groups[0]["lr"] = ppo.learning_rate * (1.0 - state.update / n_updates)
             finished = 0
@@ -404,6 +407,7 @@ def train(
                 fr = torch.from_numpy(np.stack(frames)).to(dev)
                 last_value = agent.get_value(fr, memory, valid)
             clock.lap("policy")
+            torch.set_num_threads(update_threads)
             buffer.compute_returns_and_advantage(last_value, ppo.gamma, ppo.gae_lambda)
             stats = ppo_update(agent, optimizer, buffer.flat(), ppo)
             clock.lap("update")
@@ -453,6 +457,16 @@ def train(
         envs.close()
         signal.signal(signal.SIGTERM, old_sigterm)
     return TrainResult(run_dir, state.update, state.timesteps, state.wall_s, state.best_coverage, log_frame(state.log))
+
+
+#: Torch threads of the trainer during a rollout whose environments run in worker processes (our
+#: rule, measured with ``benchmarks/bench_train.py``, cpu preset, 2 cores, 3 x 1024 timesteps):
+#: torch's idle threads spin after every operation and take the cores the environments step
+#: on, while the rollout's small batched forwards gain nothing from a second thread (the same
+#: numbers). 57.1 -> 60.6 timesteps/s on its own, 65.5 -> 70.6 with the environments' BLAS on
+#: one thread (:mod:`graphsparse_cli.workers`). The PPO update keeps the process's threads
+#: (on one thread it took 34 s instead of 23 s).
+ROLLOUT_THREADS = 1
 
 
 class _Clock:
