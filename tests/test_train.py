@@ -198,14 +198,15 @@ def test_tiny_run_writes_its_files(tmp_path):
         train(TINY, tmp_path / "run", device="cpu", progress=False, processes=False)
 
 
-def test_killed_and_resumed_run_matches_an_uninterrupted_one(tmp_path):
+@pytest.mark.parametrize("processes", [False, True])  # in process, and workers with the thread rules
+def test_killed_and_resumed_run_matches_an_uninterrupted_one(tmp_path, processes):
     cfg = resolve("tiny", sets=["run.timesteps=96"])
-    whole = train(cfg, tmp_path / "whole", device="cpu", progress=False, processes=False)
+    whole = train(cfg, tmp_path / "whole", device="cpu", progress=False, processes=processes)
     with pytest.raises(KeyboardInterrupt):  # killed in the middle of the second update's rollout
-        train(cfg, tmp_path / "cut", device="cpu", progress=False, processes=False, interrupt_at=48)
+        train(cfg, tmp_path / "cut", device="cpu", progress=False, processes=processes, interrupt_at=48)
     saved = read_checkpoint(tmp_path / "cut" / LATEST)
     assert saved["meta"]["update"] == 1
-    resumed = train(cfg, tmp_path / "cut", resume=True, device="cpu", progress=False, processes=False)
+    resumed = train(cfg, tmp_path / "cut", resume=True, device="cpu", progress=False, processes=processes)
     drop = ["wall_s", "sps"]
     assert resumed.log.drop(drop).equals(whole.log.drop(drop))
     a = read_checkpoint(tmp_path / "whole" / LATEST)["model"]

@@ -337,6 +337,7 @@ def train(
     old_sigterm = signal.signal(signal.SIGTERM, _raise_interrupt)
     bar = tqdm(total=n_updates * ppo.update_timesteps, disable=not progress, unit="ts", dynamic_ncols=True, smoothing=0.1)
     scalars: ScalarLog | None = None
+    update_threads = torch.get_num_threads()  # restored on the way out, however the run ends
     try:
         memory, valid = empty_memory(n, acfg, dev)
         frames: list[np.ndarray] = []
@@ -368,7 +369,6 @@ def train(
         recent: deque = deque(state.recent, maxlen=RECENT)
         clock = _Clock(timings, envs)
         scalars = ScalarLog(run_dir, state.timesteps)
-        update_threads = torch.get_num_threads()
         while state.update < n_updates:
             t_start = time.perf_counter()
             if use_processes:  # the rollout on one thread: see ROLLOUT_THREADS
@@ -451,6 +451,7 @@ def train(
                     _write_atomic_bytes(png.tobytes(), run_dir / CURVE)
         clock.close()
     finally:
+        torch.set_num_threads(update_threads)
         if scalars is not None:
             scalars.close()
         bar.close()
