@@ -48,8 +48,11 @@ def grown_tree(km, start, n: int, seed: int = 0, cell_size: int = 5, rules=CLEAN
     h, w = km.flags.shape
     tree = rrt.new_tree(start, w, h, cell_size, 64, authors_bounds=rules.bounds == "authors")
     rng = make_state(np.random.SeedSequence(seed))
-    tree = rrt.reserve(tree, n)
-    rrt.grow(tree, km.flags, rng, n, 1.0, 1000)
+    # in chunks of 50, as the explorer grows: reserve(k) gives every grid cell room for k more
+    # nodes, so one reserve(6000) on 1 px cells would allocate 62,500 x 8,192 slots (10 GB)
+    for k in [50] * (n // 50) + [n % 50]:
+        tree = rrt.reserve(tree, k)
+        rrt.grow(tree, km.flags, rng, k, 1.0, 1000)
     return tree
 
 
