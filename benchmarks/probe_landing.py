@@ -13,9 +13,8 @@ from __future__ import annotations
 
 import argparse
 import math
-from dataclasses import asdict
 
-from graphsparse_cli.config import PROFILES, make_rules, make_sim_config
+from graphsparse_cli.config import field_changes, make_rules, make_sim_config
 from graphsparse_cli.experiments.episode import Episode
 from graphsparse_cli.explore import rrt
 from graphsparse_cli.explore.explorer import ARRIVAL_PX, R_X, R_Y
@@ -64,9 +63,7 @@ def probe(profile: str, density: str, sets: dict[str, str], episodes: int, moves
 
 def combinations() -> list[tuple[str, str, dict[str, str]]]:
     """Both profiles with each differing field flipped to the other's value, sparse and dense."""
-    paper, clean = asdict(PROFILES["paper"]), asdict(PROFILES["clean"])
-    flips = [("paper", k, clean[k]) for k in paper if paper[k] != clean[k]]
-    flips += [("clean", k, paper[k]) for k in paper if paper[k] != clean[k]]
+    flips = [(p, k, v) for p, q in (("paper", "clean"), ("clean", "paper")) for k, v in field_changes(p, q)]
     return [(p, d, {k: str(v)}) for p, k, v in flips for d in ("sparse", "dense")]
 
 

@@ -220,6 +220,14 @@ PROFILES["clean"] = Rules(
 )  # fmt: skip
 
 
+def field_changes(profile: str, to: str) -> list[tuple[str, object]]:
+    """(field, value of ``to``) for every rule field in which profile ``profile`` differs from
+    profile ``to``, in field order: the single-field variants of the ablation and the rule
+    combination checks."""
+    base, other = asdict(PROFILES[profile]), asdict(PROFILES[to])
+    return [(k, other[k]) for k in base if base[k] != other[k]]
+
+
 def make_rules(profile: str = "paper", sets: dict[str, object] | None = None) -> Rules:
     """The rules of ``profile`` with ``sets`` (field -> value) applied; ValueError names what is accepted."""
     if profile not in PROFILES:

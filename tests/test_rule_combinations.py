@@ -9,12 +9,11 @@ fits the schema exactly, with no null outside the columns that may be null.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict
 
 import pytest
 from naive import check_tree
 
-from graphsparse_cli.config import PROFILES, make_sim_config
+from graphsparse_cli.config import PROFILES, field_changes, make_sim_config
 from graphsparse_cli.experiments.episode import run_episode
 from graphsparse_cli.experiments.evaluate import trace_rows
 from graphsparse_cli.experiments.results import (
@@ -29,9 +28,7 @@ from graphsparse_cli.explore import rrt
 from graphsparse_cli.explore.explorer import ARRIVAL_PX, R_X, R_Y
 from graphsparse_cli.prune.registry import make_pruner
 
-PAPER, CLEAN = asdict(PROFILES["paper"]), asdict(PROFILES["clean"])
-DIFFERENT = [k for k in PAPER if PAPER[k] != CLEAN[k]]
-COMBINATIONS = [("paper", k, CLEAN[k]) for k in DIFFERENT] + [("clean", k, PAPER[k]) for k in DIFFERENT]
+COMBINATIONS = [(p, k, v) for p, q in (("paper", "clean"), ("clean", "paper")) for k, v in field_changes(p, q)]
 
 
 def check_timestep(ep) -> None:

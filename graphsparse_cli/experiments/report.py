@@ -43,7 +43,7 @@ from graphsparse_cli.experiments import figures
 from graphsparse_cli.experiments.ablation import ablation_figure, ablation_frame, ablation_markdown
 from graphsparse_cli.experiments.render import write_png
 from graphsparse_cli.experiments.results import ResultsError, prepare_output_dir, write_bytes_new
-from graphsparse_cli.experiments.summary import CONFIG_KEYS, base_pruner, label_checkpoints, summarize
+from graphsparse_cli.experiments.summary import CONFIG_KEYS, base_pruner, base_pruner_expr, label_checkpoints, summarize
 from graphsparse_cli.prune.registry import PRUNERS, comparison_pairs
 
 #: The paper's Table I: final explored area (%), (mean, std), by pruner and (density, lambda_M).
@@ -297,7 +297,7 @@ def table1_frame(summary: pl.DataFrame, configs: pl.DataFrame, pruners: list[str
         pl.col("max_moves").alias("max_growth_attempts"), pl.lit(PAPER_PRUNE_FRAC).alias("prune_frac")
     )
     paper = paper.rename({"pruner": "_base"})
-    table = table.with_columns(pl.col("pruner").map_elements(base_pruner, return_dtype=pl.String).alias("_base"))
+    table = table.with_columns(base_pruner_expr().alias("_base"))
     table = table.join(paper, on=["_base", "density", "max_moves", "max_growth_attempts", "prune_frac"], how="left").drop("_base")
     order = {p: i for i, p in enumerate(pruners)}
     table = table.with_columns(
@@ -391,6 +391,7 @@ def figure3(table: pl.DataFrame) -> np.ndarray | None:
         values[gi, si] = r["diff_pp"]
         errors[gi, si] = np.nan if r["diff_se"] is None else r["diff_se"]
     absent = [p for p in PRUNER_ORDER if p != BASELINE and p not in {base_pruner(s) for s in series}]
+    colors = pruner_colors(series)
     title = "Final explored area: difference from none (pp)"
     subtitle = "paired by world seed; error bars +-1 SE of the mean paired difference"
     if absent:
@@ -398,7 +399,7 @@ def figure3(table: pl.DataFrame) -> np.ndarray | None:
     return figures.bar_chart(
         [figure_label(c) for c in configs], series, values, errors,
         title=title, subtitle=subtitle, y_label="difference from none (pp)",
-        colors=[pruner_colors(series)[p] for p in series],
+        colors=[colors[p] for p in series],
         size=(max(900, min(1200, 160 + 110 * len(configs))), 620),
     )  # fmt: skip
 
@@ -554,7 +555,7 @@ def graph_size_curves(traces: pl.DataFrame, episodes: pl.DataFrame, bins: int = 
     """
     # trace rows name the pruner as run (``learned``); the episode row may carry its arm's label
     episodes = with_rules(episodes).with_columns(
-        pl.col("pruner").alias("_arm"), pl.col("pruner").map_elements(base_pruner, return_dtype=pl.String)
+        pl.col("pruner").alias("_arm"), base_pruner_expr()
     )
     episode_keys = CONFIG_KEYS + ["pruner", "run_id", "episode", "seed"]
     keyed = (

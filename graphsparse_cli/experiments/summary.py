@@ -24,6 +24,11 @@ def base_pruner(name: str) -> str:
     return name.split(LABEL_SEP, 1)[0]
 
 
+def base_pruner_expr(column: str = "pruner") -> pl.Expr:
+    """:func:`base_pruner` of a column, as a polars expression (no Python call per row)."""
+    return pl.col(column).str.split(LABEL_SEP).list.first()
+
+
 def label_checkpoints(rows: pl.DataFrame) -> pl.DataFrame:
     """``rows`` with each pruner that appears with more than one checkpoint renamed
     ``<pruner>@<label>``, the label being the checkpoint's file stem (its whole name where two

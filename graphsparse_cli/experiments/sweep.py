@@ -42,13 +42,13 @@ from __future__ import annotations
 import fcntl
 import tomllib
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
 
 import polars as pl
 
-from graphsparse_cli.config import PROFILES, Rules, SimConfig, make_rules, make_sim_config
+from graphsparse_cli.config import PROFILES, Rules, SimConfig, field_changes, make_rules, make_sim_config
 from graphsparse_cli.experiments.evaluate import EvalOutcome, Executor, Unit, run_units
 from graphsparse_cli.experiments.results import new_run_id
 from graphsparse_cli.prune.registry import PRUNERS
@@ -100,9 +100,8 @@ GRIDS: dict[str, Grid] = {
 
 def _ablation() -> Grid:
     cells = [("sparse", 100, 100), ("moderate", 100, 100), ("dense", 100, 100), ("dense", 1000, 30)]
-    clean = asdict(PROFILES["clean"])
     variants: list[tuple[tuple[str, object], ...]] = [()]
-    variants += [((name, value),) for name, value in clean.items() if value != getattr(PROFILES["paper"], name)]
+    variants += [(change,) for change in field_changes("paper", "clean")]
     return Grid(
         "ablation",
         tuple(Cell(d, m, n, None, "paper", v) for v in variants for d, m, n in cells),

@@ -429,17 +429,19 @@ class Explorer:
     # -- the rule functions, chosen once in __init__ (:meth:`_bind_rules`) ---------------------
     def _bind_rules(self) -> None:
         """Pick the search, travel, path and follow functions of ``self.rules`` once, so no step
-        tests a rule string."""
-        rules = self.rules
-        self._search_kernel = self._search_hash if rules.candidate_order == "hash" else self._search_newest
-        self._move = self._move_authors if rules.travel == "authors" else self._move_substep
-        self._path = self._path_authors if rules.fallback_path == "authors" else self._path_lca
+        tests a rule string. They are kept as the class's plain functions (called with
+        ``self``), not bound methods: a bound method would make the explorer reference itself,
+        and its arrays would wait for the cycle collector instead of going with its episode."""
+        rules, cls = self.rules, type(self)
+        self._search_fn = cls._search_hash if rules.candidate_order == "hash" else cls._search_newest
+        self._move_fn = cls._move_authors if rules.travel == "authors" else cls._move_substep
+        self._path_fn = cls._path_authors if rules.fallback_path == "authors" else cls._path_lca
         if rules.travel != "authors":
-            self._walk = self._walk_substep
+            self._walk_fn = cls._walk_substep
         elif rules.fallback_path == "authors":
-            self._walk = self._walk_legs_authors
+            self._walk_fn = cls._walk_legs_authors
         else:
-            self._walk = self._walk_path_authors
+            self._walk_fn = cls._walk_path_authors
 
     def _search_hash(self, fx: float, fy: float, exclude: int) -> int:
         return int(rrt.hashed_visible_frontier(
@@ -474,10 +476,10 @@ class Explorer:
     def _search(self, fx: float, fy: float, exclude: int) -> int:
         """The newest (``clean``) or first-in-hash-order (``paper``) frontier node with a clear
         corridor from (fx, fy), or NONE."""
-        return self._search_kernel(fx, fy, exclude)
+        return self._search_fn(self, fx, fy, exclude)
 
     def _travel(self, dest: int, fx: float, fy: float) -> int:
-        outcome = self._move(fx, fy, float(self.tree.xy[dest, 0]), float(self.tree.xy[dest, 1]))
+        outcome = self._move_fn(self, fx, fy, float(self.tree.xy[dest, 0]), float(self.tree.xy[dest, 1]))
         self._landed(dest)
         return outcome
 
@@ -494,8 +496,8 @@ class Explorer:
         """Plan the fallback path from the robot's node to ``target`` and walk it; the robot
         ends on the last path node it reached within 1.5 px, or off the tree."""
         path = self.tree.path
-        n = self._path(self.robot_node(), target, path)
-        outcome, reached = self._walk(path, n, fx, fy)
+        n = self._path_fn(self, self.robot_node(), target, path)
+        outcome, reached = self._walk_fn(self, path, n, fx, fy)
         self.node = int(reached)
         return int(outcome)
 
