@@ -62,6 +62,8 @@ RULE_CHOICES: dict[str, tuple[str, ...]] = {
     "travel": ("authors", "substep"),
     "budget": ("counter", "separate"),
     "random_scope": ("global", "patch"),
+    "patch_count": ("floor", "largest_remainder"),
+    "tie_order": ("persistent", "fresh"),
 }
 
 
@@ -98,7 +100,12 @@ class Rules:
     ``travel`` the authors' 3 px tries with wiggle retries / 1 px sub-steps; ``walk_off`` the
     map border does not stop the robot.
     Episode (docs/rules.md §5): ``budget`` one counter of 1 + attempts per step against lambda / moves and
-    growth attempts apart; ``random_scope`` the random pruner ranks the whole tree / patch-wise.
+    growth attempts apart; ``random_scope`` the random pruner ranks the whole tree / patch-wise;
+    ``patch_count`` how many nodes a patch of a patch-wise pruner deletes: floor(pf * n_p) with
+    pf = lambda_f * growth / alive nodes in float32, remainders dropped (the authors' learned
+    arm) / the budget split by largest remainder, exactly floor(B) in all; ``tie_order`` equal
+    scores in a patch go by a fixed per-node order for the episode (the explorer's hash order,
+    the node it would try last first) / by a fresh uniform draw at every decision.
     ``preloop_step``: one explorer step before the first timestep, unpruned, counted in the
     budget (the authors' evaluation loop).
     ``timeout_model``: opt-in (false in both profiles): end the episode where the authors' 30 s
@@ -127,6 +134,8 @@ class Rules:
     walk_off: bool = True
     budget: str = "counter"
     random_scope: str = "global"
+    patch_count: str = "floor"
+    tie_order: str = "persistent"
     preloop_step: bool = True
     timeout_model: bool = False
 
@@ -208,7 +217,9 @@ def _coerce_rule(key: str, current: object, value: object) -> object:
     return str(text)
 
 
-#: The two rule profiles (docs/rules.md §0): ``paper`` (the default) and ``clean`` (= v1 behaviour).
+#: The rule profiles (docs/rules.md §0): ``paper`` (the default: the authors' later revision, as
+#: Table I was made), ``clean`` (= v1 behaviour) and ``fair`` (``paper`` with every pruner
+#: deleting exactly the budget: a difference between pruners is a difference of choice).
 PROFILES: dict[str, Rules] = {}
 PROFILES["paper"] = Rules()
 PROFILES["clean"] = Rules(
@@ -216,8 +227,20 @@ PROFILES["clean"] = Rules(
     reported_coverage="final", node_clearance=5, disks="euclidean", bounds="centres", first_step_skips_reach=False,
     invalidation="reparent", reanchor=False, visited_exclusion=False, candidate_order="newest", corridor="2px",
     fallback_target="nearest", fallback_path="lca", travel="substep", walk_off=False, budget="separate", random_scope="patch",
-    preloop_step=False, timeout_model=False,
+    patch_count="largest_remainder", tie_order="fresh", preloop_step=False, timeout_model=False,
 )  # fmt: skip
+PROFILES["fair"] = replace(PROFILES["paper"], patch_count="largest_remainder")
+
+
+#: What every rule field added since the first profiles was before it existed: rows, runs and
+#: checkpoints saved without a field ran this (the patch rule had one count and fresh ties).
+BEFORE_FIELDS: dict[str, object] = {"patch_count": "largest_remainder", "tie_order": "fresh"}
+
+
+def rules_from_dict(d: dict) -> Rules:
+    """Rules saved as a dict (a run's config, a checkpoint, a row's rule columns); a field
+    missing from it takes its value from before the field existed (:data:`BEFORE_FIELDS`)."""
+    return Rules(**{**BEFORE_FIELDS, **d})
 
 
 def field_changes(profile: str, to: str) -> list[tuple[str, object]]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -13,9 +14,9 @@ from graphsparse_cli.agent.checkpoint import CheckpointError, load_agent, model_
 from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
 from graphsparse_cli.agent.policy import Agent, gaussian_entropy, gaussian_log_prob, parameter_count
 from graphsparse_cli.agent.tokenizer import patchify
-from graphsparse_cli.config import PATCH_SIZE, make_sim_config
+from graphsparse_cli.config import PATCH_SIZE, make_rules, make_sim_config
 from graphsparse_cli.experiments.episode import run_episode
-from graphsparse_cli.prune.base import patch_of
+from graphsparse_cli.prune.base import Pruner, PruneView, patch_of
 from graphsparse_cli.prune.learned import LearnedPruner
 from graphsparse_cli.prune.registry import make_pruner
 from graphsparse_cli.train.config import PRESETS
@@ -143,14 +144,88 @@ def test_scores_keep_the_float32_order_and_break_ties_at_random():
     assert np.array_equal(np.argsort(off), np.argsort(np.random.default_rng(5).random(len(xy))))
 
 
-def test_the_untrained_policy_prunes_like_random(tmp_path):
-    _save_tiny(tmp_path / "m.pt")
-    learned = run_episode(SIM, LearnedPruner(str(tmp_path / "m.pt")), 31).row
-    random = run_episode(SIM, make_pruner("random"), 31).row
+class EqualScores(Pruner):
+    """Every node the same score: the patch rule's tie order alone decides."""
+
+    name = "equal"
+
+    def retention_scores(self, view: PruneView) -> np.ndarray:
+        return np.zeros(len(view.node_ids))
+
+
+@pytest.mark.parametrize("profile", ["paper", "fair", "clean"])
+def test_the_untrained_authors_policy_prunes_by_the_tie_order(tmp_path, profile):
+    """Every component starts off, so every node scores the same: the untrained policy prunes
+    exactly as a pruner of equal scores does, under each profile's count and tie order (K = 32:
+    w starts at sigmoid(log(1/K) + 2), below 0.5 only from K = 8 on)."""
+    torch.manual_seed(7)
+    cfg = replace(PRESETS["tiny"], agent=replace(TINY, components=32))
+    save_atomic(model_checkpoint(Agent(cfg.agent), cfg.to_json(), {"update": 0}), tmp_path / "m.pt")
+    sim = make_sim_config("dense", moves=12, rules=make_rules(profile))
+    learned = run_episode(sim, LearnedPruner(str(tmp_path / "m.pt")), 31).row
+    equal = run_episode(sim, EqualScores(), 31).row
+    assert learned["nodes_pruned"] > 0
+    keys = ("coverage_pct", "nodes_end", "nodes_pruned", "budget_sum")
+    assert [learned[k] for k in keys] == [equal[k] for k in keys]
+
+
+def test_the_untrained_v1_policy_prunes_like_random(tmp_path):
+    """A v1 actor breaks ties from the pruner stream as before: patch-wise random."""
+    torch.manual_seed(7)
+    cfg = replace(PRESETS["tiny"], agent=replace(TINY, actor="v1"))
+    save_atomic(model_checkpoint(Agent(cfg.agent), cfg.to_json(), {"update": 0}), tmp_path / "v1.pt")
+    sim = make_sim_config("dense", moves=12, rules=make_rules("clean"))
+    learned = run_episode(sim, LearnedPruner(str(tmp_path / "v1.pt")), 31).row
+    random = run_episode(sim, make_pruner("random"), 31).row
     assert learned["nodes_pruned"] > 0
     assert [learned[k] for k in ("coverage_pct", "nodes_end", "nodes_pruned")] == [
         random[k] for k in ("coverage_pct", "nodes_end", "nodes_pruned")
     ]
+
+
+def test_the_authors_gmm_with_every_component_off_scores_all_nodes_equal():
+    rng = np.random.default_rng(3)
+    action = gmm.squash_numpy(rng.normal(size=32 * 5))
+    action.reshape(-1, 5)[:, gmm.WEIGHT] = rng.uniform(-0.5, 0.499, 32)  # all below lambda_w
+    scores = gmm.authors_scores(action, rng.uniform(0, 250, (500, 2)), 250, 0.5)
+    assert len(np.unique(scores)) == 1 and scores[0] > 0
+    action.reshape(-1, 5)[7, gmm.WEIGHT] = 0.8  # one on: a peak at its mean, zeros far away
+    action.reshape(-1, 5)[7, gmm.SIGMA] = -4.0
+    mean = action.reshape(-1, 5)[7, gmm.MU] * 250
+    scores = gmm.authors_scores(action, np.array([mean, mean + 5.0, [mean[0] + 200.0, mean[1]]]), 250, 0.5)
+    assert scores[0] > scores[1] > 0.0 and scores[2] == 0.0  # float32 underflow: a tie at 0
+
+
+def test_authors_scores_against_torch_mixture():
+    """The float32 density equals torch's MixtureSameFamily exp(log_prob), as the authors build it."""
+    rng = np.random.default_rng(8)
+    action = gmm.squash_numpy(rng.normal(size=8 * 5) + np.tile([0, 0, 0, 0, 1.0], 8))
+    p = torch.from_numpy(action.reshape(-1, 5)).float()
+    w = p[:, gmm.WEIGHT]
+    log_std = torch.where((w < 0.5)[:, None], torch.tensor(13.0), p[:, gmm.SIGMA])
+    mix = torch.distributions.MixtureSameFamily(
+        torch.distributions.Categorical(logits=torch.where(w < 0.5, torch.tensor(-1e10), w)),
+        torch.distributions.MultivariateNormal(p[:, gmm.MU], scale_tril=torch.diag_embed(log_std.exp())),
+    )
+    xy = rng.uniform(0, 250, (200, 2))
+    want = mix.log_prob(torch.from_numpy(xy / 250).float()).exp().double().numpy()
+    np.testing.assert_allclose(gmm.authors_scores(action, xy, 250, 0.5), want, rtol=2e-5, atol=1e-30)
+
+
+def test_the_authors_initial_action_is_all_off_on_a_4_by_8_grid():
+    torch.manual_seed(0)
+    agent = Agent(PRESETS["cpu"].agent)
+    assert torch.count_nonzero(agent.actor[-1].weight) == 0
+    memory, valid = empty_memory(2, agent.cfg)
+    with torch.no_grad():
+        mean, _ = agent.act(frames(2, channels=1), memory, valid)
+    p = mean[0].double().numpy().reshape(-1, 5)
+    assert torch.equal(mean[0], mean[1])  # zero output weights: the same action for every state
+    np.testing.assert_allclose(p[:, gmm.WEIGHT], 1 / (1 + math.exp(-(math.log(1 / 32) + 2))), rtol=1e-6)
+    cols, rows = np.floor(p[:, 0] * 8), np.floor(p[:, 1] * 4)
+    assert sorted(zip(rows, cols)) == [(r, c) for r in range(4) for c in range(8)]  # one mean per cell
+    np.testing.assert_allclose(np.exp(p[:, gmm.SIGMA]).mean(), 0.1875, rtol=0.1)
+    assert math.isclose(float(agent.log_std[0]), -1.0)
 
 
 def test_gmm_density_against_a_direct_sum():

@@ -55,7 +55,8 @@ def test_an_episode_through_gymnasium_make_gives_the_eval_row(density, moves, se
         frame, reward, terminated, truncated, info = env.step(action)
         assert not truncated and np.isfinite(reward)
         steps, pruned = steps + 1, pruned + info["pruned"]
-    row = run_episode(make_sim_config(density, moves), FixedAction(action.astype(np.float64)), seed).row
+    clipped = np.clip(action.astype(np.float64), *env.unwrapped.bounds)  # the env clips into its Box
+    row = run_episode(make_sim_config(density, moves), FixedAction(clipped), seed).row
     assert 100.0 * info["coverage"] == pytest.approx(row["coverage_final_pct"], abs=1e-12)
     assert (steps, pruned, info["nodes"], info["growth_attempts"], info["end_reason"]) == (
         row["timesteps"], row["nodes_pruned"], row["nodes_end"], row["growth_attempts"], row["end_reason"]

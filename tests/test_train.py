@@ -127,36 +127,38 @@ def test_ppo_learns_to_put_gmm_mass_where_the_reward_is():
 
 
 def test_the_reward_has_the_papers_constants_and_formula():
-    """Hand-computed: R = 1 * gain - 0.05 * N_a, + 240 (e^C - 1) at the end."""
+    """Hand-computed: R = 1 * gain - 0.05 * N_a - 2 (the authors' constant), + 240 (e^C - 1) at the end."""
     paper = Reward()
-    assert (paper.gain_coef, paper.lambda_a, paper.lambda_b) == (1.0, 0.05, 240.0)
-    assert paper(0.01, 2.0, False, 0.5) == pytest.approx(-0.09, abs=1e-12)
-    assert paper(0.01, 2.0, True, 0.5) == pytest.approx(-0.09 + 155.69310497, abs=1e-6)  # 240 * (e^0.5 - 1)
-    assert Reward(2.0, 0.5, 10.0)(0.1, 1.0, True, 0.0) == pytest.approx(-0.3, abs=1e-12)  # e^0 - 1 = 0
-    assert TrainConfig("t").run.lambda_b == 240.0 and TrainConfig("t").run.lambda_a == 0.05
+    assert (paper.gain_coef, paper.lambda_a, paper.lambda_b, paper.constant) == (1.0, 0.05, 240.0, -2.0)
+    assert paper(0.01, 2.0, False, 0.5) == pytest.approx(-2.09, abs=1e-12)
+    assert paper(0.01, 2.0, True, 0.5) == pytest.approx(-2.09 + 155.69310497, abs=1e-6)  # 240 * (e^0.5 - 1)
+    assert Reward(2.0, 0.5, 10.0, 0.0)(0.1, 1.0, True, 0.0) == pytest.approx(-0.3, abs=1e-12)  # e^0 - 1 = 0
+    run = TrainConfig("t").run
+    assert (run.lambda_b, run.lambda_a, run.reward_constant) == (240.0, 0.05, -2.0)
 
 
 def test_env_reward_uses_its_coefficients():
-    """R_t = 2 gain - 0.5 N_a each timestep, + 7 (e^C - 1) at the end (not the paper's numbers,
+    """R_t = 2 gain - 0.5 N_a - 0.25 each timestep, + 7 (e^C - 1) at the end (not the paper's numbers,
     so a constant written into the env instead of its Reward fails), against an Episode driven
     by hand with the same GMM scores."""
     from graphsparse_cli.experiments.episode import Episode
     from graphsparse_cli.train.env import GMMScores
 
     sim = make_sim_config("dense", moves=15)
-    env = PruneEnv(sim, TINY.agent, Reward(2.0, 0.5, 7.0))
+    env = PruneEnv(sim, TINY.agent, Reward(2.0, 0.5, 7.0, -0.25))
     frame, _ = env.reset(seed=5)
     assert frame.shape == (250, 250, 1) and frame.dtype == np.uint8
     ref = Episode(sim, 5)
     scorer = GMMScores(TINY.agent)
-    action = np.random.default_rng(1).normal(size=TINY.agent.action_dim)
-    scorer.action = action
+    action = np.random.default_rng(1).normal(size=TINY.agent.action_dim) * 2.0
+    scorer.action = np.clip(action, *env.bounds)  # the env clips into its finite action space
+    assert not np.array_equal(scorer.action, action)
     done, steps = False, 0
     while not done:
         frame, r, terminated, truncated, info = env.step(action)
         ref.prune(scorer)
         t = ref.advance()
-        want = 2.0 * t.gain - 0.5 * t.mean_attempts + (7.0 * (np.exp(ref.coverage) - 1.0) if ref.done else 0.0)
+        want = 2.0 * t.gain - 0.5 * t.mean_attempts - 0.25 + (7.0 * (np.exp(ref.coverage) - 1.0) if ref.done else 0.0)
         assert r == pytest.approx(want, abs=1e-12)
         assert np.array_equal(frame, ref.frame(state="gray"))
         assert truncated is False and terminated == ref.done and info["coverage"] == ref.coverage

@@ -22,7 +22,7 @@ import torch
 
 from graphsparse_cli.agent.config import AgentConfig
 from graphsparse_cli.agent.policy import Agent
-from graphsparse_cli.config import PROFILES, Rules
+from graphsparse_cli.config import PROFILES, Rules, rules_from_dict
 
 FORMAT = "graphsparse-checkpoint"
 VERSION = 1
@@ -78,7 +78,7 @@ def rules_of(ckpt: dict) -> Rules:
     """The simulation rules the checkpoint was trained under; configs saved before the rule
     profiles existed were trained under the v1 rules, ``clean``."""
     sim = ckpt["config"].get("sim")
-    return PROFILES["clean"] if sim is None else Rules(**sim)
+    return PROFILES["clean"] if sim is None else rules_from_dict(sim)
 
 
 def rules_warning(label: str, trained: Rules, used: Rules) -> str | None:

@@ -15,10 +15,20 @@ def require_positive_fields(obj: object, section: str, names: tuple[str, ...]) -
             raise ValueError(f"{section}.{name} must be a positive integer, got {getattr(obj, name)}")
 
 
+#: The actor parameterisations (the first is the default).
+ACTORS = ("authors", "v1")
+
+
 @dataclass(frozen=True)
 class AgentConfig:
     """Architecture of the pruning agent; the defaults are the paper's (Table II).
 
+    actor : the actor's parameterisation of the GMM (:mod:`graphsparse_cli.agent.gmm`):
+        ``authors`` (the default: the authors' later revision, docs/rules.md §6: squashed
+        means, log-stds and weights with the policy noise on the squashed values, weights
+        zero-initialised, a Linear -> tanh -> Linear -> LayerNorm compression) or ``v1`` (this
+        project's first actor: noise on raw values squashed afterwards, a linear compression;
+        checkpoints saved before this field existed are ``v1``).
     state : the state image, ``gray`` (one channel at the docs/rules.md §6 levels, the authors' later
         revision: the default) or ``rgb`` (three channels, their first upload; checkpoints saved
         before this field existed are ``rgb``).
@@ -30,10 +40,13 @@ class AgentConfig:
     d_comp : per-token compression; ``tokens * d_comp`` features feed the heads (100 x 64 = 6400).
     hidden : hidden widths of the actor and critic MLPs (tanh) after the 6400 features.
     components : K, GMM components; weight_threshold : lambda_w.
-    sigma_min, sigma_max : range of an active component's std (map units, map = [0, 1]^2).
-    init_log_std : initial state-independent log-std of the Gaussian policy over GMM parameters.
+    sigma_min, sigma_max : range of an active component's std under the ``v1`` actor (map
+        units, map = [0, 1]^2); the ``authors`` actor's log-std range is fixed, [-4, -0.5].
+    init_log_std : initial state-independent log-std of the policy's Gaussian noise (the
+        authors' e^-1 by default; v1 checkpoints carry their -0.5).
     """
 
+    actor: str = "authors"
     state: str = "gray"
     image_size: int = 250
     patch_size: int = PATCH_SIZE
@@ -49,12 +62,14 @@ class AgentConfig:
     weight_threshold: float = 0.5
     sigma_min: float = 0.01
     sigma_max: float = 0.5
-    init_log_std: float = -0.5
+    init_log_std: float = -1.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
         positive = ("image_size", "patch_size", "d_model", "layers", "heads", "head_dim", "ff_dim", "d_comp", "components")
         require_positive_fields(self, "agent", positive)
+        if self.actor not in ACTORS:
+            raise ValueError(f"agent.actor takes one of {', '.join(ACTORS)}, got {self.actor!r}")
         if self.state not in STATES:
             raise ValueError(f"agent.state takes one of {', '.join(STATES)}, got {self.state!r}")
         if self.image_size % self.patch_size:
@@ -95,8 +110,9 @@ class AgentConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "AgentConfig":
-        """From :meth:`to_dict`; a dict saved before ``state`` existed is an RGB agent."""
-        return cls(**{"state": "rgb", **d})
+        """From :meth:`to_dict`; a dict saved before ``state`` existed is an RGB agent, one saved
+        before ``actor`` existed a ``v1`` actor (and before ``init_log_std`` changed, -0.5)."""
+        return cls(**{"state": "rgb", "actor": "v1", "init_log_std": -0.5, **d})
 
     def to_dict(self) -> dict:
         d = asdict(self)

@@ -1,7 +1,27 @@
 """The action as a Gaussian mixture over the map (paper Methodology, "Action"; docs/rules.md §6).
 
-The policy's action is a raw vector ``a`` of ``5 K`` reals, laid out per component as
-``[mu_x, mu_y, sigma_x, sigma_y, w]``. It becomes a GMM over the normalised map ``[0, 1]^2`` by
+Two parameterisations (``AgentConfig.actor``); both lay an action out per component as
+``[mu_x, mu_y, s_x, s_y, w]`` (5 K values) over the normalised map ``[0, 1]^2``.
+
+**authors** (the default; the authors' later revision, pysparse/py/gmm.py and ppo.py of c7232a2).
+The actor's raw output ``r`` is squashed first, :func:`squash`: mean ``sigmoid(r_mu)``, log-std
+``3.5 sigmoid(r_s) - 4`` (std 0.018 .. 0.61 of the map), weight ``sigmoid(r_w + 2)``; the policy
+noise is added to these *squashed* values, and the action is the noisy squashed vector. A
+component with ``w < lambda_w`` is off: its mixture logit is -1e10 (weight exactly 0 after the
+softmax) and its log-std 13; the mixture weights are ``softmax(w)`` over the components on.
+A node's score is ``exp(log_prob)`` of the mixture in float32 (:func:`authors_scores`): far from
+every active component it underflows to exactly 0.0, and with every component off all nodes
+score the same, so the patch rule's tie order decides (docs/rules.md §5): the untrained
+policy, whose components all start off, *is* the tie-order pruner. Initial output
+(:func:`authors_initial_bias`, with the output layer's weights exactly 0): means on a 4 x 8
+grid of cell centres jittered by 0.3 cell (clamped inside the cell), stds 1.5 x 0.125 = 0.19
+with 10 % jitter, written through the inverse of the log-std squash (our reading of the rule;
+the authors' code writes log(std) into the raw bias, which the squash maps to a std of 0.032),
+weights ``log(1/32)``, so ``w = sigmoid(log(1/32) + 2) = 0.19``: all off, and the noise (std
+e^-1 = 0.37) switches about 20 % of the components on in a sampled action.
+
+**v1** (this project's first actor; checkpoints saved before ``actor`` existed). The action is
+the raw vector; it becomes a GMM by
 
 - mean ``mu = sigmoid(a_mu)``;
 - std ``sigma = sigma_min + (sigma_max - sigma_min) * sigmoid(a_sigma)`` per axis (diagonal);
@@ -23,6 +43,8 @@ starts from if it starts from random.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -113,3 +135,91 @@ def initial_action_bias(components: int, threshold: float) -> np.ndarray:
     bias[:, SIGMA] = -3.0  # sigmoid(-3) = 0.047 of the std range: std 0.033, about a third of a patch
     bias[:, WEIGHT] = np.log(threshold / (1.0 - threshold)) - 1.0
     return bias.ravel().astype(np.float32)
+
+
+# ------------------------------------------------------------------------- the authors' actor
+
+#: log-std = LOG_STD_LOW + LOG_STD_SPAN * sigmoid(r_s): [-4, -0.5].
+LOG_STD_LOW, LOG_STD_SPAN = -4.0, 3.5
+#: w = sigmoid(r_w + WEIGHT_SHIFT).
+WEIGHT_SHIFT = 2.0
+#: An off component: log-std and mixture logit.
+OFF_LOG_STD, OFF_LOGIT = 13.0, -1e10
+#: Initial stds: STD_CELLS x the smaller grid cell, jittered by STD_JITTER; mean jitter in cells.
+STD_CELLS, STD_JITTER, MEAN_JITTER = 1.5, 0.1, 0.3
+#: The finite action space of the authors' actor (:func:`action_bounds`): the squashed ranges
+#: widened by this much on each side (3 noise stds at e^-1); a sampled value outside is clipped.
+BOUND_MARGIN = 1.0
+#: v1's raw actions are bounded to +- this (sigmoid(10) = 0.99995: the whole squashed range).
+V1_BOUND = 10.0
+
+
+def _grid(components: int) -> tuple[int, int]:
+    """(rows, columns) of the initial means: 2^(floor(log2 K) // 2) rows (4 x 8 for K = 32)."""
+    rows = 2 ** (int(math.log2(components)) // 2)
+    return rows, math.ceil(components / rows)
+
+
+def authors_initial_bias(components: int, rng: np.random.Generator) -> np.ndarray:
+    """float32[5K]: the raw output the untrained authors' actor gives for every state (module
+    docstring); ``rng`` draws the jitter."""
+    rows, cols = _grid(components)
+    cell_w, cell_h = 1.0 / cols, 1.0 / rows
+    k = np.arange(components)
+    r, c = k // cols, k % cols
+    lo = np.stack([c * cell_w, r * cell_h], axis=1)
+    size = np.array([cell_w, cell_h])
+    mu = lo + size / 2 + rng.standard_normal((components, 2)) * MEAN_JITTER * size
+    mu = np.clip(mu, lo + 0.1 * size, lo + 0.9 * size)
+    std = STD_CELLS * min(cell_w, cell_h) * (1.0 + STD_JITTER * rng.standard_normal((components, 2)))
+    # sigmoid of the raw value, kept inside the squash's range (a coarse grid, K < 8, asks for more)
+    unit = np.clip((np.log(std) - LOG_STD_LOW) / LOG_STD_SPAN, 0.01, 0.99)
+    bias = np.zeros((components, 5))
+    bias[:, MU] = np.log(mu / (1.0 - mu))
+    bias[:, SIGMA] = np.log(unit / (1.0 - unit))
+    bias[:, WEIGHT] = math.log(1.0 / components)
+    return bias.ravel().astype(np.float32)
+
+
+def squash_numpy(raw: np.ndarray) -> np.ndarray:
+    """The authors' squash of raw outputs float[..., 5K] (NumPy twin of the policy's torch one)."""
+    p = np.asarray(raw, dtype=np.float64).reshape(*np.shape(raw)[:-1], -1, 5)
+    out = np.empty_like(p)
+    out[..., MU] = _sigmoid(p[..., MU])
+    out[..., SIGMA] = LOG_STD_LOW + LOG_STD_SPAN * _sigmoid(p[..., SIGMA])
+    out[..., WEIGHT] = _sigmoid(p[..., WEIGHT] + WEIGHT_SHIFT)
+    return out.reshape(np.shape(raw))
+
+
+def authors_scores(action: np.ndarray, node_xy: np.ndarray, map_size: float, threshold: float) -> np.ndarray:
+    """float64[n]: ``exp(log_prob)`` of the authors' mixture of ``action`` (squashed values
+    float[5K]) at each node (px float[n, 2]), computed in float32 as their torch code does:
+    off components (``w < threshold``) get logit -1e10 and log-std 13."""
+    a = require_finite(action)
+    if a.ndim != 1 or a.shape[0] % 5:
+        raise ValueError(f"a GMM action has 5 values per component, got shape {a.shape}")
+    p = a.reshape(-1, 5).astype(np.float32)
+    w = p[:, WEIGHT]
+    on = w >= np.float32(threshold)
+    logits = np.where(on, w, np.float32(OFF_LOGIT)).astype(np.float32)
+    log_std = np.where(on[:, None], p[:, SIGMA], np.float32(OFF_LOG_STD)).astype(np.float32)
+    shifted = logits - logits.max()
+    log_w = shifted - np.log(np.exp(shifted).sum(dtype=np.float32))  # log_softmax, as torch orders it
+    pts = (np.asarray(node_xy, dtype=np.float32) / np.float32(map_size))[:, None, :]  # [n, 1, 2]
+    z = (pts - p[None, :, MU]) * np.exp(-log_std)[None]  # [n, K, 2]
+    log_norm = np.float32(-math.log(2.0 * math.pi)) - log_std.sum(axis=1)  # [K]
+    terms = log_w[None] + log_norm[None] - np.float32(0.5) * (z * z).sum(axis=2, dtype=np.float32)
+    top = terms.max(axis=1, keepdims=True)
+    log_p = top[:, 0] + np.log(np.exp(terms - top).sum(axis=1, dtype=np.float32))
+    return np.exp(log_p.astype(np.float32)).astype(np.float64)
+
+
+def action_bounds(actor: str, components: int) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) float32[5K] of the finite action space: the authors' squashed ranges (means
+    and weights [0, 1], log-std [-4, -0.5]) widened by :data:`BOUND_MARGIN`; v1's raw values
+    within +- :data:`V1_BOUND`. Actions outside are clipped (the Gymnasium environment)."""
+    if actor == "v1":
+        return (np.full(5 * components, -V1_BOUND, np.float32), np.full(5 * components, V1_BOUND, np.float32))
+    low = np.array([0.0, 0.0, LOG_STD_LOW, LOG_STD_LOW, 0.0]) - BOUND_MARGIN
+    high = np.array([1.0, 1.0, LOG_STD_LOW + LOG_STD_SPAN, LOG_STD_LOW + LOG_STD_SPAN, 1.0]) + BOUND_MARGIN
+    return np.tile(low, components).astype(np.float32), np.tile(high, components).astype(np.float32)

@@ -1,9 +1,12 @@
 """The agent: tokenizer -> GTrXL -> per-token compression -> actor (GMM parameters) and critic.
 
 Split as ``encode`` (frames and memory -> features, new memory states) and the heads, so the
-memory module sits between the image and the MLPs. The policy is a diagonal Gaussian over the
-raw GMM action vector (:mod:`graphsparse_cli.agent.gmm`) with state-independent learned
-log-stds; log-prob and entropy are of that Gaussian (docs/rules.md §6).
+memory module sits between the image and the MLPs. The policy is a diagonal Gaussian with
+state-independent learned log-stds around the actor's *mean action*: the squashed GMM values
+under the ``authors`` actor, the raw ones under ``v1`` (:mod:`graphsparse_cli.agent.gmm`);
+log-prob and entropy are of that Gaussian (docs/rules.md §6). The ``authors`` actor compresses
+each token with Linear -> tanh -> Linear -> LayerNorm (the authors' layer, with the MLPs'
+activation), ``v1`` with one Linear.
 """
 
 from __future__ import annotations
@@ -16,7 +19,17 @@ import torch
 from torch import nn
 
 from graphsparse_cli.agent.config import AgentConfig
-from graphsparse_cli.agent.gmm import initial_action_bias, require_finite
+from graphsparse_cli.agent.gmm import (
+    LOG_STD_LOW,
+    LOG_STD_SPAN,
+    MU,
+    SIGMA,
+    WEIGHT,
+    WEIGHT_SHIFT,
+    authors_initial_bias,
+    initial_action_bias,
+    require_finite,
+)
 from graphsparse_cli.agent.gtrxl import GTrXL
 from graphsparse_cli.agent.tokenizer import PatchTokenizer
 
@@ -57,18 +70,42 @@ def gaussian_entropy(log_std: torch.Tensor, batch: int) -> torch.Tensor:
     return (log_std + 0.5 * (1.0 + math.log(2.0 * math.pi))).sum().expand(batch)
 
 
+def squash(raw: torch.Tensor) -> torch.Tensor:
+    """The authors' squash of raw actor outputs [B, 5K] (:func:`graphsparse_cli.agent.gmm.squash_numpy`)."""
+    p = raw.unflatten(-1, (-1, 5))
+    mean = torch.sigmoid(p[..., MU])
+    log_std = LOG_STD_LOW + LOG_STD_SPAN * torch.sigmoid(p[..., SIGMA])
+    weight = torch.sigmoid(p[..., WEIGHT : WEIGHT + 1] + WEIGHT_SHIFT)
+    return torch.cat([mean, log_std, weight], dim=-1).flatten(-2)
+
+
 class Agent(nn.Module):
     def __init__(self, cfg: AgentConfig) -> None:
         super().__init__()
         self.cfg = cfg
         self.tokenizer = PatchTokenizer(cfg)
         self.encoder = GTrXL(cfg)
-        self.compress = nn.Linear(cfg.d_model, cfg.d_comp)
-        self.actor = mlp(cfg.features, cfg.hidden, cfg.action_dim, out_std=0.01)
+        if cfg.actor == "authors":
+            self.compress = nn.Sequential(
+                nn.Linear(cfg.d_model, 4 * cfg.d_comp), nn.Tanh(), nn.Linear(4 * cfg.d_comp, cfg.d_comp), nn.LayerNorm(cfg.d_comp)
+            )
+            self.actor = mlp(cfg.features, cfg.hidden, cfg.action_dim, out_std=0.0)  # output weights exactly 0
+            # The jitter of the initial GMM from torch's generator: the run seed decides it.
+            seed = int(torch.randint(0, 2**62, (1,)))
+            bias = authors_initial_bias(cfg.components, np.random.default_rng(seed))
+        else:
+            self.compress = nn.Linear(cfg.d_model, cfg.d_comp)
+            self.actor = mlp(cfg.features, cfg.hidden, cfg.action_dim, out_std=0.01)
+            bias = initial_action_bias(cfg.components, cfg.weight_threshold)
         with torch.no_grad():
-            self.actor[-1].bias.copy_(torch.from_numpy(initial_action_bias(cfg.components, cfg.weight_threshold)))
+            self.actor[-1].bias.copy_(torch.from_numpy(bias))
         self.critic = mlp(cfg.features, cfg.hidden, 1, out_std=1.0)
         self.log_std = nn.Parameter(torch.full((cfg.action_dim,), cfg.init_log_std))
+
+    def mean_action(self, features: torch.Tensor) -> torch.Tensor:
+        """The policy's mean action for ``features``: squashed (authors) or raw (v1) GMM values."""
+        raw = self.actor(features)
+        return squash(raw) if self.cfg.actor == "authors" else raw
 
     def encode(self, frames: torch.Tensor, memory: torch.Tensor, valid: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """uint8[B, H, W, C], [B, L, M, d], bool[B, M] -> (features [B, T * d_comp], entered [B, L, T, d])."""
@@ -79,7 +116,7 @@ class Agent(nn.Module):
         """The mean action and the memory entries, nothing else (no critic, no log-prob): what a
         pruning decision in evaluation needs. Equals ``get_action_and_value(..., deterministic=True)``."""
         features, entered = self.encode(frames, memory, valid)
-        return self.actor(features), entered
+        return self.mean_action(features), entered
 
     def get_value(self, frames: torch.Tensor, memory: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
         return self.critic(self.encode(frames, memory, valid)[0]).squeeze(-1)
@@ -94,7 +131,7 @@ class Agent(nn.Module):
     ) -> Step:
         """Sample (or, given ``action``, re-score) an action; ``deterministic`` takes the mean."""
         features, entered = self.encode(frames, memory, valid)
-        mean = self.actor(features)
+        mean = self.mean_action(features)
         if action is None:
             action = mean if deterministic else mean + torch.randn_like(mean) * torch.exp(self.log_std)
         log_prob = gaussian_log_prob(action, mean, self.log_std)

@@ -10,6 +10,14 @@ a step gives up its search (our rule, :meth:`Explorer._out_of_attempts`). Under 
 unpruned explorer step runs before the first timestep (``preloop_step``), and the random
 pruner ranks the whole tree (``random_scope``).
 
+Patch-wise pruning takes two rules from here (docs/rules.md §5): ``patch_count`` (``floor``: the
+authors' learned arm deletes floor(pf * n_p) per patch, fewer than the budget; or
+``largest_remainder``: exactly the budget) and ``tie_order``, the tie key among equal scores:
+``persistent`` = the explorer's hash order reversed (the node the explorer would try last as a
+destination goes first; fixed for the episode, so a patch keeps a stable set of survivors),
+``fresh`` = a uniform draw at every decision from the episode seed's ties stream. Rows record
+``budget_sum`` (the sum of the budgets) beside ``nodes_pruned``.
+
 :class:`Episode` exposes the timestep as two calls (``prune`` then ``advance``) so that the
 learning environment can put an agent between them; :func:`run_episode` drives it with a
 :class:`Pruner` and returns the result row and per-timestep trace.
@@ -31,7 +39,7 @@ from graphsparse_cli.explore.explorer import R_HEADING, R_X, R_Y, Explorer
 from graphsparse_cli.prune.base import MapGraph, Pruner, PruneView, prune_budget, select_global, select_prune
 from graphsparse_cli.sim.knownmap import C_FREE_TOTAL, C_OBSERVED_FREE, KNOWN_BITS
 from graphsparse_cli.sim.render import render_frame
-from graphsparse_cli.sim.world import make_world
+from graphsparse_cli.sim.world import STREAM_TIES, episode_streams, make_world
 
 END_MOVES = "moves"
 END_GROWTH = "growth_attempts"
@@ -84,6 +92,8 @@ class Episode:
         self.sim_s = 0.0
         self.pruner_s = 0.0
         self.decide_s = 0.0
+        self.budget_sum = 0
+        self._ties = np.random.default_rng(episode_streams(seed)[STREAM_TIES])
         self._ids = np.empty(0, dtype=np.int32)
         # the pruners' copy of the known map, without the ground-truth OBSTACLE bit
         self._known_flags = np.empty_like(self.explorer.km.flags)
@@ -159,12 +169,27 @@ class Episode:
                 if pruner.follows_random_scope and self.config.rules.random_scope == "global":
                     chosen = select_global(ids, scores, budget)
                 else:
-                    chosen = select_prune(ids, xy, scores, budget, self.config.episode.patch_size, size)
+                    chosen = self._select_patchwise(ids, xy, scores, budget)
                 _delete_many(self.tree, chosen.astype(np.int32))
                 pruned = len(chosen)
+        self.budget_sum += budget
         self.size_after_prune = self.tree.n_alive
         self.pruner_s += time.perf_counter() - t0
         return budget, pruned
+
+    def tie_key(self, ids: np.ndarray) -> np.ndarray:
+        """The ``tie_order`` key of each node of ``ids`` (lowest pruned first among equal scores)."""
+        if self.config.rules.tie_order == "persistent":
+            return ~rrt.hash_priorities(ids, self.explorer.salt)  # the explorer's last try first
+        return self._ties.random(len(ids))
+
+    def _select_patchwise(self, ids: np.ndarray, xy: np.ndarray, scores: np.ndarray, budget: int) -> np.ndarray:
+        rules, e = self.config.rules, self.config.episode
+        return select_prune(
+            ids, xy, scores, budget, e.patch_size, self.config.world.size, count=rules.patch_count,
+            growth=self.tree.n_alive - self.size_after_prune, alive=self.tree.n_alive, prune_frac=e.prune_frac,
+            tie_key=self.tie_key(ids),
+        )  # fmt: skip
 
     def advance(self) -> TimestepInfo:
         """The exploring half of a timestep: explorer steps until the tree outgrows its size
@@ -285,6 +310,7 @@ def run_episode(
         "nodes_mean": node_sum / max(ep.timesteps, 1),
         "nodes_grown": int(meta[rrt.M_GROWN]),
         "nodes_pruned": int(meta[rrt.M_PRUNED]),
+        "budget_sum": ep.budget_sum,
         "nodes_invalidated": int(meta[rrt.M_INVALIDATED]),
         "growth_failures": int(meta[rrt.M_GROWTH_FAILURES]),
         "collisions": ex.collisions,

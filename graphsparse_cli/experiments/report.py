@@ -38,7 +38,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 import graphsparse_cli
-from graphsparse_cli.config import DENSITY_ORDER, DENSITY_RANK
+from graphsparse_cli.config import BEFORE_FIELDS, DENSITY_ORDER, DENSITY_RANK, PROFILES, rule_types, rules_from_dict
 from graphsparse_cli.experiments import figures
 from graphsparse_cli.experiments.ablation import ablation_figure, ablation_frame, ablation_markdown
 from graphsparse_cli.experiments.render import write_png
@@ -198,10 +198,40 @@ def load_dataset(results_dir: Path) -> tuple[pl.DataFrame, pl.DataFrame]:
 
 
 def with_rules(frame: pl.DataFrame) -> pl.DataFrame:
-    """Rows written before the rule profiles existed ran the v1 rules: label them ``clean``."""
-    if "rules" in frame.columns:
-        return frame.with_columns(pl.col("rules").fill_null("clean"))
-    return frame.with_columns(pl.lit("clean").alias("rules"))
+    """Rows labelled with the rules they ran. Rows written before the rule profiles existed ran
+    the v1 rules: ``clean``. Rows written before a rule field existed (:data:`BEFORE_FIELDS`:
+    the patch count and the tie order) get its column: where the rule does not act (``none``,
+    and ``random`` ranking the whole tree) the value of the row's profile, since such rows are
+    what the profile gives today (the same rows, checked seed by seed for ``paper``); for a
+    patch-wise pruner the value it ran (exact count, fresh ties), and its label is recomputed,
+    so e.g. a frontier row labelled ``paper`` before becomes ``fair+tie_order=fresh``."""
+    frame = frame.with_columns(pl.col("rules").fill_null("clean")) if "rules" in frame.columns else frame.with_columns(pl.lit("clean").alias("rules"))
+    missing = [k for k in BEFORE_FIELDS if f"rule_{k}" not in frame.columns]
+    if not missing or frame.height == 0:
+        return frame
+    scope = pl.col("rule_random_scope") if "rule_random_scope" in frame.columns else pl.lit("patch")
+    base = base_pruner_expr()
+    patchwise = ~((base == "none") | ((base == "random") & (scope == "global")))
+    profile = pl.col("rules").str.split("+").list.first()
+    frame = frame.with_columns(
+        pl.when(patchwise).then(pl.lit(str(BEFORE_FIELDS[k])))
+        .otherwise(profile.replace_strict({p: str(getattr(r, k)) for p, r in PROFILES.items()}, default=str(BEFORE_FIELDS[k])))
+        .alias(f"rule_{k}")
+        for k in missing
+    )  # fmt: skip
+    rule_cols = [f"rule_{f}" for f in rule_types() if f"rule_{f}" in frame.columns]
+    if len(rule_cols) < len(rule_types()):  # rows from before the profiles: clean, which is what they ran
+        return frame
+    combos = frame.filter(patchwise).select(rule_cols).unique()
+    labels = {}
+    for row in combos.iter_rows(named=True):
+        rules = rules_from_dict({k.removeprefix("rule_"): v for k, v in row.items()})
+        labels[tuple(row.values())] = rules.label()
+    if not labels:
+        return frame
+    keyed = pl.DataFrame([dict(zip(rule_cols, k)) | {"_label": v} for k, v in labels.items()], schema_overrides=dict(frame.select(rule_cols).schema))
+    out = frame.join(keyed, on=rule_cols, how="left", nulls_equal=True, maintain_order="left")
+    return out.with_columns(pl.when(patchwise).then(pl.col("_label")).otherwise(pl.col("rules")).alias("rules")).drop("_label")
 
 
 # ------------------------------------------------------------------------------------ configs

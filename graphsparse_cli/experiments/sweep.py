@@ -15,9 +15,9 @@ file keeps a second sweep out of a folder while one is writing to it.
 Grids (docs/rules.md §7):
 
 - ``table1``: sparse / moderate / dense at 100 moves with n = 500, dense at 1000 and 2000 moves
-  with n = 100; pruners none, random, frontier, learned.
+  with n = 100; pruners none, random, sticky, frontier, learned.
 - ``speedup``: sparse / moderate / dense x 100, 500, 1000, 2000 moves, n = 20; none, random,
-  frontier, learned (Fig. 4 is none / learned; the others show what pruning alone saves).
+  sticky, frontier, learned (Fig. 4 is none / learned; the others show what pruning alone saves).
 - ``ablation`` (beyond the paper): the ``paper`` profile and, for every rule field, the
   profile with that one field set to its ``clean`` value (leave-one-out), on sparse / moderate /
   dense at 100 moves (n = 100) and dense at 1000 moves (n = 30), none and random, paired.
@@ -88,12 +88,12 @@ GRIDS: dict[str, Grid] = {
             Cell("dense", 1000, 100),
             Cell("dense", 2000, 100),
         ),
-        ("none", "random", "frontier", "learned"),
+        ("none", "random", "sticky", "frontier", "learned"),
     ),
     "speedup": Grid(
         "speedup",
         tuple(Cell(d, m, 20) for d in ("sparse", "moderate", "dense") for m in (100, 500, 1000, 2000)),
-        ("none", "random", "frontier", "learned"),
+        ("none", "random", "sticky", "frontier", "learned"),
     ),
 }
 

@@ -801,6 +801,17 @@ def hash_priority(i, salt):
 
 
 @njit(cache=True)
+def hash_priorities(ids, salt):
+    """uint64[n]: :func:`hash_priority` of each id of ``ids`` (int64[n]): the order in which the
+    explorer tries nodes as destinations (lowest first), which the ``persistent`` tie order of
+    the patch rule reads (docs/rules.md §5)."""
+    out = np.empty(ids.shape[0], dtype=np.uint64)
+    for k in range(ids.shape[0]):
+        out[k] = hash_priority(ids[k], salt)
+    return out
+
+
+@njit(cache=True)
 def hashed_visible_frontier(tree, flags, mode, rx, ry, robot_node, skip_visited, salt):
     """The first frontier node in the hash order (:func:`hash_priority` with the episode's
     ``salt``, uint64) that is a candidate and has a clear corridor; NONE if none. Emulates the

@@ -3,13 +3,19 @@
 A pruner only *scores*: it returns a retention score for every prunable node. Which nodes go is
 decided here, identically for all pruners:
 
-- the budget of a timestep is ``floor(lambda_f * (size now - size right after the last prune))``,
-  capped at the number of prunable nodes (every alive node but the root and the robot's node);
-- the map is split into the tokenizer's ``patch_size`` (25 px) patches; patch ``p`` holding
-  ``n_p`` of the ``N`` prunable nodes prunes a share ``budget * n_p / N``, rounded by the largest
-  remainder method (floors first, then one more to the patches with the largest remainders,
-  lower patch index first on ties), so the shares sum to the budget exactly;
-- inside a patch the lowest-score nodes go; equal scores go oldest (lowest id) first.
+- the budget of a timestep is ``B = floor(lambda_f * g)``, ``g = size now - size right after
+  the last prune``, capped at the number of prunable nodes (every alive node but the root and
+  the robot's node);
+- the map is split into the tokenizer's ``patch_size`` (25 px) patches; how many nodes patch
+  ``p`` (holding ``n_p`` of the ``N`` prunable nodes) deletes is the rule ``patch_count``:
+  ``largest_remainder`` gives it the share ``B * n_p / N`` rounded by the largest remainder
+  method (floors first, then one more to the patches with the largest remainders, lower patch
+  index first on ties), so the shares sum to ``B`` exactly; ``floor`` (the authors' learned
+  arm) deletes ``floor(pf * n_p)`` with ``pf = lambda_f * g / n_alive`` in float32 (``n_alive``
+  counts every alive node) and drops the remainders, so fewer than ``B`` go;
+- inside a patch the lowest-score nodes go; equal scores go in the order of a *tie key*
+  (lowest first: the rule ``tie_order``, :mod:`graphsparse_cli.experiments.episode` computes
+  it), then oldest (lowest id) first.
 """
 
 from __future__ import annotations
@@ -23,6 +29,9 @@ import numpy as np
 
 from graphsparse_cli.config import Rules
 from graphsparse_cli.sim.world import STREAM_PRUNER, episode_streams
+
+#: How many nodes a patch deletes (the rule ``patch_count``, docs/rules.md §5).
+FLOOR, LARGEST_REMAINDER = "floor", "largest_remainder"
 
 
 @dataclass(frozen=True)
@@ -119,6 +128,32 @@ class RandomPruner(Pruner):
         return self._rng.random(len(view.node_ids))
 
 
+class StickyPruner(Pruner):
+    """Random retention scores drawn once per node at its birth and kept for the episode (our
+    baseline, docs/rules.md §5): the persistence of a fixed per-node order without any coupling
+    to the explorer and without training. The draws come from the episode seed's pruner stream
+    in birth (id) order: node ids are never reused within an episode, so the score of node ``i``
+    is the ``i``-th draw whichever timestep first shows it."""
+
+    name = "sticky"
+
+    def __init__(self) -> None:
+        self.reset(0)
+
+    def reset(self, seed: int) -> None:
+        self._rng = np.random.default_rng(episode_streams(seed)[STREAM_PRUNER])
+        self._score = np.empty(0)
+
+    def retention_scores(self, view: PruneView) -> np.ndarray:
+        ids = np.asarray(view.node_ids, dtype=np.int64)
+        if len(ids) == 0:
+            return np.empty(0)
+        need = int(ids.max()) + 1
+        if need > len(self._score):
+            self._score = np.concatenate([self._score, self._rng.random(need - len(self._score))])
+        return self._score[ids]
+
+
 def prune_budget(size_now: int, size_after_last_prune: int, prune_frac: float, prunable: int) -> int:
     """``floor(lambda_f * growth)`` since the last prune, within ``[0, prunable]`` (docs/rules.md §5)."""
     growth = size_now - size_after_last_prune
@@ -153,6 +188,15 @@ def patch_shares(counts: np.ndarray, budget: int) -> np.ndarray:
     return shares
 
 
+def floor_shares(counts: np.ndarray, growth: int, alive: int, prune_frac: float) -> np.ndarray:
+    """int64[P]: ``floor(pf * n_p)`` per patch with ``pf = prune_frac * growth / alive``, in
+    float32 as the authors compute it (the ``floor`` count: remainders are dropped)."""
+    if growth <= 0 or alive <= 0:
+        return np.zeros(len(counts), dtype=np.int64)
+    pf = np.float32(np.float32(prune_frac) * np.float32(growth)) / np.float32(alive)
+    return np.floor(pf * np.asarray(counts, dtype=np.float32)).astype(np.int64)
+
+
 def select_global(node_ids: np.ndarray, scores: np.ndarray, budget: int) -> np.ndarray:
     """Ids to prune ranking the whole tree: the ``budget`` lowest scores (oldest first on ties)."""
     scores = np.asarray(scores, dtype=np.float64)
@@ -171,19 +215,40 @@ def select_prune(
     budget: int,
     patch_size: int,
     map_size: int,
+    *,
+    count: str = LARGEST_REMAINDER,
+    growth: int = 0,
+    alive: int = 0,
+    prune_frac: float = 0.0,
+    tie_key: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Ids to prune under the patch-wise rule: per patch, its share of lowest-score nodes."""
+    """Ids to prune under the patch-wise rule: per patch, its count of lowest-score nodes.
+
+    count : ``largest_remainder`` (``budget`` split over patches, exactly) or ``floor``
+        (:func:`floor_shares` of ``growth``, ``alive`` and ``prune_frac``; at most ``budget``).
+    tie_key : one value per node (any sortable dtype), lowest pruned first among equal scores;
+        None = oldest (lowest id) first.
+    """
     scores = np.asarray(scores, dtype=np.float64)
     if scores.shape != (len(node_ids),):
         raise ValueError(f"pruner returned {scores.shape} scores for {len(node_ids)} nodes")
     if not np.all(np.isfinite(scores)):
         raise ValueError("pruner returned non-finite retention scores (NaN or inf)")
+    if count not in (FLOOR, LARGEST_REMAINDER):
+        raise ValueError(f"patch count takes {FLOOR} or {LARGEST_REMAINDER}, got {count!r}")
     if budget <= 0 or len(node_ids) == 0:
         return np.empty(0, dtype=np.int64)
     per_row = int(math.ceil(map_size / patch_size))
     patch = patch_of(node_xy, patch_size, per_row)
-    shares = patch_shares(np.bincount(patch, minlength=per_row * per_row), budget)
-    order = np.lexsort((node_ids, scores, patch))  # by patch, then score, then age
+    counts = np.bincount(patch, minlength=per_row * per_row)
+    if count == FLOOR:
+        shares = floor_shares(counts, growth, alive, prune_frac)
+    else:
+        shares = patch_shares(counts, budget)
+    ties = np.zeros(len(node_ids), dtype=np.int64) if tie_key is None else np.asarray(tie_key)
+    if ties.shape != (len(node_ids),):
+        raise ValueError(f"tie key has shape {ties.shape} for {len(node_ids)} nodes")
+    order = np.lexsort((node_ids, ties, scores, patch))  # by patch, then score, then tie key, then age
     sorted_patch = patch[order]
     first = np.searchsorted(sorted_patch, sorted_patch, side="left")
     rank = np.arange(len(order)) - first

@@ -18,8 +18,9 @@ rules with no learned parameter. Under the patch-wise rule (docs/rules.md §5) a
    headroom study's scratch worlds (paper rules) it added nothing to the guard at moderate and
    dense 100 and cost 3.1 pp at dense 1000 (README, "Headroom under the paper rules").
 
-Ties (e.g. a patch with no frontier at all) break at random from the episode seed's pruner
-stream, so in such a patch the rule is the random pruner. It reads the known map and the tree
+Ties (e.g. a patch with no frontier at all) go by the patch rule's ``tie_order`` (docs/rules.md
+§5): a fresh uniform draw at every decision (``clean``: in such a patch the rule is the random
+pruner) or the fixed per-node order of the episode (``paper``, ``fair``: the sticky pruner). It reads the known map and the tree
 (:class:`~graphsparse_cli.prune.base.MapGraph`), not the rendered frame, so it works the same
 with RGB or grayscale states.
 """
@@ -31,7 +32,6 @@ from numba import njit
 
 from graphsparse_cli.prune.base import Pruner, PruneView
 from graphsparse_cli.sim.knownmap import FREE_SEEN, OBSTACLE_KNOWN, corridor_blocked, pixel_of
-from graphsparse_cli.sim.world import STREAM_PRUNER, episode_streams
 
 #: Added to the score of a node whose deletion would re-parent a child across a known obstacle:
 #: above any frontier count ((2 r + 1)^2 <= 81 for r = 4).
@@ -111,11 +111,7 @@ class FrontierPruner(Pruner):
         self.radius = radius
         self.ancestors = ancestors
         self.guard = guard
-        self._rng = np.random.default_rng(0)
         self._value = np.zeros(0)
-
-    def reset(self, seed: int) -> None:
-        self._rng = np.random.default_rng(episode_streams(seed)[STREAM_PRUNER])
 
     def retention_scores(self, view: PruneView) -> np.ndarray:
         g = view.graph
@@ -130,4 +126,4 @@ class FrontierPruner(Pruner):
         if self.guard:
             blocked = reparent_blocked(g.parent, g.first_child, g.next_sibling, g.xy, g.flags, g.mode, ids)
             score = score + GUARD * blocked
-        return score + 0.5 * self._rng.random(len(ids))
+        return score

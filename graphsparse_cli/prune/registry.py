@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
-from graphsparse_cli.prune.base import NonePruner, Pruner, RandomPruner
+from graphsparse_cli.prune.base import NonePruner, Pruner, RandomPruner, StickyPruner
 from graphsparse_cli.prune.frontier import FrontierPruner
 
 #: A colour in figures, (B, G, R) as OpenCV draws.
@@ -43,8 +43,9 @@ def _learned(checkpoint: str | None) -> Pruner:
 PRUNERS: dict[str, PrunerSpec] = {
     "none": PrunerSpec(lambda checkpoint=None: NonePruner(), (70, 70, 70)),
     "random": PrunerSpec(lambda checkpoint=None: RandomPruner(), (14, 127, 255)),
+    "sticky": PrunerSpec(lambda checkpoint=None: StickyPruner(), (189, 103, 148), ("none", "random")),
     "frontier": PrunerSpec(lambda checkpoint=None: FrontierPruner(), (44, 160, 44), ("none", "random")),
-    "learned": PrunerSpec(_learned, (180, 119, 31), ("none", "random", "frontier")),
+    "learned": PrunerSpec(_learned, (180, 119, 31), ("none", "random", "sticky", "frontier")),
 }
 
 

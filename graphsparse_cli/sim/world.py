@@ -17,8 +17,10 @@ import numpy as np
 from graphsparse_cli.config import Rules, WorldConfig
 
 # Stream indices of SeedSequence(seed).spawn(...). Fixed forever: changing them changes every world.
-STREAM_WORLD, STREAM_TREE, STREAM_PRUNER, STREAM_AGENT = 0, 1, 2, 3
-N_STREAMS = 4
+# A new stream goes at the end (spawn's children are keyed by their index, so the others stay).
+# STREAM_TIES: the fresh tie order of the patch rule (tie_order = fresh).
+STREAM_WORLD, STREAM_TREE, STREAM_PRUNER, STREAM_AGENT, STREAM_TIES = 0, 1, 2, 3, 4
+N_STREAMS = 5
 
 
 def episode_streams(seed: int) -> list[np.random.SeedSequence]:

@@ -29,16 +29,33 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from graphsparse_cli.agent.config import AgentConfig, require_positive_fields
-from graphsparse_cli.config import PROFILES, Density, Rules
+from graphsparse_cli.config import PROFILES, Density, Rules, rules_from_dict
 from graphsparse_cli.train.reward import Reward
+
+
+#: ppo.reward_norm: the authors' online normalisation, or none (the rewards as they are).
+REWARD_NORMS = ("welford", "none")
 
 
 @dataclass(frozen=True)
 class PPOConfig:
-    """PPO + GAE; defaults are Table II and the authors' extras (docs/rules.md §6)."""
+    """PPO + GAE; defaults are Table II and the authors' extras (docs/rules.md §6).
+
+    anneal_lr, lr_end_frac : the learning rate falls linearly over the run from
+        ``learning_rate`` to ``lr_end_frac`` times it (the authors': half).
+    critic_only_updates : the first this many updates train the critic alone (the authors'
+        warm-up: Table II's 15 counts PPO iterations).
+    reward_norm : ``welford``: every training reward is normalised online
+        (:mod:`graphsparse_cli.train.welford`), as the authors' trainer does.
+    warmup_episodes, warmup_value_epochs : this project's earlier warm-up (0 = off, the
+        default): play that many episodes first, divide every reward by the std of their
+        discounted returns and fit the critic to them; runs saved before the authors' rules
+        carry 15.
+    """
 
     learning_rate: float = 1e-4
     anneal_lr: bool = True
+    lr_end_frac: float = 0.5
     gamma: float = 0.99
     gae_lambda: float = 0.95
     clip_coef: float = 0.1
@@ -52,8 +69,10 @@ class PPOConfig:
     minibatches: int = 16
     target_kl: float | None = 0.08
     norm_adv: bool = True
-    warmup_episodes: int = 15
+    warmup_episodes: int = 0
     warmup_value_epochs: int = 4
+    critic_only_updates: int = 15
+    reward_norm: str = "welford"
 
     def __post_init__(self) -> None:
         require_positive_fields(self, "ppo", ("update_timesteps", "epochs", "minibatches"))
@@ -64,8 +83,12 @@ class PPOConfig:
                 raise ValueError(f"ppo.{name} must be in [0, 1], got {getattr(self, name)}")
         if self.update_timesteps % self.minibatches:
             raise ValueError(f"ppo.minibatches {self.minibatches} must divide ppo.update_timesteps {self.update_timesteps}")
-        if self.warmup_episodes < 0 or self.warmup_value_epochs < 0:
-            raise ValueError("ppo.warmup_episodes and ppo.warmup_value_epochs must be >= 0")
+        if self.warmup_episodes < 0 or self.warmup_value_epochs < 0 or self.critic_only_updates < 0:
+            raise ValueError("ppo.warmup_episodes, ppo.warmup_value_epochs and ppo.critic_only_updates must be >= 0")
+        if not 0.0 <= self.lr_end_frac <= 1.0:
+            raise ValueError(f"ppo.lr_end_frac must be in [0, 1], got {self.lr_end_frac}")
+        if self.reward_norm not in REWARD_NORMS:
+            raise ValueError(f"ppo.reward_norm takes one of {', '.join(REWARD_NORMS)}, got {self.reward_norm!r}")
 
 
 @dataclass(frozen=True)
@@ -86,6 +109,7 @@ class RunConfig:
     gain_coef: float = Reward.gain_coef
     lambda_a: float = Reward.lambda_a
     lambda_b: float = Reward.lambda_b
+    reward_constant: float = Reward.constant
     eval_every: int = 10
     eval_episodes: int = 32
     checkpoint_every: int = 1
@@ -96,6 +120,11 @@ class RunConfig:
         if self.seed < 0:
             raise ValueError(f"run.seed must be >= 0, got {self.seed}")
 
+
+#: What the training fields added with the authors' actor were before they existed (runs
+#: saved then: no constant, no normalisation, no critic-only updates, the rate annealed to 0).
+BEFORE_PPO: dict[str, object] = {"lr_end_frac": 0.0, "critic_only_updates": 0, "reward_norm": "none"}
+BEFORE_RUN: dict[str, object] = {"reward_constant": 0.0}
 
 #: World seeds: training worlds are drawn in [TRAIN_SEED_BASE, TRAIN_SEED_END), validation
 #: worlds are VALIDATION_SEED_BASE + i; both far above the seeds eval and sweep use (0 .. n - 1).
@@ -124,8 +153,11 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "TrainConfig":
-        sim = Rules(**d["sim"]) if "sim" in d else PROFILES["clean"]  # runs before the profiles: v1 rules
-        return cls(d["preset"], AgentConfig.from_dict(d["agent"]), PPOConfig(**d["ppo"]), RunConfig(**d["run"]), sim)
+        """From :meth:`to_dict`; a field missing from a saved config takes the value it had
+        before it existed (:data:`BEFORE_PPO`, :data:`BEFORE_RUN`, the rules' and agent's own)."""
+        sim = rules_from_dict(d["sim"]) if "sim" in d else PROFILES["clean"]  # runs before the profiles: v1 rules
+        ppo = PPOConfig(**{**BEFORE_PPO, **d["ppo"]})
+        return cls(d["preset"], AgentConfig.from_dict(d["agent"]), ppo, RunConfig(**{**BEFORE_RUN, **d["run"]}), sim)
 
 
 PRESETS: dict[str, TrainConfig] = {
@@ -139,7 +171,7 @@ PRESETS: dict[str, TrainConfig] = {
     "tiny": TrainConfig(
         "tiny",
         AgentConfig(d_model=16, layers=1, heads=2, head_dim=8, ff_dim=32, mem_len=100, d_comp=2, hidden=(32,), components=4),
-        PPOConfig(learning_rate=1e-3, update_timesteps=32, epochs=2, minibatches=4, warmup_episodes=1, warmup_value_epochs=1),
+        PPOConfig(learning_rate=1e-3, update_timesteps=32, epochs=2, minibatches=4, critic_only_updates=1),
         RunConfig(timesteps=64, moves=10, envs=2, eval_every=1, eval_episodes=2),
     ),
 }

@@ -2,14 +2,15 @@
 
 ``reset(seed=s) -> (frame, info)`` starts an episode on world ``s`` (the world ``gsparse eval``
 runs as episode ``s - seed``; without a seed, a training world is drawn from the env's own
-generator); ``step(action) -> (frame, reward, terminated, truncated, info)`` decodes the raw GMM
-action (float[5K]), prunes with the patch-wise rule, runs the explorer to the next timestep and
-returns the paper's reward::
+generator); ``step(action) -> (frame, reward, terminated, truncated, info)`` clips the GMM action
+(float[5K], in the actor's parameterisation) into the action space, prunes with the patch-wise
+rule, runs the explorer to the next timestep and returns the reward (docs/rules.md §6)::
 
-    R_t = gain_coef * gain - lambda_A * N_a             (+ lambda_B * (e^C - 1) at the end)
+    R_t = gain_coef * gain - lambda_A * N_a + c         (+ lambda_B * (e^C - 1) at the end)
 
 ``gain`` is the fraction of free space newly observed during the timestep, ``N_a`` the growth
-attempts averaged over its moves, ``C`` the final coverage fraction. Every episode end (docs/rules.md §5:
+attempts averaged over its moves, ``c`` the authors' constant (-2), ``C`` the final coverage
+fraction. Every episode end (docs/rules.md §5:
 the budget, the coverage goal, a step that gave up) is a termination: the budgets are part of
 the task; only the opt-in wall-clock limit (``time_limit_s``) ends an episode as ``truncated``.
 ``info``: ``coverage`` (fraction), ``nodes`` (alive), ``pruned`` (this timestep),
@@ -17,7 +18,9 @@ the task; only the opt-in wall-clock limit (``time_limit_s``) ends an episode as
 
 With the optional ``[gym]`` extra installed, :class:`PruneEnv` *is* a ``gymnasium.Env`` (its
 base class), with ``observation_space`` a uint8 Box of the state image (H, W, channels of the
-agent's ``state``) and ``action_space`` an unbounded float32 Box of the GMM parameter vector;
+agent's ``state``) and ``action_space`` a finite float32 Box of the GMM parameter vector
+(:func:`graphsparse_cli.agent.gmm.action_bounds`: the authors' squashed ranges widened by 1,
+so Stable-Baselines3 and its ``check_env`` accept it; an action outside is clipped);
 ``gymnasium.make("graphsparse/Prune-v0", ...)`` builds it (:mod:`graphsparse_cli.gym`). Without
 the extra it is the same class on ``object``; ``gsparse train`` steps it either way.
 
@@ -36,7 +39,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from graphsparse_cli.agent.config import AgentConfig
-from graphsparse_cli.agent.gmm import require_finite
+from graphsparse_cli.agent.gmm import action_bounds, require_finite
 from graphsparse_cli.config import SimConfig
 from graphsparse_cli.experiments.episode import END_TIME, Episode
 from graphsparse_cli.prune.gmm import GMMScores
@@ -91,9 +94,11 @@ class PruneEnv(gymnasium.Env if gymnasium is not None else object):
         self._frame = np.zeros((sim.world.size, sim.world.size, agent.channels), dtype=np.uint8)
         self._worlds = np.random.default_rng()
         self.times = EnvTimes()
+        #: The finite action space (low, high): an action is clipped into it (docs/rules.md §6).
+        self.bounds = action_bounds(agent.actor, agent.components)
         if spaces is not None:
             self.observation_space = spaces.Box(0, 255, self._frame.shape, np.uint8)
-            self.action_space = spaces.Box(-np.inf, np.inf, (agent.action_dim,), np.float32)
+            self.action_space = spaces.Box(*self.bounds, (agent.action_dim,), np.float32)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         """Start an episode on world ``seed`` (None: a training world from the env's generator,
@@ -123,7 +128,7 @@ class PruneEnv(gymnasium.Env if gymnasium is not None else object):
         if ep is None or ep.done:
             raise RuntimeError("reset() before step(): the episode has ended")
         t0 = time.perf_counter()
-        self.scorer.action = require_finite(np.asarray(action, dtype=np.float64))
+        self.scorer.action = np.clip(require_finite(np.asarray(action, dtype=np.float64)), *self.bounds)
         _, pruned = ep.prune(self.scorer)
         info = ep.advance()
         reward = self.reward(info.gain, info.mean_attempts, ep.done, ep.coverage)

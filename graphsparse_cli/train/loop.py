@@ -8,8 +8,15 @@ environment's episode in flight, the GTrXL memory and the running episode return
 at any point loses at most the update in flight; ``resume=True`` continues from ``latest.pt`` and
 produces the same rows as a run that was never stopped.
 
-Warm-up (``ppo.warmup_episodes``, Table II's 15; what it does is our rule): before the first
-update the initial policy plays that many complete episodes. The standard deviation of their
+Rewards (docs/rules.md §6): with ``ppo.reward_norm = welford`` (the default, the authors'
+trainer) every reward passes through an online normalisation (:mod:`.welford`, its state saved
+with the run) before the critic and GAE see it; the first ``ppo.critic_only_updates`` updates
+(Table II's warm-up of 15, which the authors count in PPO iterations) train the critic alone;
+the learning rate falls linearly to ``ppo.lr_end_frac`` (half) of its start.
+
+The earlier warm-up of this project (``ppo.warmup_episodes``, 0 = off by default; runs saved
+before the authors' rules carry 15): before the first update the initial policy plays that
+many complete episodes. The standard deviation of their
 discounted returns becomes the *reward scale*: every reward the critic and GAE see afterwards is
 divided by it (a constant, saved with the run), so value targets are O(1) instead of O(100) (the
 terminal bonus 240 (e^C - 1)). The critic's output bias starts at their mean scaled return and
@@ -24,7 +31,9 @@ Validation: every ``run.eval_every`` updates the mean action (no noise) plays
 ``run.eval_episodes`` episodes on the held-out worlds ``VALIDATION_SEED_BASE + i``; the best
 mean coverage so far is kept as ``best.pt`` (weights only).
 
-Files in the run folder: ``config.json`` (resolved config), ``latest.pt``, ``best.pt``,
+Files in the run folder: ``config.json`` (resolved config), ``initial.pt`` (the untrained
+policy's weights, written once at the start: the paper notes the untrained model already
+explores well, and its rows go beside the trained one's), ``latest.pt``, ``best.pt``,
 ``train_log.parquet`` (one row per update), ``learning_curve.png``.
 """
 
@@ -58,7 +67,9 @@ from graphsparse_cli.train.gae import compute_gae
 from graphsparse_cli.train.ppo import fit_value, ppo_update
 from graphsparse_cli.train.reward import Reward
 from graphsparse_cli.train.tensorboard import ScalarLog
+from graphsparse_cli.train.welford import Welford
 
+INITIAL = "initial.pt"
 LATEST = "latest.pt"
 BEST = "best.pt"
 CONFIG = "config.json"
@@ -87,7 +98,7 @@ def sim_config_of(cfg: TrainConfig) -> SimConfig:
 
 
 def reward_of(cfg: TrainConfig) -> Reward:
-    return Reward(cfg.run.gain_coef, cfg.run.lambda_a, cfg.run.lambda_b)
+    return Reward(cfg.run.gain_coef, cfg.run.lambda_a, cfg.run.lambda_b, cfg.run.reward_constant)
 
 
 @dataclass
@@ -99,7 +110,8 @@ class TrainState:
     wall_s: float = 0.0
     warmed: bool = False
     best_coverage: float = -math.inf
-    reward_scale: float = 1.0  # rewards are divided by it (set by the warm-up)
+    reward_scale: float = 1.0  # rewards are divided by it (set by the warm-up of warmup_episodes)
+    welford: dict = field(default_factory=dict)  # the reward normaliser's state (ppo.reward_norm = welford)
     seed_rng: dict = field(default_factory=dict)
     env_seeds: list[int] = field(default_factory=list)
     ep_return: list[float] = field(default_factory=list)
@@ -250,19 +262,24 @@ def learning_curve(df: pl.DataFrame, title: str) -> np.ndarray:
 
 
 def _check_resumable(saved: dict, cfg: TrainConfig, path: Path) -> None:
-    """The saved run's config must equal ``cfg`` but for run.timesteps (which may be raised)."""
+    """The saved run's config must equal ``cfg`` but for run.timesteps (which may be raised).
+    A saved config is read as :meth:`TrainConfig.from_dict` reads it (fields it lacks take the
+    values they had before they existed)."""
     old = saved["config"]
+    try:
+        old_cfg = TrainConfig.from_dict(old).to_dict()
+    except (KeyError, TypeError, ValueError) as err:
+        raise CheckpointError(f"checkpoint {path} has a config this version cannot read ({err})") from None
     new = cfg.to_dict()
-    old_agent = AgentConfig.from_dict(old["agent"]).to_dict()  # runs from before agent.state were rgb
-    if old_agent != new["agent"]:
-        diff = [k for k in new["agent"] if old_agent.get(k) != new["agent"][k]]
+    if old_cfg["agent"] != new["agent"]:
+        diff = [k for k in new["agent"] if old_cfg["agent"].get(k) != new["agent"][k]]
         hint = " (--set agent.state=rgb for a run saved before the grayscale state)" if "state" in diff else ""
         raise CheckpointError(
             f"checkpoint {path} was trained with preset {old.get('preset')!r}, whose agent differs in {', '.join(diff)}; "
             f"resume with --preset {old.get('preset')} and the same agent settings{hint}"
         )
     for section in ("ppo", "run"):
-        a = dict(old[section])
+        a = dict(old_cfg[section])
         b = dict(new[section])
         if section == "run":
             a.pop("timesteps"), b.pop("timesteps")
@@ -363,8 +380,11 @@ def train(
             memory, valid = empty_memory(n, acfg, dev)
             state.ep_return = [0.0] * n
             state.warmed = True
+            meta = {"update": 0, "timesteps": 0, "untrained": True, "version": __version__}
+            save_atomic(model_checkpoint(agent, cfg.to_json(), meta), run_dir / INITIAL)
             _save_latest(agent, optimizer, cfg, state, seeds, envs, memory, valid, dev, latest)
 
+        welford = Welford(**state.welford)
         buffer = RolloutBuffer(steps, n, acfg, dev)
         recent: deque = deque(state.recent, maxlen=RECENT)
         clock = _Clock(timings, envs)
@@ -374,7 +394,7 @@ def train(
             if use_processes:  # the rollout on one thread: see ROLLOUT_THREADS
                 torch.set_num_threads(ROLLOUT_THREADS)
             if ppo.anneal_lr:
-                optimizer.param_groups[0]["lr"] = ppo.learning_rate * (1.0 - state.update / n_updates)
+                optimizer.param_groups[0]["lr"] = ppo.learning_rate * (1.0 - (1.0 - ppo.lr_end_frac) * state.update / n_updates)
             finished = 0
             for t in range(steps):
                 clock.lap("other")
@@ -386,7 +406,7 @@ def train(
                 clock.lap("policy")
                 results = envs.step(check_finite(step.action))
                 for i, (f, r, info) in enumerate(results):
-                    buffer.rewards[t, i] = r / state.reward_scale
+                    buffer.rewards[t, i] = welford.normalise(r) if ppo.reward_norm == "welford" else r / state.reward_scale
                     buffer.dones[t, i] = float(info.done)
                     state.ep_return[i] += r
                     if info.done:
@@ -409,9 +429,10 @@ def train(
             clock.lap("policy")
             torch.set_num_threads(update_threads)
             buffer.compute_returns_and_advantage(last_value, ppo.gamma, ppo.gae_lambda)
-            stats = ppo_update(agent, optimizer, buffer.flat(), ppo)
+            stats = ppo_update(agent, optimizer, buffer.flat(), ppo, critic_only=state.update < ppo.critic_only_updates)
             clock.lap("update")
             state.update += 1
+            state.welford = {"count": welford.count, "mean": welford.mean, "m2": welford.m2}
             state.recent = list(recent)
             val = None
             if state.update % run.eval_every == 0 or state.update == n_updates:

@@ -30,9 +30,10 @@ def explained_variance(pred: torch.Tensor, target: torch.Tensor) -> float:
 
 
 def surrogate_loss(
-    agent: Agent, mb: Batch, cfg: PPOConfig
+    agent: Agent, mb: Batch, cfg: PPOConfig, critic_only: bool = False
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """(total loss, policy loss, value loss, entropy, approx KL, clip fraction) on a minibatch."""
+    """(total loss, policy loss, value loss, entropy, approx KL, clip fraction) on a minibatch;
+    ``critic_only``: the total loss is the value term alone (the authors' warm-up)."""
     step = agent.get_action_and_value(mb.frames, mb.memory, mb.valid, mb.actions)
     log_ratio = step.log_prob - mb.log_probs
     ratio = log_ratio.exp()
@@ -49,13 +50,16 @@ def surrogate_loss(
     else:
         v_loss = 0.5 * ((step.value - mb.returns) ** 2).mean()
     entropy = step.entropy.mean()
-    loss = pg_loss - cfg.ent_coef * entropy + cfg.vf_coef * v_loss
+    loss = cfg.vf_coef * v_loss if critic_only else pg_loss - cfg.ent_coef * entropy + cfg.vf_coef * v_loss
     return loss, pg_loss, v_loss, entropy, approx_kl, clip_frac
 
 
-def ppo_update(agent: Agent, optimizer: torch.optim.Optimizer, batch: Batch, cfg: PPOConfig) -> UpdateStats:
+def ppo_update(
+    agent: Agent, optimizer: torch.optim.Optimizer, batch: Batch, cfg: PPOConfig, critic_only: bool = False
+) -> UpdateStats:
     """``cfg.epochs`` passes over ``batch`` in ``cfg.minibatches`` shuffled minibatches; stops
-    after an epoch whose approximate KL exceeds ``cfg.target_kl``."""
+    after an epoch whose approximate KL exceeds ``cfg.target_kl``. ``critic_only``: only the
+    value loss is minimised (the policy's weights get no gradient)."""
     size = batch.actions.shape[0]
     mb_size = max(size // cfg.minibatches, 1)
     sums = np.zeros(6)
@@ -68,7 +72,7 @@ def ppo_update(agent: Agent, optimizer: torch.optim.Optimizer, batch: Batch, cfg
         for start in range(0, size, mb_size):
             idx = order[start : start + mb_size]
             mb = Batch(*(x[idx] for x in batch))
-            loss, pg, vl, ent, kl, cf = surrogate_loss(agent, mb, cfg)
+            loss, pg, vl, ent, kl, cf = surrogate_loss(agent, mb, cfg, critic_only)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             nn.utils.clip_grad_norm_(agent.parameters(), cfg.max_grad_norm)
