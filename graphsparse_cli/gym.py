@@ -14,8 +14,17 @@ does that by itself.
 
 Keyword arguments: ``density`` (sparse, moderate, dense, open), ``moves`` (lambda, docs/rules.md §5),
 ``rules`` (profile name, default ``paper``), ``sets`` (``["sim.FIELD=VALUE", ...]``), ``state``
-(``gray`` or ``rgb``), ``components`` (K), ``prune_frac`` and the reward's ``gain_coef``,
-``lambda_a``, ``lambda_b``. The episode ends (``terminated``) by docs/rules.md §5; Gymnasium's
+(``gray`` or ``rgb``), ``components`` (K), ``actor`` (``authors`` or ``v1``: the action's
+parameterisation, docs/rules.md §6), ``prune_frac`` and the reward's ``gain_coef``,
+``lambda_a``, ``lambda_b``, ``reward_constant``.
+
+The action space is a finite Box (:func:`graphsparse_cli.agent.gmm.action_bounds`): under the
+authors' actor an action holds squashed values (means and weights near [0, 1], log-stds in
+[-4, -0.5]) and the Box is those ranges widened by 1 on each side; an action outside it is
+clipped. Stable-Baselines3 takes it as it is (README, "Gymnasium")::
+
+    from stable_baselines3 import PPO
+    PPO("CnnPolicy", gymnasium.make("graphsparse/Prune-v0", moves=100)).learn(384) The episode ends (``terminated``) by docs/rules.md §5; Gymnasium's
 ``max_episode_steps`` is not set, since the budget ends every episode.
 """
 
@@ -41,10 +50,12 @@ def make_prune_env(
     sets: list[str] | None = None,
     state: str = "gray",
     components: int = 32,
+    actor: str = "authors",
     prune_frac: float = 0.96,
     gain_coef: float = Reward.gain_coef,
     lambda_a: float = Reward.lambda_a,
     lambda_b: float = Reward.lambda_b,
+    reward_constant: float = Reward.constant,
     render_mode: str | None = None,
 ) -> PruneEnv:
     """The pruning environment for one config; bad values raise ValueError naming what is accepted."""
@@ -52,8 +63,8 @@ def make_prune_env(
         raise ValueError(f"Prune-v0 renders nothing itself (the observation is the frame); got render_mode={render_mode!r}")
     sim_rules = make_rules(rules, parse_sim_sets(sets or []))
     sim = make_sim_config(density, moves, prune_frac=prune_frac, rules=sim_rules)
-    agent = replace(AgentConfig(), state=state, components=components)
-    return PruneEnv(sim, agent, Reward(gain_coef, lambda_a, lambda_b))
+    agent = replace(AgentConfig(), state=state, components=components, actor=actor)
+    return PruneEnv(sim, agent, Reward(gain_coef, lambda_a, lambda_b, reward_constant))
 
 
 class LearnedPolicy:
@@ -76,7 +87,7 @@ class LearnedPolicy:
     @property
     def env_kwargs(self) -> dict:
         """What ``make_prune_env`` needs to match this policy's state and action."""
-        return {"state": self.cfg.state, "components": self.cfg.components}
+        return {"state": self.cfg.state, "components": self.cfg.components, "actor": self.cfg.actor}
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         torch = self._torch

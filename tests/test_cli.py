@@ -164,12 +164,39 @@ def test_more_bad_input(tmp_path, capsys, args, says):
     assert not (tmp_path / "res").exists()
 
 
-@pytest.mark.parametrize("command", [["render"], ["sweep", "--grid", "table1"]])
-def test_bad_rules_on_render_and_sweep(tmp_path, capsys, command):
+@pytest.mark.parametrize("rules", ["fancy", "fiar", "Fair", "fair+"])
+@pytest.mark.parametrize("command", [["render"], ["sweep", "--grid", "table1"], ["eval", "--episodes", "1"]])
+def test_bad_rules_on_render_sweep_and_eval(tmp_path, capsys, command, rules):
     out = tmp_path / "res"
-    code, _, err = run([*command, "--out", str(out), "--rules", "fancy"], capsys)
-    assert code == 2 and "accepted: paper, clean" in err and len(err.strip().splitlines()) == 1
+    code, _, err = run([*command, "--out", str(out), "--rules", rules], capsys)
+    assert code == 2 and "accepted: paper, clean, fair" in err and len(err.strip().splitlines()) == 1
     assert not out.exists()
+
+
+@pytest.mark.parametrize("rules", ["fiar", "unfair"])
+def test_bad_rules_on_train(tmp_path, capsys, rules):
+    run_dir = tmp_path / "run"
+    code, _, err = run(["train", "--preset", "tiny", "--run-dir", str(run_dir), "--rules", rules, "--no-progress"], capsys)
+    assert code == 2 and "accepted: paper, clean, fair" in err and len(err.strip().splitlines()) == 1
+    assert not run_dir.exists()
+
+
+def test_fair_rows_delete_the_budget_and_paper_learned_less(tmp_path, capsys):
+    """--rules fair: every pruner deletes exactly the budget; under paper the patch-wise floor
+    count deletes less (sticky), the global random arm exactly."""
+    got = {}
+    for rules in ("fair", "paper"):
+        out = tmp_path / rules
+        args = ["eval", "--out", str(out), "--episodes", "2", "--moves", "40", "--pruner", "random,sticky",
+                "--workers", "1", "--no-progress", "--density", "dense", "--rules", rules]  # fmt: skip
+        code, _, _ = run(args, capsys)
+        assert code == 0
+        rows = pl.read_parquet(out / "episodes-*.parquet")
+        assert rows["rules"].unique().to_list() == [rules]
+        got[rules] = {p: (g["nodes_pruned"].sum(), g["budget_sum"].sum()) for (p,), g in rows.group_by("pruner")}
+    assert all(pruned == budget > 0 for pruned, budget in got["fair"].values())
+    assert got["paper"]["random"][0] == got["paper"]["random"][1]
+    assert 0 < got["paper"]["sticky"][0] < got["paper"]["sticky"][1]
 
 
 def test_eval_rows_carry_the_rules(tmp_path, capsys):

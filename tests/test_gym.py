@@ -24,6 +24,19 @@ def test_check_env_passes():
     env.close()
 
 
+def test_stable_baselines3_check_env_passes():
+    """SB3 refused an unbounded action Box ("Continuous action space must have a finite lower and
+    upper bound"); the authors' actor acts on squashed values, so the Box is finite."""
+    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    env = make_prune_env(moves=10)
+    assert np.all(np.isfinite(env.action_space.low)) and np.all(np.isfinite(env.action_space.high))
+    with pytest.warns(UserWarning, match="symmetric"):  # SB3 only recommends [-1, 1]
+        sb3_checker.check_env(env)
+    v1 = make_prune_env(moves=10, actor="v1")
+    sb3_checker.check_env(v1, warn=False)
+    assert v1.action_space.high[0] == 10.0
+
+
 def test_the_gymnasium_env_is_the_class_the_trainer_steps():
     env = gymnasium.make("graphsparse_cli.gym:graphsparse/Prune-v0", moves=10)  # module:id imports it
     assert type(env.unwrapped) is PruneEnv and isinstance(env.unwrapped, gymnasium.Env)

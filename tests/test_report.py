@@ -15,14 +15,17 @@ import pytest
 from graphsparse_cli.cli.common import UsageError
 from graphsparse_cli.cli.report import report_command
 from graphsparse_cli.experiments import report as rep
+from graphsparse_cli.experiments.decomposition import PATCH_RANDOM as PATCH_RULES
+from graphsparse_cli.experiments.decomposition import decomposition_frame
 from graphsparse_cli.experiments.report import build_report
+from graphsparse_cli.experiments.summary import label_checkpoints
 from graphsparse_cli.experiments.results import EPISODE_SCHEMA, TRACE_SCHEMA, ResultsError
 
 # (density, max_moves) -> base coverage (%) and wall time of none (s)
 CONFIGS = {("sparse", 100): (70.0, 2.0), ("dense", 100): (15.0, 3.0), ("dense", 1000): (30.0, 12.0)}
-OFFSET = {"none": 0.0, "random": -8.0, "learned": -3.0}  # coverage offset, pp
-WALL_FACTOR = {"none": 1.0, "random": 0.7, "learned": 0.5}  # learned: speedup 2
-NODES = {"none": 1000.0, "random": 50.0, "learned": 40.0}  # nodes_mean per episode
+OFFSET = {"none": 0.0, "random": -8.0, "sticky": -5.0, "learned": -3.0}  # coverage offset, pp
+WALL_FACTOR = {"none": 1.0, "random": 0.7, "sticky": 0.6, "learned": 0.5}  # learned: speedup 2
+NODES = {"none": 1000.0, "random": 50.0, "sticky": 45.0, "learned": 40.0}  # nodes_mean per episode
 SEEDS = [0, 1, 2, 3]
 
 
@@ -86,7 +89,7 @@ def test_report_writes_every_file(dataset, tmp_path):
     out = tmp_path / "report"
     outcome = build_report(dataset, out)
     names = {p.name for p in outcome.files}
-    assert names == set(rep.TARGETS) - {rep.ABLATION_MD, rep.ABLATION_NONE, rep.ABLATION_GAP}
+    assert names == set(rep.TARGETS) - {rep.ABLATION_MD, rep.ABLATION_NONE, rep.ABLATION_GAP, rep.DECOMPOSITION_MD, rep.DECOMPOSITION_PNG}
     assert all(p.is_file() and p.stat().st_size > 0 for p in outcome.files)
     assert outcome.skipped == {} and outcome.speedup_written
     assert outcome.configs == ("sparse 100", "dense 100", "dense 1000")
@@ -180,7 +183,8 @@ def test_no_learned_rows_means_no_fig4(tmp_path):
     assert "`fig4_speedup.png` not written: the dataset has no learned rows" in text
     assert "sparse 100: learned" in text and outcome.missing_pruners["dense 1000"] == ("learned",)
     assert "Checkpoints: none" in text
-    assert {p.name for p in outcome.files} == set(rep.TARGETS) - {rep.FIG4, rep.ABLATION_MD, rep.ABLATION_NONE, rep.ABLATION_GAP}
+    assert {p.name for p in outcome.files} == set(rep.TARGETS) - {rep.FIG4, rep.ABLATION_MD, rep.ABLATION_NONE, rep.ABLATION_GAP,
+                                                                    rep.DECOMPOSITION_MD, rep.DECOMPOSITION_PNG}
 
 
 def test_missing_dataset_is_an_error(tmp_path):
@@ -382,3 +386,50 @@ def test_a_folder_of_datasets_names_them_and_writes_nothing(tmp_path):
     assert "datasets below it" in said
     assert str(tmp_path / "results" / "sweep") in said and str(tmp_path / "results" / "eval") in said
     assert info.value.exit_code == 2 and not (tmp_path / "report").exists()
+
+
+def test_decomposition_splits_learned_minus_random_into_three_effects(tmp_path):
+    """count = patch random - random, tie = sticky - patch random, policy = learned - sticky,
+    paired by seed over the seeds all four arms share; the three sum to learned - random."""
+    shifts = {"random": lambda s: 0.0, "patch": lambda s: 2.0 + 0.1 * s, "sticky": lambda s: 3.0 + 0.1 * s,
+              "learned": lambda s: 3.5 + 0.4 * s}  # fmt: skip
+    main, patch = [], []
+    for density, moves in (("sparse", 100), ("dense", 1000)):
+        for arm, f in shifts.items():
+            for seed in SEEDS + ([9] if arm == "learned" else []):  # seed 9: learned only, not shared
+                row = episode_row(density, moves, "random" if arm == "patch" else arm, seed)
+                row.update(rules=PATCH_RULES if arm == "patch" else "paper", coverage_pct=40.0 + seed + f(seed))
+                (patch if arm == "patch" else main).append(row)
+    main += [dict(episode_row("sparse", 100, "none", s), rules="paper") for s in SEEDS]
+    out = tmp_path / "report"
+    outcome = build_report(write_dataset(tmp_path / "main", main), out, decomposition_dir=write_dataset(tmp_path / "patch", patch))
+    assert {rep.DECOMPOSITION_MD, rep.DECOMPOSITION_PNG} <= {p.name for p in outcome.files}
+    frame = decomposition_frame(label_checkpoints(rep.load_dataset(tmp_path / "main")[0]),
+                                rep.load_dataset(tmp_path / "patch")[0])  # fmt: skip
+    assert frame.height == 2 and frame["n"].to_list() == [4, 4]
+    mean_s = sum(SEEDS) / len(SEEDS)
+    r = frame.row(0, named=True)
+    assert r["count_pp"] == pytest.approx(2.0 + 0.1 * mean_s) and r["tie_pp"] == pytest.approx(1.0)
+    assert r["policy_pp"] == pytest.approx(0.5 + 0.3 * mean_s)
+    assert r["count_pp"] + r["tie_pp"] + r["policy_pp"] == pytest.approx(r["total_pp"])
+    assert r["tie_se"] == pytest.approx(0.0, abs=1e-12) and r["policy_se"] > 0
+    text = (out / rep.DECOMPOSITION_MD).read_text()
+    # by hand over seeds 0..3: count 2 + 0.1 s (SE 0.1 * std(s) / 2 = 0.065), policy 0.5 + 0.3 s (SE 0.19)
+    assert "| sparse 100 | 4 | +2.15 +- 0.06 | +1.00 +- 0.00 | +0.95 +- 0.19 | +4.10 | +4.10 +- 0.26 | +4.12 |" in text
+    img = cv2.imread(str(out / rep.DECOMPOSITION_PNG))
+    assert img is not None and img.shape[2] == 3
+    with pytest.raises(ResultsError, match="decomposition needs all four"):
+        build_report(write_dataset(tmp_path / "main2", main), tmp_path / "r2", decomposition_dir=tmp_path / "main")
+
+
+def test_pruned_per_budget_in_the_report(tmp_path):
+    rows = []
+    for pruner, pruned, budget in (("none", 0, 0), ("random", 90, 90), ("learned", 80, 90)):
+        for seed in SEEDS:
+            rows.append(dict(episode_row("dense", 100, pruner, seed), nodes_pruned=pruned, budget_sum=budget))
+    out = tmp_path / "report"
+    build_report(write_dataset(tmp_path / "res", rows), out)
+    lines = [line for line in (out / "report.md").read_text().splitlines() if line.startswith("| dense 100 | ")]
+    by_pruner = {line.split(" | ")[1]: line.rstrip(" |").split(" | ")[-1] for line in lines
+                 if line.count("|") == 8 and line.split(" | ")[1] in ("none", "random", "learned")}  # fmt: skip
+    assert by_pruner == {"none": "-", "random": "1.000", "learned": "0.889"}

@@ -23,10 +23,15 @@ def report_command(
     ablation: Annotated[
         Optional[Path], typer.Option(help="Dataset of gsparse sweep --grid ablation: adds ablation.md and its figures.")
     ] = None,
+    decomposition: Annotated[
+        Optional[Path],
+        typer.Option(help="Dataset of the random pruner under paper+random_scope=patch (grid table1-count-effect): "
+                     "adds decomposition.md and its figure (learned - random by count, tie and policy effect)."),
+    ] = None,
 ) -> int:
     """Write Table I (md, csv), Fig. 3, Fig. 4, the graph-size figure and report.md; print Table I."""
     try:
-        outcome = build_report(results, out, ablation)
+        outcome = build_report(results, out, ablation, decomposition)
     except ResultsError as err:
         raise usage_error(str(err)) from None
     except FileExistsError as err:

@@ -35,7 +35,7 @@ def train_command(
     run_dir: Annotated[Path, typer.Option(help="Folder for config, checkpoints, log and curve.")] = Path("runs") / "train",
     resume: Annotated[bool, typer.Option(help="Continue the run in --run-dir from its latest checkpoint.")] = False,
     config: Annotated[Optional[Path], typer.Option(help="TOML file with [agent], [ppo], [run] overrides.")] = None,
-    rules: Annotated[str, typer.Option(help="Simulation rule profile: paper or clean (docs/rules.md §0).")] = "paper",
+    rules: Annotated[str, typer.Option(help="Simulation rule profile: paper, clean or fair (docs/rules.md §0).")] = "paper",
     set_: Annotated[
         Optional[list[str]],
         typer.Option("--set", help="Override one setting: section.field=value (sections agent, ppo, run, sim; repeatable)."),

@@ -41,6 +41,7 @@ import graphsparse_cli
 from graphsparse_cli.config import BEFORE_FIELDS, DENSITY_ORDER, DENSITY_RANK, PROFILES, rule_types, rules_from_dict
 from graphsparse_cli.experiments import figures
 from graphsparse_cli.experiments.ablation import ablation_figure, ablation_frame, ablation_markdown
+from graphsparse_cli.experiments.decomposition import decomposition_figure, decomposition_frame, decomposition_markdown
 from graphsparse_cli.experiments.render import write_png
 from graphsparse_cli.experiments.results import ResultsError, prepare_output_dir, write_bytes_new
 from graphsparse_cli.experiments.summary import CONFIG_KEYS, base_pruner, base_pruner_expr, label_checkpoints, summarize
@@ -104,7 +105,10 @@ REPORT_MD = "report.md"
 ABLATION_MD = "ablation.md"
 ABLATION_NONE = "ablation_none.png"
 ABLATION_GAP = "ablation_gap.png"
-TARGETS = (TABLE_MD, TABLE_CSV, FIG3, FIG4, GRAPH_SIZE, TIME_SPLIT, REPORT_MD, ABLATION_MD, ABLATION_NONE, ABLATION_GAP)
+DECOMPOSITION_MD = "decomposition.md"
+DECOMPOSITION_PNG = "decomposition.png"
+TARGETS = (TABLE_MD, TABLE_CSV, FIG3, FIG4, GRAPH_SIZE, TIME_SPLIT, REPORT_MD, ABLATION_MD, ABLATION_NONE, ABLATION_GAP,
+           DECOMPOSITION_MD, DECOMPOSITION_PNG)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -647,7 +651,8 @@ def graph_size_figure(curves: pl.DataFrame, configs: pl.DataFrame, pruners: list
 
 
 def graph_size_reduction(table_rows: pl.DataFrame) -> pl.DataFrame:
-    """Per config x pruner: ``nodes_mean``, ``nodes_end`` and ``reduction_pct`` = 1 - nodes_mean / that of none, in %.
+    """Per config x pruner: ``nodes_mean``, ``nodes_end``, ``reduction_pct`` = 1 - nodes_mean / that
+    of none, in %, and ``pruned_per_budget`` (nodes deleted / the budgets' sum, :func:`summarize`).
 
     ``table_rows`` is the output of :func:`summarize` with a ``config`` column joined on.
     """
@@ -656,7 +661,7 @@ def graph_size_reduction(table_rows: pl.DataFrame) -> pl.DataFrame:
     )
     out = table_rows.join(base, on=CONFIG_KEYS, how="left", nulls_equal=True)
     return out.with_columns((100 * (1 - pl.col("nodes_mean") / pl.col("_base_nodes"))).alias("reduction_pct")).select(
-        "config", "pruner", "n", "nodes_mean", "nodes_end", "reduction_pct"
+        "config", "pruner", "n", "nodes_mean", "nodes_end", "reduction_pct", "pruned_per_budget"
     )
 
 
@@ -700,6 +705,27 @@ def rules_of_checkpoints(episodes: pl.DataFrame) -> str:
     text = "; ".join(f"`{r['checkpoint']}` trained under `{r['trained']}`" for r in pairs.iter_rows(named=True))
     flagged = int(learned["rules_mismatch"].fill_null(False).sum()) if "rules_mismatch" in learned.columns else 0
     return f"Trained under: {text}" + (f"; {flagged} learned rows run under other rules (rules_mismatch)." if flagged else ".")
+
+
+PROTOCOLS = {
+    "paper": "authors' (`paper`): how Table I was made. The learned and the other patch-wise arms delete "
+    "floor(pf n_p) per patch (fewer than the budget), the random arm the budget over the whole tree, and "
+    "equal scores go by a fixed per-node order; so a difference between arms mixes how many they delete "
+    "with which (see pruned / budget below, and `decomposition.md`).",
+    "fair": "fair (`fair` = `paper` with the exact count): every pruner deletes exactly the budget each "
+    "timestep, so a difference between pruners is a difference of choice.",
+}
+
+
+def protocol_text(episodes: pl.DataFrame) -> str:
+    """What the rows' protocols mean, in plain words (docs/rules.md §7)."""
+    labels = sorted(episodes["rules"].unique().to_list())
+    known = [PROTOCOLS[r] for r in labels if r in PROTOCOLS]
+    other = [r for r in labels if r not in PROTOCOLS]
+    text = " ".join(known)
+    if other:
+        text += (" " if text else "") + f"Other rule sets: {', '.join(other)} (docs/rules.md §0)."
+    return text
 
 
 def time_limit_text(episodes: pl.DataFrame) -> str:
@@ -763,6 +789,7 @@ def report_markdown(
         f"- Checkpoints: {checkpoints_text(episodes)}.",
         f"- Rules: {', '.join(sorted(episodes['rules'].unique().to_list()))} (docs/rules.md §0; `paper` is the default). "
         + rules_of_checkpoints(episodes),
+        f"- Protocol: {protocol_text(episodes)}",
         f"- Wall-clock limit: {time_limit_text(episodes)}.",
         f"- Episodes per cell: n = {n_cells.min()} to {n_cells.max()} (each cell below gives its n); "
         f"the paper used n = 500 at 100 moves and n = 100 at 1000 and 2000 moves.",
@@ -830,10 +857,14 @@ def report_markdown(
                   "lambda in moves) counts with its final graph size after it ended.",
                   ""]  # fmt: skip
     lines += ["Reduction = 1 - nodes_mean(pruner) / nodes_mean(none), nodes_mean being alive nodes averaged over "
-              "an episode's timesteps, then over episodes.", ""]  # fmt: skip
-    lines.append(md_table(["config", "pruner", "n", "alive nodes (mean)", "alive nodes (end)", "reduction vs none"],
+              "an episode's timesteps, then over episodes. Pruned / budget = nodes deleted / the sum of the "
+              "timesteps' budgets floor(0.96 g): 1 when a pruner deletes exactly the budget (every pruner under "
+              "`fair`, the global random arm), below 1 under the `floor` count of `paper` (the authors' learned "
+              "arm deleted 83-94 % of it); - for none and for rows written before budget_sum existed.", ""]  # fmt: skip
+    lines.append(md_table(["config", "pruner", "n", "alive nodes (mean)", "alive nodes (end)", "reduction vs none", "pruned / budget"],
                           [[r["config"], r["pruner"], str(r["n"]), f"{r['nodes_mean']:.0f}", f"{r['nodes_end']:.0f}",
-                            "-" if r["reduction_pct"] is None or r["pruner"] == BASELINE else f"{r['reduction_pct']:.1f} %"]
+                            "-" if r["reduction_pct"] is None or r["pruner"] == BASELINE else f"{r['reduction_pct']:.1f} %",
+                            "-" if r["pruned_per_budget"] is None else f"{r['pruned_per_budget']:.3f}"]
                            for r in reduction.iter_rows(named=True)]))  # fmt: skip
     if split is not None and split.height:
         lines += ["", "## Time of a timestep", "", f"![time split]({TIME_SPLIT})", "",
@@ -862,7 +893,9 @@ def check_targets(out_dir: Path) -> dict[str, Path]:
     return targets
 
 
-def build_report(results_dir: Path, out_dir: Path, ablation_dir: Path | None = None) -> ReportOutcome:
+def build_report(
+    results_dir: Path, out_dir: Path, ablation_dir: Path | None = None, decomposition_dir: Path | None = None
+) -> ReportOutcome:
     """Read the dataset in ``results_dir`` and write the report files into ``out_dir``.
 
     Everything is computed before anything is written, and nothing is written if any target
@@ -876,6 +909,10 @@ def build_report(results_dir: Path, out_dir: Path, ablation_dir: Path | None = N
         Folder for the report (created if missing).
     ablation_dir : Path, optional
         Dataset of ``gsparse sweep --grid ablation``: adds ``ablation.md`` and its two figures.
+    decomposition_dir : Path, optional
+        Dataset of the random pruner under ``paper+random_scope=patch`` (grid
+        ``table1-count-effect``): adds ``decomposition.md`` and ``decomposition.png``
+        (:mod:`graphsparse_cli.experiments.decomposition`).
 
     Returns
     -------
@@ -934,10 +971,23 @@ def build_report(results_dir: Path, out_dir: Path, ablation_dir: Path | None = N
         ablation_text = ablation_markdown(frame)
         images[ABLATION_NONE] = ablation_figure(frame, "none_pp", "Rule ablation: unpruned (none) coverage shift")
         images[ABLATION_GAP] = ablation_figure(frame, "gap_pp", "Rule ablation: shift of the random - none gap")
-    figures = (FIG3, FIG4, GRAPH_SIZE, TIME_SPLIT, ABLATION_NONE, ABLATION_GAP)
+    decomposition_text = None
+    if decomposition_dir is not None:
+        patch_rows, _ = drop_repeats(read_kind(Path(decomposition_dir), "episodes", EPISODE_REQUIRED))
+        frame = decomposition_frame(episodes, patch_rows)
+        if frame.height == 0:
+            raise ResultsError(
+                f"no cell has rows of random ({decomposition_dir}: paper+random_scope=patch; {results_dir}: paper), "
+                "sticky and learned under paper on shared seeds; the decomposition needs all four"
+            )
+        decomposition_text = decomposition_markdown(frame, DECOMPOSITION_PNG)
+        images[DECOMPOSITION_PNG] = decomposition_figure(frame, pruner_colors(pruners))
+    figures = (FIG3, FIG4, GRAPH_SIZE, TIME_SPLIT, ABLATION_NONE, ABLATION_GAP, DECOMPOSITION_PNG)
     written = [TABLE_MD, TABLE_CSV, *[n for n in figures if n in images], REPORT_MD]
     if ablation_text is not None:
         written.insert(-1, ABLATION_MD)
+    if decomposition_text is not None:
+        written.insert(-1, DECOMPOSITION_MD)
     texts = {
         TABLE_MD: "# Table I: final explored area (%, mean +- std)\n\n" + table1_markdown(table) + "\n",
         TABLE_CSV: table.write_csv(),
@@ -945,6 +995,12 @@ def build_report(results_dir: Path, out_dir: Path, ablation_dir: Path | None = N
             results_dir, episodes, table, reduction, grid, written, skipped, dropped, split, pairs_frame(episodes, configs)
         ),
     }
+    if decomposition_text is not None:
+        texts[DECOMPOSITION_MD] = decomposition_text
+        texts[REPORT_MD] += (
+            f"\n## What learned - random is made of\n\nThe count, tie and policy effects under the authors' protocol, "
+            f"with the patch-wise random rows of `{decomposition_dir}`: see `{DECOMPOSITION_MD}`, `{DECOMPOSITION_PNG}`.\n"
+        )
     if ablation_text is not None:
         texts[ABLATION_MD] = ablation_text
         texts[REPORT_MD] += (

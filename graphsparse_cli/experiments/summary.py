@@ -66,9 +66,20 @@ def paired_difference(values: list[float], baseline: list[float]) -> tuple[float
     return mean, math.sqrt(var / n), n
 
 
+def _pruned_per_budget(rows: pl.DataFrame) -> list[pl.Expr]:
+    """``pruned_per_budget``: nodes deleted / the budgets' sum over the rows that record a budget
+    (null for none, whose budget is 0, and for rows from before ``budget_sum``)."""
+    if "budget_sum" not in rows.columns:
+        return [pl.lit(None, dtype=pl.Float64).alias("pruned_per_budget")]
+    recorded = pl.col("budget_sum").is_not_null()
+    budget = pl.col("budget_sum").filter(recorded).sum()
+    pruned = pl.col("nodes_pruned").filter(recorded).sum()
+    return [pl.when(budget > 0).then(pruned / budget).otherwise(None).alias("pruned_per_budget")]
+
+
 def summarize(rows: pl.DataFrame, baseline: str = "none") -> pl.DataFrame:
-    """One row per (config, pruner, checkpoint): coverage mean / std, nodes, pruned, moves, wall
-    time and the paired coverage difference to ``baseline`` in pp with its SE (null for the
+    """One row per (config, pruner, checkpoint): coverage mean / std, nodes, pruned (and pruned per
+    budget), moves, wall time and the paired coverage difference to ``baseline`` in pp with its SE (null for the
     baseline or when it is missing). Two checkpoints are two arms, never pooled: each pairs
     with the baseline on its own seeds."""
     keys = [k for k in CONFIG_KEYS if k in rows.columns]
@@ -82,6 +93,7 @@ def summarize(rows: pl.DataFrame, baseline: str = "none") -> pl.DataFrame:
             pl.col("nodes_mean").mean().alias("nodes_mean"),
             pl.col("nodes_end").mean().alias("nodes_end"),
             pl.col("nodes_pruned").mean().alias("pruned_mean"),
+            *_pruned_per_budget(rows),
             pl.col("moves").mean().alias("moves_mean"),
             pl.col("wall_s").mean().alias("wall_s_mean"),
         )
