@@ -24,8 +24,10 @@ authors' actor an action holds squashed values (means and weights near [0, 1], l
 clipped. Stable-Baselines3 takes it as it is (README, "Gymnasium")::
 
     from stable_baselines3 import PPO
-    PPO("CnnPolicy", gymnasium.make("graphsparse/Prune-v0", moves=100)).learn(384) The episode ends (``terminated``) by docs/rules.md §5; Gymnasium's
-``max_episode_steps`` is not set, since the budget ends every episode.
+    PPO("CnnPolicy", gymnasium.make("graphsparse/Prune-v0", moves=100)).learn(384)
+
+The episode ends (``terminated``) by docs/rules.md §5; Gymnasium's ``max_episode_steps`` is not
+set, since the budget ends every episode.
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ import pytest
 
 from graphsparse_cli.config import PROFILES, make_rules, make_sim_config
 from graphsparse_cli.experiments.episode import Episode, run_episode
-from graphsparse_cli.prune.base import StickyPruner, PruneView, floor_shares, patch_of, select_prune
+from graphsparse_cli.prune.base import PruneView, StickyPruner, floor_shares, patch_of, select_prune
 
 SIZE, PATCH = 250, 25
 

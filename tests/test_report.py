@@ -18,8 +18,8 @@ from graphsparse_cli.experiments import report as rep
 from graphsparse_cli.experiments.decomposition import PATCH_RANDOM as PATCH_RULES
 from graphsparse_cli.experiments.decomposition import decomposition_frame
 from graphsparse_cli.experiments.report import build_report
-from graphsparse_cli.experiments.summary import label_checkpoints
 from graphsparse_cli.experiments.results import EPISODE_SCHEMA, TRACE_SCHEMA, ResultsError
+from graphsparse_cli.experiments.summary import label_checkpoints
 
 # (density, max_moves) -> base coverage (%) and wall time of none (s)
 CONFIGS = {("sparse", 100): (70.0, 2.0), ("dense", 100): (15.0, 3.0), ("dense", 1000): (30.0, 12.0)}
@@ -89,7 +89,8 @@ def test_report_writes_every_file(dataset, tmp_path):
     out = tmp_path / "report"
     outcome = build_report(dataset, out)
     names = {p.name for p in outcome.files}
-    assert names == set(rep.TARGETS) - {rep.ABLATION_MD, rep.ABLATION_NONE, rep.ABLATION_GAP, rep.DECOMPOSITION_MD, rep.DECOMPOSITION_PNG}
+    optional = {rep.ABLATION_MD, rep.ABLATION_NONE, rep.ABLATION_GAP, rep.DECOMPOSITION_MD, rep.DECOMPOSITION_PNG}
+    assert names == set(rep.TARGETS) - optional
     assert all(p.is_file() and p.stat().st_size > 0 for p in outcome.files)
     assert outcome.skipped == {} and outcome.speedup_written
     assert outcome.configs == ("sparse 100", "dense 100", "dense 1000")
@@ -402,7 +403,8 @@ def test_decomposition_splits_learned_minus_random_into_three_effects(tmp_path):
                 (patch if arm == "patch" else main).append(row)
     main += [dict(episode_row("sparse", 100, "none", s), rules="paper") for s in SEEDS]
     out = tmp_path / "report"
-    outcome = build_report(write_dataset(tmp_path / "main", main), out, decomposition_dir=write_dataset(tmp_path / "patch", patch))
+    patch_dir = write_dataset(tmp_path / "patch", patch)
+    outcome = build_report(write_dataset(tmp_path / "main", main), out, decomposition_dir=patch_dir)
     assert {rep.DECOMPOSITION_MD, rep.DECOMPOSITION_PNG} <= {p.name for p in outcome.files}
     frame = decomposition_frame(label_checkpoints(rep.load_dataset(tmp_path / "main")[0]),
                                 rep.load_dataset(tmp_path / "patch")[0])  # fmt: skip

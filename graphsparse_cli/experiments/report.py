@@ -209,7 +209,10 @@ def with_rules(frame: pl.DataFrame) -> pl.DataFrame:
     what the profile gives today (the same rows, checked seed by seed for ``paper``); for a
     patch-wise pruner the value it ran (exact count, fresh ties), and its label is recomputed,
     so e.g. a frontier row labelled ``paper`` before becomes ``fair+tie_order=fresh``."""
-    frame = frame.with_columns(pl.col("rules").fill_null("clean")) if "rules" in frame.columns else frame.with_columns(pl.lit("clean").alias("rules"))
+    if "rules" in frame.columns:
+        frame = frame.with_columns(pl.col("rules").fill_null("clean"))
+    else:
+        frame = frame.with_columns(pl.lit("clean").alias("rules"))
     missing = [k for k in BEFORE_FIELDS if f"rule_{k}" not in frame.columns]
     if not missing or frame.height == 0:
         return frame
@@ -233,7 +236,8 @@ def with_rules(frame: pl.DataFrame) -> pl.DataFrame:
         labels[tuple(row.values())] = rules.label()
     if not labels:
         return frame
-    keyed = pl.DataFrame([dict(zip(rule_cols, k)) | {"_label": v} for k, v in labels.items()], schema_overrides=dict(frame.select(rule_cols).schema))
+    schema = dict(frame.select(rule_cols).schema)
+    keyed = pl.DataFrame([dict(zip(rule_cols, k)) | {"_label": v} for k, v in labels.items()], schema_overrides=schema)
     out = frame.join(keyed, on=rule_cols, how="left", nulls_equal=True, maintain_order="left")
     return out.with_columns(pl.when(patchwise).then(pl.col("_label")).otherwise(pl.col("rules")).alias("rules")).drop("_label")
 
@@ -861,7 +865,8 @@ def report_markdown(
               "timesteps' budgets floor(0.96 g): 1 when a pruner deletes exactly the budget (every pruner under "
               "`fair`, the global random arm), below 1 under the `floor` count of `paper` (the authors' learned "
               "arm deleted 83-94 % of it); - for none and for rows written before budget_sum existed.", ""]  # fmt: skip
-    lines.append(md_table(["config", "pruner", "n", "alive nodes (mean)", "alive nodes (end)", "reduction vs none", "pruned / budget"],
+    header = ["config", "pruner", "n", "alive nodes (mean)", "alive nodes (end)", "reduction vs none", "pruned / budget"]
+    lines.append(md_table(header,
                           [[r["config"], r["pruner"], str(r["n"]), f"{r['nodes_mean']:.0f}", f"{r['nodes_end']:.0f}",
                             "-" if r["reduction_pct"] is None or r["pruner"] == BASELINE else f"{r['reduction_pct']:.1f} %",
                             "-" if r["pruned_per_budget"] is None else f"{r['pruned_per_budget']:.3f}"]

@@ -66,7 +66,7 @@ EPISODE_COLUMNS: list[tuple[str, pa.DataType, str]] = [
     ("nodes_mean", pa.float64(), "alive nodes averaged over timesteps"),
     ("nodes_grown", pa.int64(), "nodes ever added"),
     ("nodes_pruned", pa.int64(), "nodes deleted by the pruner"),
-    ("budget_sum", pa.int64(), "sum over timesteps of the prune budget floor(lambda_f * growth); 0 for none (nodes_pruned < budget_sum: the floor count)"),
+    ("budget_sum", pa.int64(), "sum over timesteps of the budget floor(lambda_f * growth); 0 for none (below: the floor count)"),
     ("nodes_invalidated", pa.int64(), "nodes deleted by invalidation"),
     ("growth_failures", pa.int64(), "node growths that hit the tries-per-node bound"),
     ("collisions", pa.int64(), "collisions"),

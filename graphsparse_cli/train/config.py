@@ -32,7 +32,6 @@ from graphsparse_cli.agent.config import AgentConfig, require_positive_fields
 from graphsparse_cli.config import PROFILES, Density, Rules, rules_from_dict
 from graphsparse_cli.train.reward import Reward
 
-
 #: ppo.reward_norm: the authors' online normalisation, or none (the rewards as they are).
 REWARD_NORMS = ("welford", "none")
 

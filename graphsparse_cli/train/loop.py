@@ -56,7 +56,6 @@ from tqdm import tqdm
 
 from graphsparse_cli import __version__
 from graphsparse_cli.agent.checkpoint import CheckpointError, load_weights, model_checkpoint, read_checkpoint, save_atomic
-from graphsparse_cli.agent.config import AgentConfig
 from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
 from graphsparse_cli.agent.policy import Agent, check_finite
 from graphsparse_cli.config import SimConfig, make_sim_config
