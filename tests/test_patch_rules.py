@@ -131,3 +131,17 @@ def test_an_old_checkpoint_scores_as_before(seed, coverage, pruned, end):
     sim = make_sim_config("dense", 100, rules=make_rules("fair", {"tie_order": "fresh"}))
     row = run_episode(sim, LearnedPruner(CHECKPOINT_DIR / "learned-dense-paper-cpu.pt"), seed).row
     assert (row["coverage_pct"], row["nodes_pruned"], row["nodes_end"]) == (coverage, pruned, end)
+
+
+@pytest.mark.parametrize("change", [{"patch_count": "largest_remainder"}, {"tie_order": "fresh"}])
+def test_the_patch_rules_do_not_act_on_none_or_the_global_random_arm(change):
+    """Their ablation rows equal paper's row by row: only patch-wise pruners read them."""
+    from graphsparse_cli.prune.registry import make_pruner
+
+    for pruner in ("none", "random"):
+        for seed in (0, 5):
+            rows = [run_episode(make_sim_config("dense", 30, rules=make_rules("paper", sets)), make_pruner(pruner), seed).row
+                    for sets in ({}, change)]  # fmt: skip
+            keys = ("coverage_pct", "nodes_end", "nodes_pruned", "budget_sum", "moves", "growth_attempts")
+            assert [rows[0][k] for k in keys] == [rows[1][k] for k in keys]
+            assert rows[0]["rules"] == "paper" and rows[1]["rules"] != "paper"

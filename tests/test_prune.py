@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from graphsparse_cli.config import make_sim_config
+from graphsparse_cli.config import make_rules, make_sim_config
 from graphsparse_cli.experiments.episode import Episode
 from graphsparse_cli.explore import rrt
 from graphsparse_cli.prune.base import (
@@ -102,9 +102,12 @@ class _Recorder(Pruner):
         return self.inner.retention_scores(view)
 
 
-def test_episode_prunes_the_budget_and_never_the_root_or_the_robot_node():
-    config = make_sim_config("moderate", 40)
+@pytest.mark.parametrize("profile", ["fair", "paper"])
+def test_episode_prunes_the_budget_and_never_the_root_or_the_robot_node(profile):
+    """Exactly the budget under fair (the exact count); at most it under paper (the floor count)."""
+    config = make_sim_config("moderate", 40, rules=make_rules(profile))
     ep = Episode(config, seed=5)
+    total_pruned = total_budget = 0
     pruner = _Recorder()
     pruner.reset(5)
     steps = 0
@@ -113,12 +116,15 @@ def test_episode_prunes_the_budget_and_never_the_root_or_the_robot_node():
         robot_node = ep.explorer.robot_node()
         expected = prune_budget(size_before, ep.size_after_prune, 0.96, 10**9)
         budget, pruned = ep.prune(pruner)
-        assert budget == min(expected, max(size_before - 2, 0)) and pruned == budget
+        assert budget == min(expected, max(size_before - 2, 0))
+        assert pruned == budget if profile == "fair" else pruned <= budget
+        total_pruned, total_budget = total_pruned + pruned, total_budget + budget
         assert ep.tree.alive[rrt.ROOT] and ep.tree.alive[robot_node]
         assert ep.tree.n_alive == size_before - pruned
         ep.advance()
         steps += 1
     assert steps > 5 and pruner.views
+    assert (total_pruned == total_budget) if profile == "fair" else (0 < total_pruned < total_budget)
     for ids, _ in pruner.views:
         assert rrt.ROOT not in ids
 

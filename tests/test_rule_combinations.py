@@ -42,10 +42,12 @@ def check_timestep(ep) -> None:
 @pytest.mark.parametrize("profile, field, value", COMBINATIONS, ids=[f"{p}+{k}" for p, k, _ in COMBINATIONS])
 def test_invariants_hold_under_every_single_field_change(profile, field, value):
     rules = PROFILES[profile].override({field: value})
-    assert rules.label() == f"{profile}+{field}={str(value).lower() if isinstance(value, bool) else value}"
-    for density, seed in (("sparse", 1), ("dense", 2)):
+    same = [name for name, bundle in PROFILES.items() if bundle == rules]  # paper + the exact count is fair
+    assert rules.label() == (same[0] if same else f"{profile}+{field}={str(value).lower() if isinstance(value, bool) else value}")
+    # random (global under paper) and sticky (patch-wise, so the patch count and tie order act)
+    for density, seed, pruner in (("sparse", 1, "random"), ("dense", 2, "random"), ("dense", 3, "sticky")):
         config = make_sim_config(density, 15, rules=rules)
-        result = run_episode(config, make_pruner("random"), seed, on_timestep=check_timestep)
+        result = run_episode(config, make_pruner(pruner), seed, on_timestep=check_timestep)
         row = {"run_id": "r", "timestamp": "t", **result.row}
         check_rows([row], EPISODE_SCHEMA, NULLABLE_EPISODE_COLUMNS)
         check_rows(trace_rows(row, result), TRACE_SCHEMA, frozenset())

@@ -29,7 +29,8 @@ def test_paper_profile_is_the_default_and_exactly_its_bundle():
         "first_step_skips_reach": True, "invalidation": "subtree", "reanchor": True, "visited_exclusion": True,
         "candidate_order": "hash", "corridor": "authors", "fallback_target": "farthest", "fallback_path": "authors",
         "travel": "authors",
-        "walk_off": True, "budget": "counter", "random_scope": "global", "preloop_step": True,
+        "walk_off": True, "budget": "counter", "random_scope": "global", "patch_count": "floor",
+        "tie_order": "persistent", "preloop_step": True,
         "timeout_model": False,
     }  # fmt: skip
     assert asdict(paper) == expected_paper
