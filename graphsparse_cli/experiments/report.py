@@ -46,6 +46,7 @@ from graphsparse_cli.experiments.render import write_png
 from graphsparse_cli.experiments.results import ResultsError, prepare_output_dir, write_bytes_new
 from graphsparse_cli.experiments.summary import CONFIG_KEYS, base_pruner, base_pruner_expr, label_checkpoints, summarize
 from graphsparse_cli.prune.registry import PRUNERS, comparison_pairs
+from graphsparse_cli.prune.shipped import SHIPPED_LABEL
 
 #: The paper's Table I: final explored area (%), (mean, std), by pruner and (density, lambda_M).
 PAPER_TABLE1: dict[str, dict[tuple[str, int], tuple[float, float]]] = {
@@ -490,12 +491,23 @@ def speedup_grid(episodes: pl.DataFrame, pruner: str = "learned") -> SpeedupGrid
     return SpeedupGrid(densities, horizons, speedup, n_none, n_learned)
 
 
-def figure4(grid: SpeedupGrid) -> np.ndarray:
+def speedup_arm(episodes: pl.DataFrame, pruners: list[str]) -> str | None:
+    """The learned arm Fig. 4 shows: ``learned`` when there is one checkpoint, else the arm of
+    the shipped default checkpoint (:data:`~graphsparse_cli.prune.shipped.SHIPPED_LABEL`); None
+    when neither."""
+    if "learned" in pruners:
+        return "learned"
+    arms = [p for p in pruners if base_pruner(p) == "learned"]
+    shipped = episodes.filter(pl.col("pruner").is_in(arms) & (pl.col("checkpoint") == SHIPPED_LABEL))["pruner"].unique()
+    return shipped[0] if len(shipped) == 1 else None
+
+
+def figure4(grid: SpeedupGrid, arm: str = "learned") -> np.ndarray:
     """Fig. 4: heat map of the speedup with the value and the episode counts in every cell."""
     notes = np.array([[f"n={a}/{b}" for a, b in zip(ra, rb)] for ra, rb in zip(grid.n_none, grid.n_learned)])
     return figures.heat_map(
         grid.speedup, grid.densities, [str(m) for m in grid.horizons],
-        title="Wall-clock speedup of learned pruning over none",
+        title="Wall-clock speedup of learned pruning over none" + ("" if arm == "learned" else f" ({arm})"),
         subtitle="mean wall_s of none / mean wall_s of learned per episode; n = episodes of none / learned",
         include=(1.0,),
         x_label="horizon lambda_M = lambda_R (moves)", y_label="density", scale_label="speedup (x)",
@@ -949,11 +961,13 @@ def build_report(
         skipped[FIG3] = "no config has rows of both none and another pruner"
     else:
         images[FIG3] = fig3
-    grid = speedup_grid(episodes)
+    speed_arm = speedup_arm(episodes, pruners)
+    grid = speedup_grid(episodes, speed_arm) if speed_arm is not None else None
     if grid is not None:
-        images[FIG4] = figure4(grid)
-    elif any(base_pruner(p) == "learned" and p != "learned" for p in pruners):
-        skipped[FIG4] = "the dataset holds several learned checkpoints; Fig. 4 takes one (report each checkpoint's rows apart)"
+        images[FIG4] = figure4(grid, speed_arm)
+    elif speed_arm is None and any(base_pruner(p) == "learned" for p in pruners):
+        skipped[FIG4] = ("the dataset holds several learned checkpoints, none of them the shipped default; Fig. 4 takes "
+                         "one (report each checkpoint's rows apart)")  # fmt: skip
     elif "learned" not in pruners or table.filter((pl.col("pruner") == "learned") & (pl.col("n") > 0)).height == 0:
         skipped[FIG4] = "the dataset has no learned rows"
     else:

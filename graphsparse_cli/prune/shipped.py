@@ -9,7 +9,13 @@ from __future__ import annotations
 from pathlib import Path
 
 CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints"
-SHIPPED_CHECKPOINT = CHECKPOINT_DIR / "learned-dense-paper-cpu.pt"
+#: The default: the authors' actor trained under ``paper`` (README, "The shipped checkpoint").
+SHIPPED_CHECKPOINT = CHECKPOINT_DIR / "learned-dense-paper-authors-cpu.pt"
+#: The same run's untrained weights (its ``initial.pt``): the paper's "untrained model" row.
+UNTRAINED_CHECKPOINT = CHECKPOINT_DIR / "learned-dense-paper-authors-cpu-untrained.pt"
+#: The previous default (v1 actor, trained under ``paper`` before the patch count and tie
+#: order existed), kept so its rows stay rerunnable.
+PAPER_V1_ACTOR_CHECKPOINT = CHECKPOINT_DIR / "learned-dense-paper-cpu.pt"
 #: The v1 checkpoint (``clean`` rules, RGB state), kept so rows of old runs stay rerunnable.
 V1_CHECKPOINT = CHECKPOINT_DIR / "learned-dense-cpu.pt"
 SHIPPED_PREFIX = "shipped:"
