@@ -85,7 +85,7 @@ def decomposition_markdown(frame: pl.DataFrame, figure_name: str) -> str:
     lines = [
         "# What learned - random is made of (authors' protocol, `paper` rules)",
         "",
-        __doc__.split("\n\n", 1)[1].split("The three sum")[0].strip(),
+        __doc__.split("\n\n", 1)[1].split("The three sum")[0].strip().replace("``", "`"),
         "",
         "The three sum to learned - random exactly, seed by seed (the `sum` column equals `learned - random`); "
         "mean +- 1 SE in pp over the seeds all four arms share (n).",
@@ -114,10 +114,11 @@ def decomposition_figure(frame: pl.DataFrame, colors: dict[str, figures.Color]) 
     groups = [f"{d}\n{m} moves" for d, m in cells.iter_rows()]
     series = ["count effect", "tie effect"]
     palette = [(180, 180, 180), (120, 120, 120)]
-    for arm in arms:
+    totals = [(40, 40, 200), (60, 140, 250), (120, 60, 160)]  # BGR: red, orange, purple
+    for i, arm in enumerate(arms):
         label = arm if len(arms) > 1 else "learned"
         series += [f"policy effect ({label})", f"{label} - random"]
-        palette += [colors.get(arm, figures.PALETTE[0]), (40, 40, 200)]
+        palette += [colors.get(arm, figures.PALETTE[0]), totals[i % len(totals)]]
     series.append("paper: learned - random")
     palette.append((0, 0, 0))
     values = np.full((len(groups), len(series)), np.nan)

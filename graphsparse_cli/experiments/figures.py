@@ -206,7 +206,8 @@ def legend_width(labels: Sequence[str], font: float = 1.0) -> int:
 def draw_legend(
     img: np.ndarray, items: Sequence[tuple[str, Color]], cx: int, y: int, kind: str = "box", font: float = 1.0
 ) -> int:
-    """One centred row of legend entries at row ``y`` (``img`` mutated); returns the row below it.
+    """Centred rows of legend entries from row ``y`` (``img`` mutated; a new row wherever the
+    next entry would not fit the image's width); returns the row below them.
 
     Parameters
     ----------
@@ -214,6 +215,17 @@ def draw_legend(
     kind : {"box", "line"}
         A filled square (bars, heat maps) or a short thick line (line plots) before each label.
     """
+    rows: list[list[tuple[str, Color]]] = [[]]
+    for item in items:
+        if rows[-1] and legend_width([s for s, _ in rows[-1]] + [item[0]], font) > img.shape[1] - 40:
+            rows.append([])
+        rows[-1].append(item)
+    for row in rows:
+        y = _legend_row(img, row, cx, y, kind, font)
+    return y
+
+
+def _legend_row(img: np.ndarray, items: Sequence[tuple[str, Color]], cx: int, y: int, kind: str, font: float) -> int:
     scale = LABEL_SCALE * font
     x = cx - legend_width([s for s, _ in items], font) // 2
     h = text_size("Ag", scale)[1]
