@@ -433,6 +433,9 @@ def figure3(table: pl.DataFrame) -> np.ndarray | None:
     colors = pruner_colors(series)
     title = "Final explored area: difference from none (pp)"
     subtitle = "paired by world seed; error bars +-1 SE of the mean paired difference"
+    rules = diffs["rules"].unique().to_list()
+    if len(rules) == 1:
+        subtitle += f"; rules {rules[0]}"
     if absent:
         subtitle += f"; no {', '.join(absent)} rows"
     return figures.bar_chart(
