@@ -44,7 +44,14 @@ from graphsparse_cli.experiments.ablation import ablation_figure, ablation_frame
 from graphsparse_cli.experiments.decomposition import decomposition_figure, decomposition_frame, decomposition_markdown
 from graphsparse_cli.experiments.render import write_png
 from graphsparse_cli.experiments.results import ResultsError, prepare_output_dir, write_bytes_new
-from graphsparse_cli.experiments.summary import CONFIG_KEYS, base_pruner, base_pruner_expr, label_checkpoints, summarize
+from graphsparse_cli.experiments.summary import (
+    CONFIG_KEYS,
+    LABEL_SEP,
+    base_pruner,
+    base_pruner_expr,
+    label_checkpoints,
+    summarize,
+)
 from graphsparse_cli.prune.registry import PRUNERS, comparison_pairs
 from graphsparse_cli.prune.shipped import SHIPPED_LABEL
 
@@ -574,17 +581,28 @@ def time_split_frame(episodes: pl.DataFrame, configs: pl.DataFrame) -> pl.DataFr
     return with_config_order(per, configs)
 
 
+def short_arm_names(pruners: list[str]) -> dict[str, str]:
+    """Bar labels: a checkpoint-labelled arm ``learned@<stem>`` becomes ``learned A``, ``B``, ...
+    (long stems under narrow bars overlap); every other pruner keeps its name."""
+    labelled = [p for p in pruners if p != base_pruner(p)]
+    short = {p: f"{base_pruner(p)} {chr(65 + i)}" for i, p in enumerate(labelled)}
+    return {p: short.get(p, p) for p in pruners}
+
+
 def time_split_figure(split: pl.DataFrame, pruners: list[str]) -> np.ndarray:
+    names = short_arm_names(pruners)
     panels = []
     for (label,), part in split.sort("_c").group_by("config", maintain_order=True):
         order = [p for p in pruners if p in part["pruner"].to_list()]
         values = np.array([[part.filter(pl.col("pruner") == p)[c].item() for c in ("sim_ms", "decide_ms", "prune_ms")]
                            for p in order])  # fmt: skip
-        panels.append(figures.stacked_bars(order, values, [c for _, c in TIME_PARTS], title=label, y_label="ms per timestep"))
+        panels.append(figures.stacked_bars([names[p] for p in order], values, [c for _, c in TIME_PARTS], title=label,
+                                           y_label="ms per timestep"))  # fmt: skip
+    key = "; ".join(f"{names[p]} = {p.split(LABEL_SEP, 1)[1]}" for p in pruners if names[p] != p)
     return figures.panel_grid(
         panels, 3, "Time of a timestep: simulation and pruner",
         legend=[(n, c) for n, c in TIME_PARTS], legend_kind="box",
-        subtitle="summed over episodes / summed timesteps; total above each bar",
+        subtitle="summed over episodes / summed timesteps; total above each bar" + (f"; {key}" if key else ""),
     )  # fmt: skip
 
 
