@@ -12,7 +12,7 @@ import torch
 from graphsparse_cli.agent import gmm
 from graphsparse_cli.agent.checkpoint import CheckpointError, load_agent, model_checkpoint, read_checkpoint, save_atomic
 from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
-from graphsparse_cli.agent.policy import Agent, gaussian_entropy, gaussian_log_prob, parameter_count
+from graphsparse_cli.agent.policy import Agent, gaussian_entropy, gaussian_log_prob, parameter_count, squash
 from graphsparse_cli.agent.tokenizer import patchify
 from graphsparse_cli.config import PATCH_SIZE, make_rules, make_sim_config
 from graphsparse_cli.experiments.episode import run_episode
@@ -185,7 +185,7 @@ def test_the_untrained_v1_policy_prunes_like_random(tmp_path):
 
 def test_the_authors_gmm_with_every_component_off_scores_all_nodes_equal():
     rng = np.random.default_rng(3)
-    action = gmm.squash_numpy(rng.normal(size=32 * 5))
+    action = squash(torch.from_numpy(rng.normal(size=32 * 5))).numpy()
     action.reshape(-1, 5)[:, gmm.WEIGHT] = rng.uniform(-0.5, 0.499, 32)  # all below lambda_w
     scores = gmm.authors_scores(action, rng.uniform(0, 250, (500, 2)), 250, 0.5)
     assert len(np.unique(scores)) == 1 and scores[0] > 0
@@ -199,7 +199,7 @@ def test_the_authors_gmm_with_every_component_off_scores_all_nodes_equal():
 def test_authors_scores_against_torch_mixture():
     """The float32 density equals torch's MixtureSameFamily exp(log_prob), as the authors build it."""
     rng = np.random.default_rng(8)
-    action = gmm.squash_numpy(rng.normal(size=8 * 5) + np.tile([0, 0, 0, 0, 1.0], 8))
+    action = squash(torch.from_numpy(rng.normal(size=8 * 5) + np.tile([0, 0, 0, 0, 1.0], 8))).numpy()
     p = torch.from_numpy(action.reshape(-1, 5)).float()
     w = p[:, gmm.WEIGHT]
     log_std = torch.where((w < 0.5)[:, None], torch.tensor(13.0), p[:, gmm.SIGMA])

@@ -126,10 +126,10 @@ def test_an_old_checkpoint_scores_as_before(seed, coverage, pruned, end):
     """The v1 checkpoint shipped before the tie order, under the rules it then ran (the exact
     count; its own random tie-breaking), gives the rows graphsparse-cli 0.1.0 wrote (results/sweep)."""
     from graphsparse_cli.prune.learned import LearnedPruner
-    from graphsparse_cli.prune.shipped import CHECKPOINT_DIR
+    from graphsparse_cli.prune.shipped import PAPER_V1_ACTOR_CHECKPOINT
 
     sim = make_sim_config("dense", 100, rules=make_rules("fair", {"tie_order": "fresh"}))
-    row = run_episode(sim, LearnedPruner(CHECKPOINT_DIR / "learned-dense-paper-cpu.pt"), seed).row
+    row = run_episode(sim, LearnedPruner(PAPER_V1_ACTOR_CHECKPOINT), seed).row
     assert (row["coverage_pct"], row["nodes_pruned"], row["nodes_end"]) == (coverage, pruned, end)
 
 

@@ -181,16 +181,6 @@ def authors_initial_bias(components: int, rng: np.random.Generator) -> np.ndarra
     return bias.ravel().astype(np.float32)
 
 
-def squash_numpy(raw: np.ndarray) -> np.ndarray:
-    """The authors' squash of raw outputs float[..., 5K] (NumPy twin of the policy's torch one)."""
-    p = np.asarray(raw, dtype=np.float64).reshape(*np.shape(raw)[:-1], -1, 5)
-    out = np.empty_like(p)
-    out[..., MU] = _sigmoid(p[..., MU])
-    out[..., SIGMA] = LOG_STD_LOW + LOG_STD_SPAN * _sigmoid(p[..., SIGMA])
-    out[..., WEIGHT] = _sigmoid(p[..., WEIGHT] + WEIGHT_SHIFT)
-    return out.reshape(np.shape(raw))
-
-
 def authors_scores(action: np.ndarray, node_xy: np.ndarray, map_size: float, threshold: float) -> np.ndarray:
     """float64[n]: ``exp(log_prob)`` of the authors' mixture of ``action`` (squashed values
     float[5K]) at each node (px float[n, 2]), computed in float32 as their torch code does:

@@ -71,7 +71,7 @@ def gaussian_entropy(log_std: torch.Tensor, batch: int) -> torch.Tensor:
 
 
 def squash(raw: torch.Tensor) -> torch.Tensor:
-    """The authors' squash of raw actor outputs [B, 5K] (:func:`graphsparse_cli.agent.gmm.squash_numpy`)."""
+    """The authors' squash of raw actor outputs [..., 5K] (docs/rules.md §6, :mod:`graphsparse_cli.agent.gmm`)."""
     p = raw.unflatten(-1, (-1, 5))
     mean = torch.sigmoid(p[..., MU])
     log_std = LOG_STD_LOW + LOG_STD_SPAN * torch.sigmoid(p[..., SIGMA])

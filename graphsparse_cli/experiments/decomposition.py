@@ -17,21 +17,20 @@ per cell; the others from the main dataset.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import polars as pl
 
+from graphsparse_cli.config import DENSITY_RANK
 from graphsparse_cli.experiments import figures
-from graphsparse_cli.experiments.summary import base_pruner_expr
+from graphsparse_cli.experiments.paper import PAPER_TABLE1
+from graphsparse_cli.experiments.summary import CONFIG_KEYS, base_pruner_expr, md_table, signed
 
 #: The rules label of each arm.
 PAPER = "paper"
 PATCH_RANDOM = "paper+random_scope=patch"
-CELL_KEYS = ["density", "max_moves", "max_growth_attempts", "prune_frac", "time_limit_s"]
+#: A cell: a config but its rules (the four arms' rules labels differ).
+CELL_KEYS = [k for k in CONFIG_KEYS if k != "rules"]
 EFFECTS = ("count", "tie", "policy")
-#: The paper's Table I learned - random, pp, per (density, moves).
-PAPER_GAP = {("sparse", 100): 4.12, ("moderate", 100): 4.03, ("dense", 100): 0.80, ("dense", 1000): 8.14, ("dense", 2000): 4.33}
 
 
 def _arm(rows: pl.DataFrame, name: str, pruner: str, rules: str) -> pl.DataFrame:
@@ -66,18 +65,11 @@ def decomposition_frame(main: pl.DataFrame, patch_rows: pl.DataFrame) -> pl.Data
     if not parts:
         return pl.DataFrame()
     out = pl.concat(parts)
-    paper = [PAPER_GAP.get((d, m)) for d, m in zip(out["density"], out["max_moves"])]
+    learned, random = PAPER_TABLE1["learned"], PAPER_TABLE1["random"]
+    paper = [learned[c][0] - random[c][0] if c in learned else None for c in zip(out["density"], out["max_moves"])]
     out = out.with_columns(pl.Series("paper_pp", paper, dtype=pl.Float64))
-    rank = {"sparse": 0, "moderate": 1, "dense": 2, "open": 3}
-    return out.with_columns(pl.col("density").replace_strict(rank, default=9, return_dtype=pl.Int64).alias("_r")).sort(
-        "arm", "_r", "max_moves"
-    ).drop("_r")
-
-
-def _pm(mean: float | None, se: float | None) -> str:
-    if mean is None or (isinstance(mean, float) and math.isnan(mean)):
-        return "-"
-    return f"{mean:+.2f}" + ("" if se is None or math.isnan(se) else f" +- {se:.2f}")
+    rank = pl.col("density").replace_strict(DENSITY_RANK, default=len(DENSITY_RANK), return_dtype=pl.Int64)
+    return out.with_columns(rank.alias("_r")).sort("arm", "_r", "max_moves").drop("_r")
 
 
 def decomposition_markdown(frame: pl.DataFrame, figure_name: str) -> str:
@@ -93,16 +85,14 @@ def decomposition_markdown(frame: pl.DataFrame, figure_name: str) -> str:
         f"![decomposition]({figure_name})",
         "",
     ]
+    header = ["cell", "n", "count effect", "tie effect", "policy effect", "sum", "learned - random", "paper"]
     for arm in frame["arm"].unique(maintain_order=True).to_list():
         rows = []
         for r in frame.filter(pl.col("arm") == arm).iter_rows(named=True):
             total = sum(r[f"{e}_pp"] for e in EFFECTS)
-            rows.append([f"{r['density']} {r['max_moves']}", str(r["n"]), *[_pm(r[f"{e}_pp"], r[f"{e}_se"]) for e in EFFECTS],
-                         f"{total:+.2f}", _pm(r["total_pp"], r["total_se"]), _pm(r["paper_pp"], None)])  # fmt: skip
-        header = ["cell", "n", "count effect", "tie effect", "policy effect", "sum", "learned - random", "paper"]
-        lines += [f"## {arm}", "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-        lines += ["| " + " | ".join(row) + " |" for row in rows]
-        lines.append("")
+            rows.append([f"{r['density']} {r['max_moves']}", str(r["n"]), *[signed(r[f"{e}_pp"], r[f"{e}_se"]) for e in EFFECTS],
+                         f"{total:+.2f}", signed(r["total_pp"], r["total_se"]), signed(r["paper_pp"])])  # fmt: skip
+        lines += [f"## {arm}", "", md_table(header, rows), ""]
     return "\n".join(lines)
 
 

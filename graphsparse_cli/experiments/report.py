@@ -42,6 +42,7 @@ from graphsparse_cli.config import BEFORE_FIELDS, DENSITY_ORDER, DENSITY_RANK, P
 from graphsparse_cli.experiments import figures
 from graphsparse_cli.experiments.ablation import ablation_figure, ablation_frame, ablation_markdown
 from graphsparse_cli.experiments.decomposition import decomposition_figure, decomposition_frame, decomposition_markdown
+from graphsparse_cli.experiments.paper import PAPER_N, PAPER_PRUNE_FRAC, PAPER_TABLE1
 from graphsparse_cli.experiments.render import write_png
 from graphsparse_cli.experiments.results import ResultsError, prepare_output_dir, write_bytes_new
 from graphsparse_cli.experiments.summary import (
@@ -50,39 +51,12 @@ from graphsparse_cli.experiments.summary import (
     base_pruner,
     base_pruner_expr,
     label_checkpoints,
+    md_table,
+    signed,
     summarize,
 )
 from graphsparse_cli.prune.registry import PRUNERS, comparison_pairs
 from graphsparse_cli.prune.shipped import SHIPPED_LABEL
-
-#: The paper's Table I: final explored area (%), (mean, std), by pruner and (density, lambda_M).
-PAPER_TABLE1: dict[str, dict[tuple[str, int], tuple[float, float]]] = {
-    "none": {
-        ("sparse", 100): (68.94, 14.38),
-        ("moderate", 100): (50.84, 13.36),
-        ("dense", 100): (13.49, 4.63),
-        ("dense", 1000): (29.78, 9.22),
-        ("dense", 2000): (31.99, 12.39),
-    },
-    "random": {
-        ("sparse", 100): (60.52, 14.10),
-        ("moderate", 100): (44.45, 11.36),
-        ("dense", 100): (11.15, 3.61),
-        ("dense", 1000): (22.99, 6.87),
-        ("dense", 2000): (29.82, 9.95),
-    },
-    "learned": {
-        ("sparse", 100): (64.64, 14.79),
-        ("moderate", 100): (48.48, 12.76),
-        ("dense", 100): (11.95, 3.87),
-        ("dense", 1000): (31.13, 8.65),
-        ("dense", 2000): (34.15, 11.32),
-    },
-}
-#: The paper's setup: lambda_R = lambda_M and this lambda_f (Table I is compared only there).
-PAPER_PRUNE_FRAC = 0.96
-#: Episodes per cell in the paper, by lambda_M.
-PAPER_N = {100: 500, 1000: 100, 2000: 100}
 
 BASELINE = "none"
 PRUNER_ORDER = tuple(PRUNERS)
@@ -377,15 +351,6 @@ def mean_std(mean: float | None, std: float | None) -> str:
     if std is None or (isinstance(std, float) and math.isnan(std)):
         return f"{mean:.2f}"
     return f"{mean:.2f} +- {std:.2f}"
-
-
-def signed(value: float | None, se: float | None = None) -> str:
-    """``"+1.23"`` or ``"+1.23 +- 0.45"``; ``"-"`` without a value."""
-    if value is None or math.isnan(value):
-        return "-"
-    if se is None or math.isnan(se):
-        return f"{value:+.2f}"
-    return f"{value:+.2f} +- {se:.2f}"
 
 
 def table1_cells(table: pl.DataFrame) -> tuple[list[str], list[list[str]]]:
@@ -715,12 +680,6 @@ def machine_info() -> dict[str, str]:
         "os": platform.platform(),
         "python": platform.python_version(),
     }
-
-
-def md_table(header: list[str], rows: list[list[str]]) -> str:
-    """A Markdown table of text cells."""
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
 
 
 def checkpoints_text(episodes: pl.DataFrame) -> str:

@@ -66,15 +66,15 @@ def paired_difference(values: list[float], baseline: list[float]) -> tuple[float
     return mean, math.sqrt(var / n), n
 
 
-def _pruned_per_budget(rows: pl.DataFrame) -> list[pl.Expr]:
+def _pruned_per_budget(rows: pl.DataFrame) -> pl.Expr:
     """``pruned_per_budget``: nodes deleted / the budgets' sum over the rows that record a budget
     (null for none, whose budget is 0, and for rows from before ``budget_sum``)."""
     if "budget_sum" not in rows.columns:
-        return [pl.lit(None, dtype=pl.Float64).alias("pruned_per_budget")]
+        return pl.lit(None, dtype=pl.Float64).alias("pruned_per_budget")
     recorded = pl.col("budget_sum").is_not_null()
     budget = pl.col("budget_sum").filter(recorded).sum()
     pruned = pl.col("nodes_pruned").filter(recorded).sum()
-    return [pl.when(budget > 0).then(pruned / budget).otherwise(None).alias("pruned_per_budget")]
+    return pl.when(budget > 0).then(pruned / budget).otherwise(None).alias("pruned_per_budget")
 
 
 def summarize(rows: pl.DataFrame, baseline: str = "none") -> pl.DataFrame:
@@ -93,7 +93,7 @@ def summarize(rows: pl.DataFrame, baseline: str = "none") -> pl.DataFrame:
             pl.col("nodes_mean").mean().alias("nodes_mean"),
             pl.col("nodes_end").mean().alias("nodes_end"),
             pl.col("nodes_pruned").mean().alias("pruned_mean"),
-            *_pruned_per_budget(rows),
+            _pruned_per_budget(rows),
             pl.col("moves").mean().alias("moves_mean"),
             pl.col("wall_s").mean().alias("wall_s_mean"),
         )
@@ -139,3 +139,18 @@ def format_table(summary: pl.DataFrame) -> str:
             f"{r['pruned_mean']:>8.0f} {r['moves_mean']:>7.1f} {r['wall_s_mean']:>7.2f} {diff:>16}"
         )
     return "\n".join(lines)
+
+
+def signed(value: float | None, se: float | None = None) -> str:
+    """``"+1.23"`` or ``"+1.23 +- 0.45"``; ``"-"`` without a value."""
+    if value is None or math.isnan(value):
+        return "-"
+    if se is None or math.isnan(se):
+        return f"{value:+.2f}"
+    return f"{value:+.2f} +- {se:.2f}"
+
+
+def md_table(header: list[str], rows: list[list[str]]) -> str:
+    """A Markdown table of text cells."""
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])

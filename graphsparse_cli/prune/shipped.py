@@ -11,8 +11,6 @@ from pathlib import Path
 CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints"
 #: The default: the authors' actor trained under ``paper`` (README, "The shipped checkpoint").
 SHIPPED_CHECKPOINT = CHECKPOINT_DIR / "learned-dense-paper-authors-cpu.pt"
-#: The same run's untrained weights (its ``initial.pt``): the paper's "untrained model" row.
-UNTRAINED_CHECKPOINT = CHECKPOINT_DIR / "learned-dense-paper-authors-cpu-untrained.pt"
 #: The previous default (v1 actor, trained under ``paper`` before the patch count and tie
 #: order existed), kept so its rows stay rerunnable.
 PAPER_V1_ACTOR_CHECKPOINT = CHECKPOINT_DIR / "learned-dense-paper-cpu.pt"

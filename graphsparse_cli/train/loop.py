@@ -44,7 +44,7 @@ import os
 import signal
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Callable
 
@@ -431,7 +431,7 @@ def train(
             stats = ppo_update(agent, optimizer, buffer.flat(), ppo, critic_only=state.update < ppo.critic_only_updates)
             clock.lap("update")
             state.update += 1
-            state.welford = {"count": welford.count, "mean": welford.mean, "m2": welford.m2}
+            state.welford = asdict(welford)
             state.recent = list(recent)
             val = None
             if state.update % run.eval_every == 0 or state.update == n_updates:
