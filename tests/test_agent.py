@@ -11,7 +11,7 @@ import torch
 
 from graphsparse_cli.agent import gmm
 from graphsparse_cli.agent.checkpoint import CheckpointError, load_agent, model_checkpoint, read_checkpoint, save_atomic
-from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
+from graphsparse_cli.agent.gtrxl import biased_attention, empty_memory, roll_memory
 from graphsparse_cli.agent.policy import Agent, gaussian_entropy, gaussian_log_prob, parameter_count, squash
 from graphsparse_cli.agent.tokenizer import patchify
 from graphsparse_cli.config import PATCH_SIZE, make_rules, make_sim_config
@@ -91,6 +91,57 @@ def test_memory_carries_no_gradient_and_changes_the_output():
         seen = agent.get_value(x, memory.detach(), valid)
     assert torch.allclose(base, masked)
     assert not torch.allclose(base, seen)
+
+
+def test_biased_attention_equals_the_mask_form_in_value_and_gradient():
+    """The training forward's attention (lag bias in an extra key dimension) is the mask form's
+    function: the same outputs and the same gradients for q, k, v and the bias, to float32."""
+    gen = torch.Generator().manual_seed(3)
+    b, h, t, keys, hd = 3, 2, 5, 9, 4
+    q, k, v = (torch.randn(b, h, n, hd, generator=gen, requires_grad=True) for n in (t, keys, keys))
+    bias = torch.randn(h, keys, generator=gen, requires_grad=True)
+    blocked = torch.zeros(b, 1, 1, keys)
+    blocked[0, ..., :3] = float("-inf")  # invalid memory slots of one row
+    upstream = torch.randn(b, h, t, hd, generator=gen)
+
+    def run(form):
+        for x in (q, k, v, bias):
+            x.grad = None
+        if form == "mask":
+            y = torch.nn.functional.scaled_dot_product_attention(q, k, v, attn_mask=bias[None, :, None, :] + blocked)
+        else:
+            y = biased_attention(q, k, v, bias, blocked)
+        y.backward(upstream)
+        return y.detach(), [x.grad.clone() for x in (q, k, v, bias)]
+
+    y_mask, g_mask = run("mask")
+    y_ext, g_ext = run("extended")
+    torch.testing.assert_close(y_ext, y_mask, rtol=1e-5, atol=1e-6)
+    for a, e in zip(g_ext, g_mask):
+        torch.testing.assert_close(a, e, rtol=1e-5, atol=1e-5)
+    assert g_ext[3].abs().sum() > 0  # the bias learns
+    assert torch.all(g_ext[1][0, :, :3] == 0)  # nothing flows into blocked keys
+
+
+def test_the_training_forward_and_the_rollout_forward_agree():
+    """The gradient path (biased_attention) and the no-grad path (mask) give the same action
+    and value to float32 rounding, so the first PPO epoch's ratio starts at 1."""
+    torch.manual_seed(0)
+    cfg = PRESETS["tiny"].agent
+    agent = Agent(cfg)
+    with torch.no_grad():
+        agent.actor[-1].weight.normal_(0, 0.1)
+        for layer in agent.encoder.layers:
+            layer.lag_bias.normal_()
+    frames = torch.randint(0, 255, (2, cfg.image_size, cfg.image_size, cfg.channels), dtype=torch.uint8)
+    memory, valid = empty_memory(2, cfg)
+    memory.normal_()
+    valid[1] = True
+    with torch.no_grad():
+        rollout = agent.get_action_and_value(frames, memory, valid, deterministic=True)
+    train = agent.get_action_and_value(frames, memory, valid, rollout.action)
+    torch.testing.assert_close(train.value.detach(), rollout.value, rtol=1e-5, atol=1e-5)
+    torch.testing.assert_close(train.log_prob.detach(), rollout.log_prob, rtol=1e-5, atol=1e-4)
 
 
 def test_roll_memory_keeps_the_last_mem_len_states():

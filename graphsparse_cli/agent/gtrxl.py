@@ -50,6 +50,26 @@ class GRUGate(nn.Module):
         return (1.0 - z) * x + z * h
 
 
+def biased_attention(
+    q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, key_bias: torch.Tensor, blocked: torch.Tensor
+) -> torch.Tensor:
+    """softmax(q k^T / sqrt(hd) + key_bias + blocked) v for q [B, h, T, hd], k, v [B, h, K, hd],
+    a per-head, per-key bias [h, K] that needs a gradient, and a constant additive mask.
+
+    The bias rides in one extra key dimension: with q' = [q, sqrt(hd)] and k' = [k, bias],
+    q' k'^T / sqrt(hd) = q k^T / sqrt(hd) + bias. The same function as an attention mask, but
+    a mask with a gradient sends torch's CPU attention to its unfused path (a full softmax and
+    its backward in memory), while this keeps the fused kernel: the cpu preset's PPO update
+    runs about 1.5x faster (``benchmarks/bench_train.py``; values equal to float32 rounding).
+    Only the training forward takes it; rollouts and evaluation keep the mask form."""
+    b, h, t, hd = q.shape
+    scale = 1.0 / math.sqrt(hd)
+    q_ext = torch.cat([q, q.new_full((b, h, t, 1), math.sqrt(hd))], dim=-1)
+    k_ext = torch.cat([k, key_bias[None, :, :, None].expand(b, -1, -1, 1)], dim=-1)
+    v_ext = torch.cat([v, v.new_zeros(b, h, v.shape[2], 1)], dim=-1)
+    return nn.functional.scaled_dot_product_attention(q_ext, k_ext, v_ext, attn_mask=blocked, scale=scale)[..., :hd]
+
+
 class GatedLayer(nn.Module):
     def __init__(self, cfg: AgentConfig, lags: int) -> None:
         super().__init__()
@@ -74,10 +94,13 @@ class GatedLayer(nn.Module):
         kv_in = torch.cat([self.norm_attn(memory), q_in], dim=1) if memory.shape[1] else q_in
         q = self.q(q_in).view(b, t, self.heads, self.head_dim).transpose(1, 2)  # [B, h, T, hd]
         k, v = self.kv(kv_in).view(b, -1, 2, self.heads, self.head_dim).permute(2, 0, 3, 1, 4)  # [B, h, M+T, hd]
-        # [B, h, 1, M+T], broadcast over the queries: lag bias, -inf on invalid memory slots
+        # [B, 1, 1, M+T], broadcast over heads and queries: -inf on invalid memory slots
         blocked = torch.zeros(key_mask.shape, dtype=x.dtype, device=x.device).masked_fill_(~key_mask, float("-inf"))
-        bias = self.lag_bias[:, key_lag][None, :, None, :] + blocked[:, None, None, :]
-        y = nn.functional.scaled_dot_product_attention(q, k, v, attn_mask=bias)
+        lag = self.lag_bias[:, key_lag]  # [h, M+T]
+        if torch.is_grad_enabled() and self.lag_bias.requires_grad:
+            y = biased_attention(q, k, v, lag, blocked[:, None, None, :])
+        else:
+            y = nn.functional.scaled_dot_product_attention(q, k, v, attn_mask=lag[None, :, None, :] + blocked[:, None, None, :])
         y = self.out(y.transpose(1, 2).reshape(b, t, self.heads * self.head_dim))
         x = self.gate_attn(x, torch.relu(y))
         return self.gate_ff(x, torch.relu(self.ff(self.norm_ff(x))))
