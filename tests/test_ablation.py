@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import cv2
+import numpy as np
 import polars as pl
 import pytest
 
+from graphsparse_cli.experiments import plots
 from graphsparse_cli.experiments.ablation import ablation_figure, ablation_frame, ablation_markdown
 
 
@@ -45,6 +47,11 @@ def test_markdown_and_figure(tmp_path):
     text = ablation_markdown(frame)
     assert "| `walk_off=false` |" in text and "sparse 100" in text and "dense 1000" in text
     assert "+5.8 +- 0.3 / -3.8 +- 0.3" in text  # SE = std(0, .5, 1, 1.5) / 2
-    image = ablation_figure(frame, "none_pp", "shift")
+    fig = ablation_figure(frame, "none_pp", "shift")
+    bars = {c.get_label(): c for c in fig.axes[0].containers if hasattr(c, "patches")}
+    sparse = frame.filter((pl.col("density") == "sparse") & (pl.col("rules") != "paper"))
+    heights = [p.get_height() for p in bars["sparse 100"].patches]  # one group per variant
+    assert np.allclose(heights, sparse["none_pp"].to_numpy())
+    (tmp_path / "a.png").write_bytes(plots.render(fig, "png"))
+    image = cv2.imread(str(tmp_path / "a.png"))
     assert image.ndim == 3 and image.shape[2] == 3 and image.shape[1] >= 1400
-    assert cv2.imwrite(str(tmp_path / "a.png"), image)

@@ -14,12 +14,15 @@ import pytest
 
 from graphsparse_cli.cli.common import UsageError
 from graphsparse_cli.cli.report import report_command
+from graphsparse_cli.experiments import plots
 from graphsparse_cli.experiments import report as rep
+from graphsparse_cli.experiments.dataset import PRUNER_COLORS
 from graphsparse_cli.experiments.decomposition import PATCH_RANDOM as PATCH_RULES
 from graphsparse_cli.experiments.decomposition import decomposition_frame
 from graphsparse_cli.experiments.report import build_report
 from graphsparse_cli.experiments.results import EPISODE_SCHEMA, TRACE_SCHEMA, ResultsError
-from graphsparse_cli.experiments.summary import label_checkpoints
+from graphsparse_cli.experiments.summary import label_checkpoints, summarize
+from graphsparse_cli.experiments.table1 import figure3, table1_frame
 
 # (density, max_moves) -> base coverage (%) and wall time of none (s)
 CONFIGS = {("sparse", 100): (70.0, 2.0), ("dense", 100): (15.0, 3.0), ("dense", 1000): (30.0, 12.0)}
@@ -80,6 +83,11 @@ def synthetic_rows(pruners=("none", "random", "learned")) -> list[dict]:
     return rows
 
 
+def figure_names(*stems: str) -> set[str]:
+    """Every file of these figures, in every format."""
+    return {f"{stem}.{fmt}" for stem in stems for fmt in plots.FORMATS}
+
+
 @pytest.fixture
 def dataset(tmp_path) -> Path:
     return write_dataset(tmp_path / "results", synthetic_rows())
@@ -89,8 +97,8 @@ def test_report_writes_every_file(dataset, tmp_path):
     out = tmp_path / "report"
     outcome = build_report(dataset, out)
     names = {p.name for p in outcome.files}
-    optional = {rep.ABLATION_MD, rep.ABLATION_NONE, rep.ABLATION_GAP, rep.DECOMPOSITION_MD, rep.DECOMPOSITION_PNG}
-    assert names == set(rep.TARGETS) - optional
+    optional = {rep.ABLATION_MD, rep.DECOMPOSITION_MD, *figure_names(rep.ABLATION_NONE, rep.ABLATION_GAP, rep.DECOMPOSITION_FIG)}
+    assert names == set(rep.targets_of(plots.FORMATS)) - optional
     assert all(p.is_file() and p.stat().st_size > 0 for p in outcome.files)
     assert outcome.skipped == {} and outcome.speedup_written
     assert outcome.configs == ("sparse 100", "dense 100", "dense 1000")
@@ -130,19 +138,62 @@ def test_table1_csv_equals_polars(dataset, tmp_path):
     assert "| dense 1000 | learned | 1 | 27.00 | 31.13 +- 8.65 | 100 | -4.13 | too few episodes (n=1) |" in md
 
 
-def test_pngs_decode_to_expected_sizes(dataset, tmp_path):
+def test_figures_decode_and_pdfs_are_pdfs(dataset, tmp_path):
     out = tmp_path / "report"
     build_report(dataset, out)
-    fig3 = cv2.imread(str(out / rep.FIG3))
-    fig4 = cv2.imread(str(out / rep.FIG4))
-    size = cv2.imread(str(out / rep.GRAPH_SIZE))
-    assert fig3.shape == (620, 900, 3) and fig3.dtype == np.uint8
-    assert fig4.shape == (560, 900, 3)
-    assert size.shape[1] == 3 * 380 + 4 * 10 and size.shape[0] > 300
-    for img in (fig3, fig4, size):
+    images = [cv2.imread(str(out / f"{stem}.png")) for stem in (rep.FIG3, rep.FIG4, rep.GRAPH_SIZE, rep.TIME_SPLIT)]
+    for img in images:
+        assert img is not None and img.dtype == np.uint8 and img.shape[0] > 300 and img.shape[1] > 600
         assert (img < 250).any(axis=2).mean() > 0.01  # something is drawn
     # The learned bars are drawn in the learned colour.
-    assert (np.abs(fig3.astype(int) - rep.PRUNER_COLORS["learned"]).sum(axis=2) == 0).sum() > 100
+    assert (np.abs(images[0].astype(int) - PRUNER_COLORS["learned"]).sum(axis=2) == 0).sum() > 100
+    for stem in (rep.FIG3, rep.FIG4, rep.GRAPH_SIZE, rep.TIME_SPLIT):
+        pdf = (out / f"{stem}.pdf").read_bytes()
+        assert pdf[:7] == b"%PDF-1." and pdf.rstrip().endswith(b"%%EOF") and len(pdf) > 2000
+
+
+def test_fig3_draws_the_paired_means_and_ses_of_the_rows(dataset):
+    """Each bar of Fig. 3 is the mean over seeds of (pruner - none) and its error bar the SE,
+    both computed here from the rows by hand."""
+    rows = pl.read_parquet(dataset / "episodes-*.parquet")
+    episodes, _ = rep.load_dataset(dataset)
+    configs = rep.config_frame(episodes)
+    pruners = rep.ordered_pruners(episodes["pruner"].unique().to_list())
+    fig = figure3(table1_frame(summarize(episodes), configs, pruners))
+    bars = {c.get_label(): c for c in fig.axes[0].containers if hasattr(c, "patches")}
+    assert set(bars) == {"random", "learned"}
+    for pruner, bar in bars.items():
+        segments = bar.errorbar.lines[2][0].get_segments()
+        assert len(bar.patches) == len(segments) == len(CONFIGS)  # one bar (and error bar) per config
+        for rect, segment, (density, moves) in zip(bar.patches, segments, CONFIGS):
+            cell = rows.filter((pl.col("density") == density) & (pl.col("max_moves") == moves))
+            base = dict(cell.filter(pl.col("pruner") == "none").select("seed", "coverage_pct").iter_rows())
+            mine = cell.filter(pl.col("pruner") == pruner).select("seed", "coverage_pct")
+            d = np.array([c - base[s] for s, c in mine.iter_rows()])
+            assert rect.get_height() == pytest.approx(d.mean())
+            if len(d) < 2:  # one pair: no SE, no error bar
+                assert segment.size == 0
+                continue
+            se = d.std(ddof=1) / np.sqrt(len(d))
+            (_, lo), (_, hi) = segment
+            assert (lo, hi) == (pytest.approx(d.mean() - se), pytest.approx(d.mean() + se))
+
+
+def test_format_chooses_the_figure_files(dataset, tmp_path):
+    outcome = build_report(dataset, tmp_path / "pdf", formats=("pdf",))
+    names = {p.name for p in outcome.files}
+    assert f"{rep.FIG3}.pdf" in names and not any(n.endswith(".png") for n in names)
+    assert f"[Fig. 3 (PDF)]({rep.FIG3}.pdf)" in (tmp_path / "pdf" / rep.REPORT_MD).read_text()
+    assert rep.parse_formats(" PNG, pdf,png ") == ("png", "pdf")
+
+
+@pytest.mark.parametrize("bad", ["svg,bmp", "png,svg", "", ","])
+def test_cli_bad_format_exits_2_and_writes_nothing(dataset, tmp_path, bad):
+    with pytest.raises(UsageError) as info:
+        report_command(results=dataset, out=tmp_path / "report", format=bad)
+    message = info.value.format_message()
+    assert info.value.exit_code == 2 and "png, pdf" in message and "\n" not in message
+    assert not (tmp_path / "report").exists()
 
 
 def test_speedup_values(dataset):
@@ -178,14 +229,16 @@ def test_no_learned_rows_means_no_fig4(tmp_path):
     results = write_dataset(tmp_path / "results", synthetic_rows(pruners=("none", "random")))
     out = tmp_path / "report"
     outcome = build_report(results, out)
-    assert not (out / rep.FIG4).exists()
+    assert not any(out.glob(f"{rep.FIG4}.*"))
     assert not outcome.speedup_written and "no learned rows" in outcome.skipped[rep.FIG4]
     text = (out / "report.md").read_text()
-    assert "`fig4_speedup.png` not written: the dataset has no learned rows" in text
+    assert "Fig. 4 not written: the dataset has no learned rows" in text
+    assert f"`{rep.FIG4}`: not drawn (the dataset has no learned rows)" in text
     assert "sparse 100: learned" in text and outcome.missing_pruners["dense 1000"] == ("learned",)
     assert "Checkpoints: none" in text
-    assert {p.name for p in outcome.files} == set(rep.TARGETS) - {rep.FIG4, rep.ABLATION_MD, rep.ABLATION_NONE, rep.ABLATION_GAP,
-                                                                    rep.DECOMPOSITION_MD, rep.DECOMPOSITION_PNG}
+    absent = {rep.ABLATION_MD, rep.DECOMPOSITION_MD}
+    absent |= figure_names(rep.FIG4, rep.ABLATION_NONE, rep.ABLATION_GAP, rep.DECOMPOSITION_FIG)
+    assert {p.name for p in outcome.files} == set(rep.targets_of(plots.FORMATS)) - absent
 
 
 def test_missing_dataset_is_an_error(tmp_path):
@@ -221,12 +274,14 @@ def test_missing_traces_or_columns_or_rows_is_an_error(tmp_path):
 def test_existing_target_is_refused_before_writing(dataset, tmp_path):
     out = tmp_path / "report"
     out.mkdir()
-    (out / rep.GRAPH_SIZE).write_bytes(b"keep")
-    with pytest.raises(FileExistsError, match="graph_size.png exists") as info:
+    (out / "graph_size.pdf").write_bytes(b"keep")
+    with pytest.raises(FileExistsError, match="graph_size.pdf exists") as info:
         build_report(dataset, out)
-    assert info.value.filename == str(out / rep.GRAPH_SIZE)
-    assert sorted(p.name for p in out.iterdir()) == [rep.GRAPH_SIZE]
-    assert (out / rep.GRAPH_SIZE).read_bytes() == b"keep"
+    assert info.value.filename == str(out / "graph_size.pdf")
+    assert sorted(p.name for p in out.iterdir()) == ["graph_size.pdf"]
+    assert (out / "graph_size.pdf").read_bytes() == b"keep"
+    build_report(dataset, out, formats=("png",))  # a PNG-only report does not touch the PDF
+    assert (out / "graph_size.pdf").read_bytes() == b"keep" and (out / "graph_size.png").exists()
 
 
 def test_second_report_into_same_folder_is_refused(dataset, tmp_path):
@@ -300,19 +355,12 @@ def test_report_with_an_ablation_dataset(dataset, tmp_path):
     ablation = write_dataset(tmp_path / "ablation", rows)
     out = tmp_path / "report"
     outcome = build_report(dataset, out, ablation)
-    assert {rep.ABLATION_MD, rep.ABLATION_NONE, rep.ABLATION_GAP} <= {p.name for p in outcome.files}
+    assert {rep.ABLATION_MD, *figure_names(rep.ABLATION_NONE, rep.ABLATION_GAP)} <= {p.name for p in outcome.files}
     text = (out / rep.ABLATION_MD).read_text()
     assert "| `walk_off=false` | +4.0 +- 0.0 / -4.0 +- 0.0 |" in text
     assert "## Rule ablation" in (out / "report.md").read_text()
     with pytest.raises(ResultsError, match="no ablation rows"):
         build_report(dataset, tmp_path / "r2", dataset)  # no paper-profile variants there
-
-
-def test_tick_labels_keep_the_decimals_of_a_2_5_step():
-    from graphsparse_cli.experiments.figures import format_tick, nice_ticks
-
-    ticks = nice_ticks(-11.0, 0.5)
-    assert [format_tick(v, ticks) for v in ticks] == ["-10.0", "-7.5", "-5.0", "-2.5", "0"]
 
 
 def test_time_split_is_ms_per_timestep_of_each_part(tmp_path):
@@ -330,8 +378,8 @@ def test_time_split_is_ms_per_timestep_of_each_part(tmp_path):
     assert none["decide_ms"].item() == 0.0 and none["prune_ms"].item() == 0.0  # a null decide_s counts as 0
     out = tmp_path / "rep"
     outcome = build_report(folder, out)
-    assert (out / rep.TIME_SPLIT) in outcome.files
-    image = cv2.imread(str(out / rep.TIME_SPLIT))
+    assert (out / f"{rep.TIME_SPLIT}.png") in outcome.files and (out / f"{rep.TIME_SPLIT}.pdf") in outcome.files
+    image = cv2.imread(str(out / f"{rep.TIME_SPLIT}.png"))
     assert image is not None and image.shape[0] > 300 and image.shape[1] > 600
     assert "## Time of a timestep" in (out / rep.REPORT_MD).read_text()
 
@@ -370,12 +418,12 @@ def test_two_checkpoints_in_one_folder_are_two_labelled_arms(tmp_path, capsys):
     text = (tmp_path / "report" / rep.REPORT_MD).read_text()
     assert "learned@trained - random" in text and "learned@untrained - random" in text
     assert "several learned checkpoints" in text  # Fig. 4 takes one checkpoint: said, not pooled
-    assert not (tmp_path / "report" / rep.FIG4).exists()
-    assert (tmp_path / "report" / rep.GRAPH_SIZE).exists()
+    assert not any((tmp_path / "report").glob(f"{rep.FIG4}.*"))
+    assert (tmp_path / "report" / f"{rep.GRAPH_SIZE}.png").exists()
     names = ["none", "random", "learned@trained", "learned@untrained"]
     colors = rep.pruner_colors(names)
     assert len({colors[p] for p in names}) == 4  # every arm its own colour in every figure
-    assert colors["learned@trained"] == rep.PRUNER_COLORS["learned"] and colors["random"] == rep.PRUNER_COLORS["random"]
+    assert colors["learned@trained"] == PRUNER_COLORS["learned"] and colors["random"] == PRUNER_COLORS["random"]
 
 
 def test_a_folder_of_datasets_names_them_and_writes_nothing(tmp_path):
@@ -405,7 +453,7 @@ def test_decomposition_splits_learned_minus_random_into_three_effects(tmp_path):
     out = tmp_path / "report"
     patch_dir = write_dataset(tmp_path / "patch", patch)
     outcome = build_report(write_dataset(tmp_path / "main", main), out, decomposition_dir=patch_dir)
-    assert {rep.DECOMPOSITION_MD, rep.DECOMPOSITION_PNG} <= {p.name for p in outcome.files}
+    assert {rep.DECOMPOSITION_MD, *figure_names(rep.DECOMPOSITION_FIG)} <= {p.name for p in outcome.files}
     frame = decomposition_frame(label_checkpoints(rep.load_dataset(tmp_path / "main")[0]),
                                 rep.load_dataset(tmp_path / "patch")[0])  # fmt: skip
     assert frame.height == 2 and frame["n"].to_list() == [4, 4]
@@ -418,7 +466,7 @@ def test_decomposition_splits_learned_minus_random_into_three_effects(tmp_path):
     text = (out / rep.DECOMPOSITION_MD).read_text()
     # by hand over seeds 0..3: count 2 + 0.1 s (SE 0.1 * std(s) / 2 = 0.065), policy 0.5 + 0.3 s (SE 0.19)
     assert "| sparse 100 | 4 | +2.15 +- 0.06 | +1.00 +- 0.00 | +0.95 +- 0.19 | +4.10 | +4.10 +- 0.26 | +4.12 |" in text
-    img = cv2.imread(str(out / rep.DECOMPOSITION_PNG))
+    img = cv2.imread(str(out / f"{rep.DECOMPOSITION_FIG}.png"))
     assert img is not None and img.shape[2] == 3
     with pytest.raises(ResultsError, match="decomposition needs all four"):
         build_report(write_dataset(tmp_path / "main2", main), tmp_path / "r2", decomposition_dir=tmp_path / "main")

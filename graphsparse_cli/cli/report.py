@@ -1,4 +1,4 @@
-"""``gsparse report``: Table I, Fig. 3, Fig. 4 and the graph-size figure of a results folder."""
+"""``gsparse report``: Table I, Fig. 3, Fig. 4, the other figures and report.md of a results folder."""
 
 from __future__ import annotations
 
@@ -8,7 +8,8 @@ from typing import Annotated, Optional
 import typer
 
 from graphsparse_cli.cli.common import usage_error
-from graphsparse_cli.experiments.report import build_report
+from graphsparse_cli.experiments.plots import FORMATS
+from graphsparse_cli.experiments.report import build_report, parse_formats
 from graphsparse_cli.experiments.results import ResultsError
 
 DEFAULT_RESULTS = Path("results") / "sweep"
@@ -28,10 +29,18 @@ def report_command(
         typer.Option(help="Dataset of the random pruner under paper+random_scope=patch (grid table1-count-effect): "
                      "adds decomposition.md and its figure (learned - random by count, tie and policy effect)."),
     ] = None,
+    format: Annotated[
+        str,
+        typer.Option("--format", help=f"Figure formats, a comma list of {', '.join(FORMATS)} (PNG: report, PDF: papers)."),
+    ] = ",".join(FORMATS),
 ) -> int:
-    """Write Table I (md, csv), Fig. 3, Fig. 4, the graph-size figure and report.md; print Table I."""
+    """Write Table I (md, csv), Fig. 3, Fig. 4, the other figures (PNG and PDF) and report.md; print Table I."""
     try:
-        outcome = build_report(results, out, ablation, decomposition)
+        formats = parse_formats(format)
+    except ValueError as err:
+        raise usage_error(str(err)) from None
+    try:
+        outcome = build_report(results, out, ablation, decomposition, formats)
     except ResultsError as err:
         raise usage_error(str(err)) from None
     except FileExistsError as err:
@@ -39,7 +48,7 @@ def report_command(
     typer.echo(f"Final explored area (%), {outcome.n_episodes} episodes from {results}/")
     typer.echo(outcome.table_text)
     for name, why in outcome.skipped.items():
-        typer.echo(f"not written: {name} ({why})")
+        typer.echo(f"not drawn: {name} ({why})")
     for path in outcome.files:
         typer.echo(f"wrote {path}")
     return 0

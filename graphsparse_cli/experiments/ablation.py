@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import numpy as np
 import polars as pl
+from matplotlib.figure import Figure
 
 from graphsparse_cli.config import DENSITY_RANK
-from graphsparse_cli.experiments.figures import bar_chart
+from graphsparse_cli.experiments.plots import bar_chart
 
 REFERENCE = "paper"
 CELL_KEYS = ["density", "max_moves"]
@@ -116,7 +117,7 @@ def ablation_markdown(frame: pl.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
-def ablation_figure(frame: pl.DataFrame, column: str, title: str) -> np.ndarray:
+def ablation_figure(frame: pl.DataFrame, column: str, title: str) -> Figure:
     """Grouped bars: one group per variant, one bar per cell, ``column`` (pp) +- its SE."""
     variants = frame["rules"].unique(maintain_order=True).to_list()
     cells = frame.select(*CELL_KEYS).unique().with_columns(
@@ -132,6 +133,6 @@ def ablation_figure(frame: pl.DataFrame, column: str, title: str) -> np.ndarray:
     groups = [variant_label(v).replace("=", "=\n") for v in variants]
     return bar_chart(
         groups, labels, values, errors, title=title, y_label="pp vs the paper profile (+- 1 SE)",
-        size=(max(1400, 90 * len(variants)), 700), value_fmt="{:+.0f}",
+        value_fmt="{:+.0f}", width_in=max(14.0, 0.9 * len(variants)),
         subtitle="leave-one-out: one rule field at its clean value, the rest paper; paired by world seed",
     )

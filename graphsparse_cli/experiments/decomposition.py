@@ -19,9 +19,10 @@ from __future__ import annotations
 
 import numpy as np
 import polars as pl
+from matplotlib.figure import Figure
 
 from graphsparse_cli.config import DENSITY_RANK
-from graphsparse_cli.experiments import figures
+from graphsparse_cli.experiments import plots
 from graphsparse_cli.experiments.paper import PAPER_TABLE1
 from graphsparse_cli.experiments.summary import CONFIG_KEYS, base_pruner_expr, md_table, signed
 
@@ -96,7 +97,7 @@ def decomposition_markdown(frame: pl.DataFrame, figure_name: str) -> str:
     return "\n".join(lines)
 
 
-def decomposition_figure(frame: pl.DataFrame, colors: dict[str, figures.Color]) -> np.ndarray:
+def decomposition_figure(frame: pl.DataFrame, colors: dict[str, plots.Color]) -> Figure:
     """Grouped bars per cell: the three effects of every learned arm, its measured learned -
     random and the paper's, +-1 SE."""
     arms = frame["arm"].unique(maintain_order=True).to_list()
@@ -108,7 +109,7 @@ def decomposition_figure(frame: pl.DataFrame, colors: dict[str, figures.Color]) 
     for i, arm in enumerate(arms):
         label = arm if len(arms) > 1 else "learned"
         series += [f"policy effect ({label})", f"{label} - random"]
-        palette += [colors.get(arm, figures.PALETTE[0]), totals[i % len(totals)]]
+        palette += [colors.get(arm, plots.PALETTE[0]), totals[i % len(totals)]]
     series.append("paper: learned - random")
     palette.append((0, 0, 0))
     values = np.full((len(groups), len(series)), np.nan)
@@ -125,9 +126,9 @@ def decomposition_figure(frame: pl.DataFrame, colors: dict[str, figures.Color]) 
                 values[gi, -1] = np.nan if r["paper_pp"] is None else r["paper_pp"]
             values[gi, 2 + 2 * ai], errors[gi, 2 + 2 * ai] = r["policy_pp"], r["policy_se"]
             values[gi, 3 + 2 * ai], errors[gi, 3 + 2 * ai] = r["total_pp"], r["total_se"]
-    return figures.bar_chart(
+    return plots.bar_chart(
         groups, series, values, np.where(np.isfinite(errors), errors, np.nan),
         title="Learned - random under the authors' protocol, by effect (pp)",
         subtitle="count = patch random - random; tie = sticky - patch random; policy = learned - sticky; paired, +-1 SE",
-        y_label="coverage difference (pp)", colors=palette, size=(1300, 680), value_fmt="{:+.1f}",
+        y_label="coverage difference (pp)", colors=palette, value_fmt="{:+.1f}",
     )  # fmt: skip

@@ -48,7 +48,6 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Callable
 
-import cv2
 import numpy as np
 import polars as pl
 import torch
@@ -241,23 +240,20 @@ def write_log(log: list[dict], run_dir: Path) -> pl.DataFrame:
     return df
 
 
-def learning_curve(df: pl.DataFrame, title: str) -> np.ndarray:
-    """BGR image: recent training-episode coverage and validation coverage per timestep."""
-    from graphsparse_cli.experiments.figures import PALETTE, Series, line_plot
+def learning_curve(df: pl.DataFrame, title: str) -> bytes:
+    """PNG bytes: recent training-episode coverage and validation coverage per timestep."""
+    from graphsparse_cli.experiments import plots
 
     x = df["timesteps"].to_numpy().astype(float)
-    series = [Series(f"training episodes (mean of last {RECENT})", x, df["ep_coverage_pct"].to_numpy().astype(float), PALETTE[0])]
+    ep = df["ep_coverage_pct"].to_numpy().astype(float)
+    series = [plots.Series(f"training episodes (mean of last {RECENT})", x, ep, plots.PALETTE[0])]
     val = df.filter(pl.col("val_coverage_pct").is_not_null())
     if val.height:
-        series.append(Series("held-out validation worlds (mean action)", val["timesteps"].to_numpy().astype(float),
-                             val["val_coverage_pct"].to_numpy().astype(float), PALETTE[1]))  # fmt: skip
-    return line_plot(
-        series,
-        title=title,
-        x_label="training timesteps",
-        y_label="final explored area (%)",
-        x_range=(0.0, max(float(x.max()) if len(x) else 1.0, 1.0)),
-    )
+        series.append(plots.Series("held-out validation worlds (mean action)", val["timesteps"].to_numpy().astype(float),
+                                   val["val_coverage_pct"].to_numpy().astype(float), plots.PALETTE[1]))  # fmt: skip
+    fig = plots.line_plot(series, title=title, x_label="training timesteps", y_label="final explored area (%)",
+                          x_range=(0.0, max(float(x.max()) if len(x) else 1.0, 1.0)))  # fmt: skip
+    return plots.render(fig, "png")
 
 
 def _check_resumable(saved: dict, cfg: TrainConfig, path: Path) -> None:
@@ -466,9 +462,7 @@ def train(
                 df = write_log(state.log, run_dir)
                 scalars.flush()
                 title = f"gsparse train: {cfg.preset} preset, {run.density.value} {run.moves} moves, seed {run.seed}"
-                ok, png = cv2.imencode(".png", learning_curve(df, title))
-                if ok:
-                    _write_atomic_bytes(png.tobytes(), run_dir / CURVE)
+                _write_atomic_bytes(learning_curve(df, title), run_dir / CURVE)
         clock.close()
     finally:
         torch.set_num_threads(update_threads)
