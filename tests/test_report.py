@@ -179,6 +179,18 @@ def test_fig3_draws_the_paired_means_and_ses_of_the_rows(dataset):
             assert (lo, hi) == (pytest.approx(d.mean() - se), pytest.approx(d.mean() + se))
 
 
+@pytest.mark.parametrize("bad", ["svg,bmp", "png,svg"])
+def test_gsparse_report_bad_format_is_one_line_exit_2_and_writes_nothing(dataset, tmp_path, capsys, bad):
+    from graphsparse_cli.cli.app import main
+
+    out = tmp_path / "report"
+    with pytest.raises(SystemExit) as exit_info:
+        main(["report", "--results", str(dataset), "--out", str(out), "--format", bad])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert exit_info.value.code == 2 and len(err) == 1 and "png, pdf" in err[0] and bad in err[0]
+    assert not out.exists()
+
+
 def test_format_chooses_the_figure_files(dataset, tmp_path):
     outcome = build_report(dataset, tmp_path / "pdf", formats=("pdf",))
     names = {p.name for p in outcome.files}
