@@ -6,7 +6,9 @@ implementation did through a thin wrapper) and compares; episodes are short (mov
 
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -28,6 +30,7 @@ from graphsparse_cli.explore.explorer import (
     travel_authors,
 )
 from graphsparse_cli.prune.base import NonePruner, RandomPruner, select_global
+from graphsparse_cli.prune.registry import make_pruner
 from graphsparse_cli.sim.knownmap import (
     NEAR_FREE,
     NEAR_OBSTACLE,
@@ -1005,3 +1008,17 @@ def test_authors_fallback_path_runs_through_the_root_not_the_lca():
 
 def test_fallback_path_is_a_rule_field():
     assert Rules().fallback_path == "authors" and PROFILES["clean"].fallback_path == "lca"
+
+
+GOLDEN_PAPER = json.loads((Path(__file__).parent / "data" / "golden_paper_v3.json").read_text())["rows"]
+
+
+@pytest.mark.parametrize("golden", GOLDEN_PAPER, ids=lambda g: f"{g['density']}-{g['max_moves']}-{g['pruner']}-{g['seed']}")
+def test_paper_rows_are_those_of_before_the_sensing_skip(golden):
+    """The authors' travel skips the cast after a collision (the pose of the last cast); every
+    row of these episodes, collisions included, is the one the unskipped travel gave."""
+    config = make_sim_config(golden["density"], golden["max_moves"], rules=PROFILES["paper"])
+    row = run_episode(config, make_pruner(golden["pruner"]), golden["seed"]).row
+    for key, want in golden.items():
+        got = row[key]
+        assert (round(got, 9) if isinstance(got, float) else got) == want, key
