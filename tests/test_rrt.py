@@ -3,6 +3,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from conftest import BOTH, CLEAN, PAPER, grown_tree, known_world, sensed_world
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -45,6 +46,72 @@ def test_nearest_equals_brute_force(n, seed, cell, kill, queries, profile):
         assert tree.alive[i]
         d2 = (tree.xy[i, 0] - qx) ** 2 + (tree.xy[i, 1] - qy) ** 2
         assert math.isclose(d2, brute_nearest_d2(tree, qx, qy), rel_tol=0, abs_tol=1e-9)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    n=st.integers(1, 3000),
+    seed=st.integers(0, 2**32),
+    cell=st.sampled_from([1, 5, 17]),
+    kill=st.floats(0.0, 0.9),
+    queries=st.lists(st.tuples(st.floats(-20, 270), st.floats(-20, 270)), min_size=1, max_size=40),
+)
+def test_nearest_from_any_alive_start_is_the_same_node(n, seed, cell, kill, queries):
+    """grow's hint: starting the search from any alive node changes nothing, ties included."""
+    km, start, rules = DENSE[PAPER.label()]
+    tree = grown_tree(km, start, n, seed, cell, rules)
+    rng = np.random.default_rng(seed)
+    for i in rng.permutation(np.arange(1, tree.n_total))[: int(kill * (tree.n_total - 1))]:
+        rrt.delete_node(tree, int(i))
+    alive = tree.alive_ids()
+    g, levels, cs = tree.meta[rrt.M_GRID], tree.meta[rrt.M_LEVELS], tree.params[rrt.P_CELL]
+    arrays = (tree.cell_count, tree.cell_ids, tree.cell_xy, tree.pyramid, tree.search, g, levels, cs)
+    for qx, qy in queries:
+        plain = rrt.nearest(tree, qx, qy)
+        for s in [*rng.choice(alive, size=min(5, len(alive)), replace=False), plain]:  # the answer itself too
+            d2 = (tree.xy[s, 0] - qx) ** 2 + (tree.xy[s, 1] - qy) ** 2
+            assert rrt._nearest(*arrays, qx, qy, int(s), d2) == plain
+
+
+@pytest.mark.parametrize("profile", [PAPER, CLEAN], ids=lambda r: r.label())
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_grow_with_search_hints_grows_the_same_tree_as_without(profile, seed):
+    """The same seeded tree with and without hints (a tree saved before them has none), through
+    rounds of growth and deletion that leave hints pointing at dead and far nodes."""
+    world, km = known_world(seed, "dense", profile)
+    authors = profile.bounds == "authors"
+    trees = [rrt.new_tree(world.start, 250, 250, 5, 64, authors_bounds=authors) for _ in range(2)]
+    trees[1] = trees[1]._replace(hint=rrt.NO_HINT)
+    rngs = [make_state(np.random.SeedSequence(seed)), make_state(np.random.SeedSequence(seed))]
+    kill = np.random.default_rng(seed)
+    for _ in range(12):
+        trees = [rrt.reserve(t, 100) for t in trees]
+        fails = [rrt.grow(t, km.flags, r, 100, 1.0, 1000) for t, r in zip(trees, rngs)]
+        assert fails[0] == fails[1]
+        ids = trees[0].alive_ids()[1:]
+        for i in kill.permutation(ids)[: len(ids) // 2]:
+            for t in trees:
+                rrt.delete_node(t, int(i))
+    a, b = trees
+    assert a.hint.shape[0] > 0 and (a.hint != rrt.NONE).any() and b.hint.shape[0] == 0
+    for name in rrt.Tree._fields:
+        if name != "hint":
+            assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert np.array_equal(rngs[0], rngs[1])
+
+
+def test_a_tree_pickled_before_hints_loads_without_them():
+    import pickle
+
+    world, km = known_world(0, "dense", PAPER)
+    tree = grown_tree(km, world.start, 300, 0, 5, PAPER)
+    old = pickle.dumps(tuple(tree)[: len(rrt.Tree._fields) - 1])  # the fields a tree had before
+    loaded = rrt.Tree(*pickle.loads(old))
+    assert loaded.hint is rrt.NO_HINT
+    loaded = rrt.reserve(loaded, 50)
+    assert rrt.grow(loaded, km.flags, make_state(np.random.SeedSequence(1)), 50, 1.0, 1000) == 0
+    assert rrt.NO_HINT.shape == (0,)  # never written
+    check_tree(loaded)
 
 
 @settings(max_examples=25, deadline=None)
@@ -230,8 +297,8 @@ def test_grow_appends_exactly_like_add_node():
         assert rrt.add_node(replay, km.flags, grown.xy[i, 0], grown.xy[i, 1], grown.parent[i]) == i
     for name in rrt.Tree._fields:
         a, b = getattr(grown, name), getattr(replay, name)
-        if name in ("work", "stamp", "search", "cell_stamp"):
-            continue  # scratch
+        if name in ("work", "stamp", "search", "cell_stamp", "hint"):
+            continue  # scratch, and grow's search hints (add_node sets none)
         if name in ("cell_ids", "cell_xy"):
             width = min(a.shape[1], b.shape[1])
             a, b = a[:, :width], b[:, :width]

@@ -48,6 +48,10 @@ M_PRUNED, M_GROWTH_FAILURES, M_LEVELS, M_TRIES = 8, 9, 10, 11
 N_META = 12
 
 
+#: The ``hint`` of a tree saved before hints existed: empty, so :func:`grow` searches without one.
+NO_HINT = np.zeros(0, dtype=np.int32)
+
+
 class Tree(NamedTuple):
     """Arrays of the tree: ``cap`` rows per node array, ``C = G * G`` grid cells of ``B`` slots.
 
@@ -77,6 +81,11 @@ class Tree(NamedTuple):
                                  authors' fallback path (two half paths, at most cap each)
     stamp : int32[cap]           scratch marks for path search
     visited : uint8[cap]         1 on nodes the robot ended a move on (docs/rules.md §4, paper rules)
+    hint : int32[C]              per grid cell, the nearest node :func:`grow` last found for a
+                                 sample in it (NONE: none yet); a search starts from it when
+                                 it is alive. Any alive node bounds the nearest distance, so a
+                                 stale hint costs time, never the answer. Trees pickled before
+                                 it existed hold ``NO_HINT`` (empty: no hints, the same trees).
     meta : int64[N_META]         counters, see the M_* indices
     params : float64[5]          cell size, edge-length upper bound, map width, map height,
                                  bounds rule (1: the authors', samples in [0, W) and nodes
@@ -109,6 +118,7 @@ class Tree(NamedTuple):
     visited: np.ndarray
     meta: np.ndarray
     params: np.ndarray
+    hint: np.ndarray = NO_HINT
 
     @property
     def capacity(self) -> int:
@@ -191,6 +201,7 @@ def new_tree(
         visited=np.zeros(capacity, dtype=np.uint8),
         meta=np.zeros(N_META, dtype=np.int64),
         params=np.array([cell_size, 0.0, width, height, float(authors_bounds)], dtype=np.float64),
+        hint=np.full(cells, NONE, dtype=i32),
     )
     tree.meta[M_GRID] = grid
     tree.meta[M_LEVELS] = levels
@@ -412,13 +423,17 @@ def nearest(tree, qx, qy):
     """Id of the alive node nearest to (qx, qy) (lowest id on ties); see :func:`_nearest`."""
     return _nearest(
         tree.cell_count, tree.cell_ids, tree.cell_xy, tree.pyramid, tree.search,
-        tree.meta[M_GRID], tree.meta[M_LEVELS], tree.params[P_CELL], qx, qy,
+        tree.meta[M_GRID], tree.meta[M_LEVELS], tree.params[P_CELL], qx, qy, NONE, np.inf,
     )  # fmt: skip
 
 
 @njit(cache=True)
-def _nearest(cell_count, cell_ids, cell_xy, pyramid, stack, g, levels, cs, qx, qy):
+def _nearest(cell_count, cell_ids, cell_xy, pyramid, stack, g, levels, cs, qx, qy, best, best_d2):
     """Nearest alive node to (qx, qy) in the grid index (lowest id on ties).
+
+    ``best``, ``best_d2``: an alive node and its squared distance to the query to start from
+    (NONE, inf: none). Any alive node bounds the answer from above, so the result is the same
+    whatever it is; a near one lets the search skip more blocks.
 
     Two levels of the grid index. First the query's cell, then those of its 8 neighbours that
     come nearer than the best found are scanned; that settles most queries, since no farther
@@ -444,8 +459,6 @@ def _nearest(cell_count, cell_ids, cell_xy, pyramid, stack, g, levels, cs, qx, q
     cx = min(max(int(qx / cs), 0), g - 1)  # a floor, once clamped (see _cell_index)
     cy = min(max(int(qy / cs), 0), g - 1)
     c0 = cy * g + cx
-    best = NONE
-    best_d2 = np.inf
     if cell_count[c0]:
         best, best_d2 = scan(c0, best, best_d2)
     inner = min(_inner_bound(qx, cx, 1, cs), _inner_bound(qy, cy, 1, cs))
@@ -529,8 +542,9 @@ def grow(tree, flags, rng, k, step, max_tries, check_reach=True):
     cell_count, cell_ids, cell_xy, cell_of, slot_of = (
         tree.cell_count, tree.cell_ids, tree.cell_xy, tree.cell_of, tree.slot_of
     )
-    pyramid, search, frontier_stack = tree.pyramid, tree.search, tree.frontier_stack
+    pyramid, search, frontier_stack, hint = tree.pyramid, tree.search, tree.frontier_stack, tree.hint
     g = meta[M_GRID]
+    hinted = hint.shape[0] == cell_count.shape[0]
     levels = meta[M_LEVELS]
     cs = params[P_CELL]
 
@@ -576,7 +590,21 @@ def grow(tree, flags, rng, k, step, max_tries, check_reach=True):
             tries += 1
             sx = uniform(rng) * span_x
             sy = uniform(rng) * span_y
-            near = _nearest(cell_count, cell_ids, cell_xy, pyramid, search, g, levels, cs, sx, sy)
+            # Start from the node nearest to the last sample in this cell: a sample far from a
+            # small tree then skips most of the count quadtree (the same answer either way).
+            start = NONE
+            start_d2 = np.inf
+            sc = 0
+            if hinted:
+                sc = min(max(int(sy / cs), 0), g - 1) * g + min(max(int(sx / cs), 0), g - 1)
+                start = hint[sc]
+                if start != NONE and alive[start]:
+                    start_d2 = (xy[start, 0] - sx) ** 2 + (xy[start, 1] - sy) ** 2
+                else:
+                    start = NONE
+            near = _nearest(cell_count, cell_ids, cell_xy, pyramid, search, g, levels, cs, sx, sy, start, start_d2)
+            if hinted:
+                hint[sc] = near
             dx = sx - xy[near, 0]
             dy = sy - xy[near, 1]
             d = math.hypot(dx, dy)
