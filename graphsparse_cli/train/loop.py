@@ -461,7 +461,8 @@ def train(
                 _save_latest(agent, optimizer, cfg, state, seeds, envs, memory, valid, dev, latest)
                 df = write_log(state.log, run_dir)
                 scalars.flush()
-                title = f"gsparse train: {cfg.preset} preset, {run.density.value} {run.moves} moves, seed {run.seed}"
+                title = (f"gsparse train: {cfg.preset} preset, {run.density.value} {run.moves} moves, "
+                         f"rules {cfg.sim.label()}, seed {run.seed}")  # fmt: skip
                 _write_atomic_bytes(learning_curve(df, title), run_dir / CURVE)
         clock.close()
     finally:
