@@ -23,6 +23,7 @@ from graphsparse_cli.experiments.report import build_report
 from graphsparse_cli.experiments.results import EPISODE_SCHEMA, TRACE_SCHEMA, ResultsError
 from graphsparse_cli.experiments.summary import label_checkpoints, summarize
 from graphsparse_cli.experiments.table1 import figure3, table1_frame
+from graphsparse_cli.experiments.time_split import time_split_figure, time_split_frame
 
 # (density, max_moves) -> base coverage (%) and wall time of none (s)
 CONFIGS = {("sparse", 100): (70.0, 2.0), ("dense", 100): (15.0, 3.0), ("dense", 1000): (30.0, 12.0)}
@@ -150,6 +151,7 @@ def test_figures_decode_and_pdfs_are_pdfs(dataset, tmp_path):
     for stem in (rep.FIG3, rep.FIG4, rep.GRAPH_SIZE, rep.TIME_SPLIT):
         pdf = (out / f"{stem}.pdf").read_bytes()
         assert pdf[:7] == b"%PDF-1." and pdf.rstrip().endswith(b"%%EOF") and len(pdf) > 2000
+        assert b"/FontFile2" in pdf and b"/Type3" not in pdf  # TrueType embedded, as paper venues ask
 
 
 def test_fig3_draws_the_paired_means_and_ses_of_the_rows(dataset):
@@ -189,6 +191,16 @@ def test_gsparse_report_bad_format_is_one_line_exit_2_and_writes_nothing(dataset
     err = capsys.readouterr().err.strip().splitlines()
     assert exit_info.value.code == 2 and len(err) == 1 and "png, pdf" in err[0] and bad in err[0]
     assert not out.exists()
+
+
+def test_one_config_draws_one_panel_that_keeps_its_title(tmp_path):
+    rows = [r for r in synthetic_rows() if (r["density"], r["max_moves"]) == ("dense", 100)]
+    episodes, _ = rep.load_dataset(write_dataset(tmp_path / "one", rows))
+    configs = rep.config_frame(episodes)
+    fig = time_split_figure(time_split_frame(episodes, configs), rep.ordered_pruners(episodes["pruner"].unique().to_list()))
+    panels = [ax for ax in fig.axes if ax.get_visible()]
+    assert len(fig.axes) == 1 and [ax.get_title() for ax in panels] == ["dense 100"]
+    assert "summed over episodes" in fig.get_suptitle()  # the subtitle goes over the figure, not the panel
 
 
 def test_format_chooses_the_figure_files(dataset, tmp_path):
@@ -244,7 +256,7 @@ def test_no_learned_rows_means_no_fig4(tmp_path):
     assert not any(out.glob(f"{rep.FIG4}.*"))
     assert not outcome.speedup_written and "no learned rows" in outcome.skipped[rep.FIG4]
     text = (out / "report.md").read_text()
-    assert "Fig. 4 not written: the dataset has no learned rows" in text
+    assert "Fig. 4 not drawn: the dataset has no learned rows" in text
     assert f"`{rep.FIG4}`: not drawn (the dataset has no learned rows)" in text
     assert "sparse 100: learned" in text and outcome.missing_pruners["dense 1000"] == ("learned",)
     assert "Checkpoints: none" in text

@@ -60,8 +60,9 @@ def biased_attention(
     q' k'^T / sqrt(hd) = q k^T / sqrt(hd) + bias. The same function as an attention mask, but
     a mask with a gradient sends torch's CPU attention to its unfused path (a full softmax and
     its backward in memory), while this keeps the fused kernel: the cpu preset's PPO update
-    runs about 1.5x faster (``benchmarks/bench_train.py``; values equal to float32 rounding).
-    Only the training forward takes it; rollouts and evaluation keep the mask form."""
+    runs about 1.4x faster (``benchmarks/bench_ppo_update.py``; values equal to float32
+    rounding). Only the training forward on the CPU takes it (on a GPU the odd head size could
+    rule out the fused kernels there: not measured); rollouts and evaluation keep the mask form."""
     b, h, t, hd = q.shape
     scale = 1.0 / math.sqrt(hd)
     q_ext = torch.cat([q, q.new_full((b, h, t, 1), math.sqrt(hd))], dim=-1)
@@ -97,7 +98,7 @@ class GatedLayer(nn.Module):
         # [B, 1, 1, M+T], broadcast over heads and queries: -inf on invalid memory slots
         blocked = torch.zeros(key_mask.shape, dtype=x.dtype, device=x.device).masked_fill_(~key_mask, float("-inf"))
         lag = self.lag_bias[:, key_lag]  # [h, M+T]
-        if torch.is_grad_enabled() and self.lag_bias.requires_grad:
+        if torch.is_grad_enabled() and self.lag_bias.requires_grad and x.device.type == "cpu":
             y = biased_attention(q, k, v, lag, blocked[:, None, None, :])
         else:
             y = nn.functional.scaled_dot_product_attention(q, k, v, attn_mask=lag[None, :, None, :] + blocked[:, None, None, :])

@@ -73,7 +73,7 @@ def decomposition_frame(main: pl.DataFrame, patch_rows: pl.DataFrame) -> pl.Data
     return out.with_columns(rank.alias("_r")).sort("arm", "_r", "max_moves").drop("_r")
 
 
-def decomposition_markdown(frame: pl.DataFrame, figure_name: str) -> str:
+def decomposition_markdown(frame: pl.DataFrame, embed: str) -> str:
     """The text of ``decomposition.md``."""
     lines = [
         "# What learned - random is made of (authors' protocol, `paper` rules)",
@@ -83,7 +83,7 @@ def decomposition_markdown(frame: pl.DataFrame, figure_name: str) -> str:
         "The three sum to learned - random exactly, seed by seed (the `sum` column equals `learned - random`); "
         "mean +- 1 SE in pp over the seeds all four arms share (n).",
         "",
-        f"![decomposition]({figure_name})",
+        embed,
         "",
     ]
     header = ["cell", "n", "count effect", "tie effect", "policy effect", "sum", "learned - random", "paper"]

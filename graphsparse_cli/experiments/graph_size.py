@@ -94,11 +94,11 @@ def graph_size_reduction(table_rows: pl.DataFrame) -> pl.DataFrame:
 
 
 def graph_size_section(reduction: pl.DataFrame, embed: str | None, why_not: str | None) -> list[str]:
-    """report.md's graph-size section: the figure (``embed``: the Markdown line that shows it; None: not written,
+    """report.md's graph-size section: the figure (``embed``: the Markdown line that shows it; None: not drawn,
     ``why_not`` says why) and the reduction table."""
     lines = ["", "## Graph size", ""]
     if embed is None:
-        lines.append(f"The graph-size figure was not written: {why_not}.")
+        lines.append(f"The graph-size figure was not drawn: {why_not}.")
     else:
         lines += [embed, "",
                   "Mean alive nodes over episodes against moves made; an episode that ended early (under the paper "

@@ -11,12 +11,15 @@ software versions go into the files, so the same data give the same bytes.
 
 from __future__ import annotations
 
+import functools
 import io
 import math
 import textwrap
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Callable, Sequence, TypeVar
 
+import matplotlib
+import matplotlib.style
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -33,6 +36,24 @@ MISSING = "#d7d7d7"
 _METADATA = {"png": {"Software": None}, "pdf": {"Creator": None, "Producer": None, "CreationDate": None}}
 
 
+#: On top of matplotlib's defaults (never the user's matplotlibrc, so the same data give the same
+#: bytes anywhere): TrueType fonts in the PDF (42), which paper venues accept; Type 3 they may not.
+STYLE = {"pdf.fonttype": 42, "ps.fonttype": 42}
+F = TypeVar("F", bound=Callable)
+
+
+def styled(fn: F) -> F:
+    """Run ``fn`` under matplotlib's default style plus :data:`STYLE` (the chart functions and
+    :func:`render`: artists read the style when made, the writers when saving)."""
+
+    @functools.wraps(fn)
+    def run(*args, **kwargs):
+        with matplotlib.style.context("default"), matplotlib.rc_context(STYLE):
+            return fn(*args, **kwargs)
+
+    return run  # type: ignore[return-value]
+
+
 def rgb(color: Color) -> tuple[float, float, float]:
     """A BGR triple (0-255) as matplotlib's RGB (0-1)."""
     b, g, r = color
@@ -45,18 +66,18 @@ def new_figure(width_in: float, height_in: float) -> Figure:
     return fig
 
 
-def titled(fig: Figure, title: str, subtitle: str = "") -> None:
-    """The title in bold over the figure; the subtitle in grey over the plot of a one-axes
-    figure, or as the title's second line over a grid of panels."""
-    panels = [ax for ax in fig.axes if ax.get_visible() and ax.get_label() != "<colorbar>"]
+def titled(fig: Figure, title: str, subtitle: str = "", ax=None) -> None:
+    """The title in bold over the figure; the subtitle (wrapped) in grey over ``ax`` in a one-plot
+    chart, or as the title's second line over a grid of panels (whose own titles stay)."""
     subtitle = "\n".join(textwrap.wrap(subtitle, width=int(10 * fig.get_figwidth())))  # long ones over lines
-    if subtitle and len(panels) == 1:
+    if subtitle and ax is not None:
         fig.suptitle(title, fontsize=12, fontweight="bold")
-        panels[0].set_title(subtitle, fontsize=9, color="#555555")
+        ax.set_title(subtitle, fontsize=9, color="#555555")
     else:
         fig.suptitle(title + (f"\n{subtitle}" if subtitle else ""), fontsize=11, fontweight="bold" if not subtitle else None)
 
 
+@styled
 def render(fig: Figure, fmt: str) -> bytes:
     """The figure as the bytes of a ``png`` or ``pdf`` file."""
     if fmt not in FORMATS:
@@ -66,6 +87,7 @@ def render(fig: Figure, fmt: str) -> bytes:
     return buf.getvalue()
 
 
+@styled
 def bar_chart(
     groups: Sequence[str],
     series: Sequence[str],
@@ -114,10 +136,11 @@ def bar_chart(
     for side in ("top", "right"):
         ax.spines[side].set_visible(False)
     fig.legend(loc="outside lower center", ncols=min(len(series), 4), frameon=False, fontsize=8)
-    titled(fig, title, subtitle)
+    titled(fig, title, subtitle, ax)
     return fig
 
 
+@styled
 def heat_map(
     values: np.ndarray,
     row_labels: Sequence[str],
@@ -161,7 +184,7 @@ def heat_map(
     ax.set_ylabel(y_label)
     ax.tick_params(length=0)
     fig.colorbar(image, ax=ax, label=scale_label)
-    titled(fig, title, subtitle)
+    titled(fig, title, subtitle, ax)
     return fig
 
 
@@ -199,15 +222,18 @@ def _grid(fig: Figure, count: int, cols: int):
     return axes[:count]
 
 
+@styled
 def line_panels(panels: Sequence[LinePanel], *, cols: int, title: str, x_label: str, y_label: str, subtitle: str = "") -> Figure:
-    """Small line plots sharing one legend (every series label once)."""
+    """Small line plots sharing one legend (every series label once); the y axes start at 0."""
+    cols = max(1, min(cols, len(panels)))
     rows = max(1, math.ceil(len(panels) / cols))
     fig = new_figure(4.2 * cols, 0.9 + 3.0 * rows)
     seen: dict[str, object] = {}
     for ax, panel in zip(_grid(fig, len(panels), cols), panels):
         for s in panel.series:
-            (line,) = ax.plot(s.x, s.y, color=rgb(s.color), linewidth=1.4, label=s.label)
+            (line,) = ax.plot(s.x, s.y, color=rgb(s.color), linewidth=1.4, label=s.label, marker="o" if len(s.x) == 1 else None)
             seen.setdefault(s.label, line)
+        ax.set_ylim(bottom=0.0)
         ax.set_title(panel.title if panel.series else f"{panel.title} (no rows)", fontsize=9)
         if panel.x_range is not None:
             ax.set_xlim(*panel.x_range)
@@ -222,6 +248,7 @@ def line_panels(panels: Sequence[LinePanel], *, cols: int, title: str, x_label: 
     return fig
 
 
+@styled
 def stacked_panels(
     panels: Sequence[StackPanel],
     parts: Sequence[tuple[str, Color]],
@@ -232,17 +259,22 @@ def stacked_panels(
     subtitle: str = "",
     total_fmt: str = "{:.2f}",
 ) -> Figure:
-    """Panels of stacked bars, the parts' legend shared, each bar's total above it."""
+    """Panels of stacked bars, the parts' legend shared, each bar's total above it; a bar with a
+    NaN part is left out, negative parts count as 0."""
+    cols = max(1, min(cols, len(panels)))
     rows = max(1, math.ceil(len(panels) / cols))
     fig = new_figure(4.2 * cols, 1.0 + 3.2 * rows)
     for ax, panel in zip(_grid(fig, len(panels), cols), panels):
         values = np.asarray(panel.values, dtype=float).reshape(len(panel.bars), len(parts))
+        drawn = np.isfinite(values).all(axis=1)
+        values = np.where(drawn[:, None], np.clip(np.nan_to_num(values), 0.0, None), 0.0)
         base = np.zeros(len(panel.bars))
         for k, (name, color) in enumerate(parts):
             ax.bar(range(len(panel.bars)), values[:, k], 0.7, bottom=base, color=rgb(color), label=name)
             base = base + values[:, k]
         for b, total in enumerate(base):
-            ax.text(b, total, total_fmt.format(total), ha="center", va="bottom", fontsize=7, color="#3c3c3c")
+            if drawn[b]:
+                ax.text(b, total, total_fmt.format(total), ha="center", va="bottom", fontsize=7, color="#3c3c3c")
         ax.set_xticks(range(len(panel.bars)), panel.bars, fontsize=7, rotation=30 if len(panel.bars) > 4 else 0)
         ax.set_title(panel.title, fontsize=9)
         ax.set_ylabel(y_label, fontsize=8)
@@ -254,6 +286,7 @@ def stacked_panels(
     return fig
 
 
+@styled
 def line_plot(series: Sequence[Series], *, title: str, x_label: str, y_label: str,
               x_range: tuple[float, float] | None = None) -> Figure:  # fmt: skip
     """One line plot with a legend (the training curve)."""
@@ -264,6 +297,7 @@ def line_plot(series: Sequence[Series], *, title: str, x_label: str, y_label: st
                 markersize=3)  # fmt: skip
     if x_range is not None:
         ax.set_xlim(*x_range)
+    ax.set_ylim(bottom=0.0)
     ax.set_xlabel(x_label)
     ax.set_ylabel(y_label)
     ax.grid(color="#e4e4e4")

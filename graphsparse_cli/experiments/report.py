@@ -274,7 +274,7 @@ def report_markdown(
     lines.append(md_table(["config", "density", "lambda_M", "lambda_R", "lambda_f", "time limit (s)", "episodes"], cfg_rows))
     lines += ["", *sections]
     lines += ["", "## Files", ""] + [f"- `{name}`" for name in written]
-    lines += [f"- `{stem}`: not drawn ({why})" for stem, why in skipped.items()]
+    lines += [f"- `{stem}`: not drawn ({why})" for stem, why in skipped.items()]  # no data: never drawn empty
     return "\n".join(lines) + "\n"
 
 
@@ -370,6 +370,7 @@ def build_report(
 
     texts: dict[str, str] = {}
     extra_sections: list[str] = []
+    decomp = None  # the decomposition's frame, with --decomposition
     if ablation_dir is not None:
         ablation_rows, _ = drop_repeats(read_kind(Path(ablation_dir), "episodes", EPISODE_REQUIRED))
         frame = ablation_frame(ablation_rows)
@@ -387,7 +388,7 @@ def build_report(
                 "sticky and learned under paper on shared seeds; the decomposition needs all four"
             )
         add(DECOMPOSITION_FIG, decomposition_figure(frame, pruner_colors(pruners)), "")
-        texts[DECOMPOSITION_MD] = decomposition_markdown(frame, figure_files(DECOMPOSITION_FIG, formats)[0])
+        decomp = frame
     images = {name: plots.render(fig, fmt) for stem, fig in drawn.items()
               for name, fmt in zip(figure_files(stem, formats), formats)}  # fmt: skip
 
@@ -398,7 +399,8 @@ def build_report(
         title = FIGURE_TITLES[stem]
         return f"![{title}]({stem}.png)" if "png" in formats else f"[{title} (PDF)]({stem}.{formats[0]})"
 
-    if decomposition_dir is not None:
+    if decomp is not None:
+        texts[DECOMPOSITION_MD] = decomposition_markdown(decomp, embed(DECOMPOSITION_FIG))
         extra_sections += ["", "## What learned - random is made of", "",
                            f"The count, tie and policy effects under the authors' protocol, with the patch-wise random "
                            f"rows of `{decomposition_dir}`: see `{DECOMPOSITION_MD}`, "

@@ -87,11 +87,11 @@ def figure4(grid: SpeedupGrid, arm: str = "learned") -> Figure:
 
 
 def speedup_section(grid: SpeedupGrid | None, embed: str | None, why_not: str | None) -> list[str]:
-    """report.md's Fig. 4 section: the figure (``embed``: the Markdown line that shows it; None: not written,
+    """report.md's Fig. 4 section: the figure (``embed``: the Markdown line that shows it; None: not drawn,
     ``why_not`` says why) and the grid's numbers."""
     lines = ["## Fig. 4: wall-clock speedup", ""]
     if embed is None or grid is None:
-        return lines + [f"Fig. 4 not written: {why_not or 'no speedup to show'}."]
+        return lines + [f"Fig. 4 not drawn: {why_not or 'no speedup to show'}."]
     lines += [embed, "", "Mean wall_s of none / mean wall_s of learned (n none / n learned):", ""]
     rows = [[d] + [("-" if math.isnan(grid.speedup[i, j]) else f"{grid.speedup[i, j]:.2f}x")
                    + f" ({grid.n_none[i, j]}/{grid.n_learned[i, j]})" for j in range(len(grid.horizons))]

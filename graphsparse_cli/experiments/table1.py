@@ -150,11 +150,11 @@ def table1_section(table: pl.DataFrame, table_md: str, table_csv: str) -> list[s
 
 
 def figure3_section(table: pl.DataFrame, embed: str | None, why_not: str | None) -> list[str]:
-    """report.md's Fig. 3 section: the figure (``embed``: the Markdown line that shows it; None: not written,
+    """report.md's Fig. 3 section: the figure (``embed``: the Markdown line that shows it; None: not drawn,
     ``why_not`` says why) and its numbers."""
     lines = ["## Fig. 3: difference from none", ""]
     if embed is None:
-        return lines + [f"Fig. 3 not written: {why_not}."]
+        return lines + [f"Fig. 3 not drawn: {why_not}."]
     diffs = table.filter((pl.col("pruner") != BASELINE) & (pl.col("n") > 0))
     lines += [embed, "", "Paired by world seed; +- is 1 SE of the mean paired difference.", ""]
     lines.append(md_table(["config", "pruner", "difference (pp)", "pairs"],

@@ -12,7 +12,7 @@ from graphsparse_cli.experiments import plots
 from graphsparse_cli.experiments.dataset import ordered_pruners, with_config_order, with_rules
 from graphsparse_cli.experiments.summary import CONFIG_KEYS, LABEL_SEP, base_pruner, md_table
 
-#: Parts of a timestep's time (ms), bottom up in ``time_split.png``, with their colours (BGR).
+#: Parts of a timestep's time (ms), bottom up in the ``time_split`` figure, with their colours (BGR).
 TIME_PARTS = (
     ("simulation", (180, 119, 31)),
     ("decision (state + policy)", (40, 39, 214)),
