@@ -1,0 +1,72 @@
+"""The per-node action head's core (issue 18, an extension beyond the paper; the GMM head stays
+the default): scores for the prunable nodes, deletions drawn without replacement inside each
+patch's share (Gumbel-top-k), and the Plackett-Luce log-probability of a draw for PPO.
+
+Layout: the nodes of one state are grouped by patch into a ``[T, M]`` block (T patches, up to M
+nodes each; ``valid`` marks the slots that hold a node), a batch adds a leading B. A *draw*
+is a rank per slot: ``rank[t, m] = i`` when the node was the i-th (from 0) drawn in its patch,
+``NOT_DRAWN`` otherwise. Under Plackett-Luce a patch's ordered draw (c_0, .., c_{k-1}) has
+
+    log p = sum_i ( s_{c_i} - log sum_{j not in c_0..c_{i-1}} exp s_j ),
+
+the sum over the patch's valid nodes; Gumbel-top-k (perturb every score by an independent
+standard Gumbel, take the k largest in order) samples exactly that distribution.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+NOT_DRAWN = -1
+#: Node features, in the order of the feature axis (each scaled to about [0, 1] by the caller).
+NODE_FEATURES = ("unknown_near", "reparent_blocked", "children", "depth", "age", "robot_distance")
+
+
+class NodeScorer(nn.Module):
+    """A small MLP scoring each node from its patch's token and its own features."""
+
+    def __init__(self, d_model: int, features: int = len(NODE_FEATURES), hidden: int = 64) -> None:
+        super().__init__()
+        self.net = nn.Sequential(nn.Linear(d_model + features, hidden), nn.Tanh(), nn.Linear(hidden, 1))
+
+    def forward(self, tokens: torch.Tensor, feats: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+        """tokens [B, T, d], feats [B, T, M, F], valid bool[B, T, M] -> scores [B, T, M]
+        (-inf on empty slots)."""
+        b, t, m, _ = feats.shape
+        x = torch.cat([tokens[:, :, None, :].expand(b, t, m, -1), feats], dim=-1)
+        return self.net(x).squeeze(-1).masked_fill(~valid, float("-inf"))
+
+
+def gumbel_top_k(scores: torch.Tensor, shares: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
+    """A Plackett-Luce draw of ``shares[..., t]`` nodes in every patch: ranks [..., T, M].
+
+    ``scores`` [..., T, M] (-inf on empty slots), ``shares`` int[..., T]; a patch asked for more
+    nodes than it holds gives all it holds. With ``generator`` None the draw is the greedy one
+    (the k best scores in order: the deterministic action)."""
+    keys = scores
+    if generator is not None:
+        u = torch.rand(scores.shape, generator=generator, dtype=scores.dtype).clamp_(1e-20, 1.0)
+        keys = scores - torch.log(-torch.log(u))
+    order = torch.argsort(keys, dim=-1, descending=True, stable=True)
+    position = torch.empty_like(order)
+    position.scatter_(-1, order, torch.arange(order.shape[-1]).expand_as(order).contiguous())
+    drawn = (position < shares[..., None]) & torch.isfinite(scores)
+    return torch.where(drawn, position, torch.full_like(position, NOT_DRAWN))
+
+
+def plackett_luce_log_prob(scores: torch.Tensor, rank: torch.Tensor) -> torch.Tensor:
+    """log p of the draw ``rank`` [..., T, M] under ``scores`` [..., T, M] (-inf on empty
+    slots), summed over patches: [...]. Differentiable in ``scores``."""
+    big = rank.shape[-1] + 1
+    # Within a patch, the slots in descending order of "how late they were drawn" (undrawn
+    # first, empty slots last): the nodes still in the running at draw i are then the prefix
+    # up to and including the node drawn i-th, and the denominators are prefix logsumexps.
+    key = torch.where(rank == NOT_DRAWN, torch.full_like(rank, big), rank)
+    key = torch.where(torch.isfinite(scores), key, torch.full_like(rank, -1))
+    order = torch.argsort(key, dim=-1, descending=True, stable=True)
+    sorted_scores = torch.gather(scores, -1, order)
+    denominators = torch.logcumsumexp(sorted_scores, dim=-1)
+    drawn = torch.gather(rank, -1, order) != NOT_DRAWN
+    terms = torch.where(drawn, sorted_scores - denominators, torch.zeros_like(sorted_scores))
+    return terms.sum(dim=(-1, -2))

@@ -1,0 +1,108 @@
+"""The per-node head's Plackett-Luce log-probability and Gumbel-top-k draws."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from graphsparse_cli.agent.nodes import NOT_DRAWN, NodeScorer, gumbel_top_k, plackett_luce_log_prob
+
+
+def brute_force_log_prob(scores: list[float], sequence: tuple[int, ...]) -> float:
+    """log p of drawing ``sequence`` in order, without replacement, p(j) proportional to exp s_j."""
+    remaining = list(range(len(scores)))
+    total = 0.0
+    for c in sequence:
+        total += scores[c] - math.log(sum(math.exp(scores[j]) for j in remaining))
+        remaining.remove(c)
+    return total
+
+
+def ranks_of(sequence: tuple[int, ...], slots: int) -> torch.Tensor:
+    rank = torch.full((slots,), NOT_DRAWN, dtype=torch.long)
+    for i, c in enumerate(sequence):
+        rank[c] = i
+    return rank
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 4])
+def test_plackett_luce_equals_brute_force_enumeration_on_a_4_node_patch(k):
+    scores = [0.3, -1.2, 2.0, 0.7]
+    s = torch.tensor(scores, dtype=torch.float64)[None, :]  # one patch
+    total = 0.0
+    for sequence in itertools.permutations(range(4), k):
+        got = float(plackett_luce_log_prob(s, ranks_of(sequence, 4)[None, :]))
+        want = brute_force_log_prob(scores, sequence)
+        assert got == pytest.approx(want, abs=1e-12)
+        total += math.exp(got)
+    assert total == pytest.approx(1.0, abs=1e-12)  # a distribution over ordered draws of k
+
+
+def test_empty_slots_and_other_patches_do_not_enter_a_patch_s_denominators():
+    # patch 0: nodes 0..2 and an empty slot; patch 1: two nodes, one drawn
+    scores = torch.tensor([[0.5, 1.5, -0.5, float("-inf")], [2.0, 0.0, float("-inf"), float("-inf")]], dtype=torch.float64)
+    rank = torch.tensor([[1, 0, NOT_DRAWN, NOT_DRAWN], [NOT_DRAWN, 0, NOT_DRAWN, NOT_DRAWN]])
+    want = brute_force_log_prob([0.5, 1.5, -0.5], (1, 0)) + brute_force_log_prob([2.0, 0.0], (1,))
+    assert float(plackett_luce_log_prob(scores, rank)) == pytest.approx(want, abs=1e-12)
+    batch = plackett_luce_log_prob(scores.expand(3, -1, -1), rank.expand(3, -1, -1))
+    assert batch.shape == (3,) and torch.allclose(batch, torch.full((3,), want, dtype=torch.float64))
+
+
+def test_the_log_prob_has_a_gradient_in_the_scores():
+    scores = torch.tensor([[0.3, -1.2, 2.0, 0.7]], dtype=torch.float64, requires_grad=True)
+    plackett_luce_log_prob(scores, ranks_of((2, 0), 4)[None, :]).backward()
+    assert torch.isfinite(scores.grad).all() and scores.grad[0, 2] > 0 and scores.grad[0, 1] < 0
+
+
+def test_gumbel_top_k_respects_the_patch_shares():
+    gen = torch.Generator().manual_seed(0)
+    valid_counts = [5, 3, 0, 4]
+    scores = torch.full((4, 6), float("-inf"))
+    for t, n in enumerate(valid_counts):
+        scores[t, :n] = torch.randn(n, generator=gen)
+    shares = torch.tensor([2, 3, 1, 6])  # patch 2 holds nothing, patch 3 fewer than asked
+    for _ in range(50):
+        rank = gumbel_top_k(scores, shares, gen)
+        for t, n in enumerate(valid_counts):
+            drawn = rank[t][rank[t] != NOT_DRAWN]
+            assert sorted(drawn.tolist()) == list(range(min(int(shares[t]), n)))  # ranks 0..k-1, once each
+            assert (rank[t, n:] == NOT_DRAWN).all()  # never an empty slot
+
+
+def test_gumbel_top_k_samples_the_plackett_luce_distribution():
+    gen = torch.Generator().manual_seed(1)
+    scores_list = [0.3, -1.2, 2.0, 0.7]
+    scores = torch.tensor(scores_list)[None, :].expand(20000, 1, 4).contiguous()
+    rank = gumbel_top_k(scores, torch.full((20000, 1), 2), gen)[:, 0]
+    counts: dict[tuple[int, int], int] = {}
+    for r in rank.tolist():
+        seq = (r.index(0), r.index(1))
+        counts[seq] = counts.get(seq, 0) + 1
+    for seq in itertools.permutations(range(4), 2):
+        p = math.exp(brute_force_log_prob(scores_list, seq))
+        se = math.sqrt(p * (1 - p) / 20000)
+        assert abs(counts.get(seq, 0) / 20000 - p) < 4 * se + 1e-3, seq
+
+
+def test_without_a_generator_the_draw_is_the_best_k_in_order():
+    scores = torch.tensor([[0.3, -1.2, 2.0, 0.7, float("-inf")]])
+    rank = gumbel_top_k(scores, torch.tensor([3]))
+    assert rank.tolist() == [[2, NOT_DRAWN, 0, 1, NOT_DRAWN]]
+
+
+def test_node_scorer_masks_empty_slots():
+    torch.manual_seed(0)
+    scorer = NodeScorer(d_model=8, features=6)
+    tokens = torch.randn(2, 3, 8)
+    feats = torch.randn(2, 3, 4, 6)
+    valid = torch.rand(2, 3, 4) > 0.3
+    s = scorer(tokens, feats, valid)
+    assert s.shape == (2, 3, 4) and torch.isinf(s[~valid]).all() and torch.isfinite(s[valid]).all()
+    np.testing.assert_allclose(  # a node's score depends on its own patch's token only
+        scorer(tokens, feats, valid)[:, 1].detach().numpy(),
+        scorer(torch.cat([tokens[:, :1] * 5, tokens[:, 1:2], tokens[:, 2:] * 5], 1), feats, valid)[:, 1].detach().numpy(),
+    )
