@@ -106,3 +106,47 @@ def test_node_scorer_masks_empty_slots():
         scorer(tokens, feats, valid)[:, 1].detach().numpy(),
         scorer(torch.cat([tokens[:, :1] * 5, tokens[:, 1:2], tokens[:, 2:] * 5], 1), feats, valid)[:, 1].detach().numpy(),
     )
+
+
+def test_the_node_table_groups_by_patch_with_features_computed_by_hand():
+    from graphsparse_cli.config import PATCH_SIZE, make_sim_config
+    from graphsparse_cli.experiments.episode import Episode
+    from graphsparse_cli.prune.base import Pruner, patch_of
+    from graphsparse_cli.prune.node_table import EMPTY, node_table
+
+    class Capture(Pruner):
+        name = "capture"
+
+        def observe(self, view):
+            self.view = view
+
+        def retention_scores(self, view):
+            return np.zeros(len(view.node_ids))
+
+    ep = Episode(make_sim_config("dense", 100), 3)
+    pruner = Capture()
+    for _ in range(6):
+        ep.prune(pruner)
+        ep.advance()
+    ep.prune(pruner)
+    view, g = pruner.view, pruner.view.graph
+    robot = (float(ep.explorer.robot[0]), float(ep.explorer.robot[1]))
+    n_total = ep.explorer.tree.n_total
+    table, feats = node_table(view, robot, PATCH_SIZE, n_total)
+    assert table.shape[0] == (250 // PATCH_SIZE) ** 2 and feats.shape == (*table.shape, 6)
+    assert sorted(table[table != EMPTY].tolist()) == sorted(view.node_ids.tolist())  # every node once
+    patch = dict(zip(view.node_ids.tolist(), patch_of(view.node_xy, PATCH_SIZE, 250 // PATCH_SIZE).tolist()))
+    for t, m in zip(*np.nonzero(table != EMPTY)):
+        i = int(table[t, m])
+        assert patch[i] == t
+        kids, c = 0, g.first_child[i]
+        while c != -1:
+            kids, c = kids + 1, g.next_sibling[c]
+        depth, p = 0, g.parent[i]
+        while p != -1:
+            depth, p = depth + 1, g.parent[p]
+        want = [min(kids / 8, 1), min(depth / 100, 1), (n_total - 1 - i) / (n_total - 1),
+                math.hypot(g.xy[i, 0] - robot[0], g.xy[i, 1] - robot[1]) / math.hypot(250, 250)]  # fmt: skip
+        np.testing.assert_allclose(feats[t, m, 2:], want, rtol=1e-6, atol=1e-6)
+        assert 0.0 <= feats[t, m, 0] <= 1.0 and feats[t, m, 1] in (0.0, 1.0)
+    assert (feats[table == EMPTY] == 0).all()

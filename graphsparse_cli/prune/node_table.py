@@ -1,0 +1,96 @@
+"""The per-node head's view of a state (issue 18, branch): every prunable node grouped by patch,
+with the features of :data:`graphsparse_cli.agent.nodes.NODE_FEATURES`, as ``[T, M]`` blocks.
+
+Features, each scaled to about [0, 1]: unknown pixels in the (2 r + 1)^2 box around the node
+(r = 4, the frontier pruner's count / 81); whether deleting it would re-parent a child across a
+known obstacle (the frontier pruner's guard test, 0 / 1); children (/ 8, capped at 1); depth in
+the tree (/ 100, capped); age (nodes grown since it, / nodes grown, so the newest is 0); distance
+to the robot (/ the map's diagonal). Reads the known map and the tree (``PruneView.graph``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from graphsparse_cli.agent.nodes import NODE_FEATURES
+from graphsparse_cli.prune.base import PruneView, patch_of
+from graphsparse_cli.prune.frontier import NO_PARENT, reparent_blocked, unknown_near
+
+FRONTIER_RADIUS = 4
+CHILDREN_SCALE = 8.0
+DEPTH_SCALE = 100.0
+EMPTY = -1
+
+
+@njit(cache=True)
+def children_and_depth(parent, first_child, next_sibling, ids, depth):
+    """(children float64[n], depth float64[n]) of ``ids``; ``depth`` (int64[cap], scratch by node
+    id, -1 = unknown) memoises the walks up, so the work is bounded by the tree size."""
+    depth[:] = -1
+    n = ids.shape[0]
+    kids = np.zeros(n)
+    out = np.zeros(n)
+    for k in range(n):
+        c = first_child[ids[k]]
+        while c != NO_PARENT:
+            kids[k] += 1.0
+            c = next_sibling[c]
+        # walk up to the first node of known depth (or the root), then fill the path back down
+        i = ids[k]
+        steps = 0
+        while depth[i] < 0 and parent[i] != NO_PARENT:
+            i = parent[i]
+            steps += 1
+        base = depth[i] if depth[i] >= 0 else 0
+        if depth[i] < 0:
+            depth[i] = 0
+        j = ids[k]
+        d = base + steps
+        out[k] = d
+        while depth[j] < 0:
+            depth[j] = d
+            d -= 1
+            j = parent[j]
+    return kids, out
+
+
+def node_table(
+    view: PruneView, robot_xy: tuple[float, float], patch_size: int, n_total: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """(ids int64[T, M], feats float32[T, M, F]) of the view's prunable nodes: patch t's nodes
+    in ascending id in row t (:func:`~graphsparse_cli.prune.base.patch_of`), :data:`EMPTY` after
+    them; M is the largest patch's count (at least 1)."""
+    g = view.graph
+    if g is None:
+        raise ValueError("the node table needs the known map and the tree (PruneView.graph)")
+    width, height = view.map_size
+    per_row = width // patch_size
+    ids = np.asarray(view.node_ids, dtype=np.int64)
+    xy = np.asarray(view.node_xy, dtype=np.float64)
+    patch = patch_of(xy, patch_size, per_row)
+    kids, depth = children_and_depth(g.parent, g.first_child, g.next_sibling, ids, np.full(g.parent.shape[0], -1, np.int64))
+    feats = np.stack(
+        [
+            unknown_near(g.flags, g.xy, ids, FRONTIER_RADIUS) / (2 * FRONTIER_RADIUS + 1) ** 2,
+            reparent_blocked(g.parent, g.first_child, g.next_sibling, g.xy, g.flags, g.mode, ids).astype(np.float64),
+            np.minimum(kids / CHILDREN_SCALE, 1.0),
+            np.minimum(depth / DEPTH_SCALE, 1.0),
+            (n_total - 1 - ids) / max(n_total - 1, 1),
+            np.hypot(xy[:, 0] - robot_xy[0], xy[:, 1] - robot_xy[1]) / math.hypot(width, height),
+        ],
+        axis=1,
+    )
+    patches = per_row * (height // patch_size)
+    counts = np.bincount(patch, minlength=patches)
+    m = max(int(counts.max()) if len(ids) else 0, 1)
+    order = np.lexsort((ids, patch))  # by patch, then id
+    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    slot = np.arange(len(ids)) - start[patch[order]]
+    table = np.full((patches, m), EMPTY, dtype=np.int64)
+    out = np.zeros((patches, m, len(NODE_FEATURES)), dtype=np.float32)
+    table[patch[order], slot] = ids[order]
+    out[patch[order], slot] = feats[order]
+    return table, out
