@@ -150,3 +150,31 @@ def test_the_node_table_groups_by_patch_with_features_computed_by_hand():
         np.testing.assert_allclose(feats[t, m, 2:], want, rtol=1e-6, atol=1e-6)
         assert 0.0 <= feats[t, m, 0] <= 1.0 and feats[t, m, 1] in (0.0, 1.0)
     assert (feats[table == EMPTY] == 0).all()
+
+
+def test_an_agent_with_the_node_head_scores_each_patch_s_nodes():
+    from dataclasses import replace
+
+    from graphsparse_cli.agent.config import AgentConfig
+    from graphsparse_cli.agent.gtrxl import empty_memory
+    from graphsparse_cli.agent.policy import Agent
+    from graphsparse_cli.train.config import PRESETS
+
+    cfg = replace(PRESETS["tiny"].agent, action="nodes")
+    torch.manual_seed(0)
+    agent = Agent(cfg)
+    frames = torch.randint(0, 255, (2, cfg.image_size, cfg.image_size, cfg.channels), dtype=torch.uint8)
+    memory, valid = empty_memory(2, cfg)
+    feats = torch.rand(2, cfg.tokens, 5, 6)
+    node_valid = torch.rand(2, cfg.tokens, 5) > 0.5
+    scores, value, entered = agent.node_scores(frames, memory, valid, feats, node_valid)
+    assert scores.shape == (2, cfg.tokens, 5) and value.shape == (2,) and entered.shape[2] == cfg.tokens
+    assert torch.isinf(scores[~node_valid]).all() and torch.isfinite(scores[node_valid]).all()
+    rank = gumbel_top_k(scores.detach(), torch.full((2, cfg.tokens), 2), torch.Generator().manual_seed(0))
+    log_prob = plackett_luce_log_prob(scores, rank)
+    log_prob.sum().backward()
+    assert all(p.grad is not None for p in agent.node_scorer.parameters())
+    with pytest.raises(ValueError, match="agent.action takes one of gmm, nodes"):
+        AgentConfig(action="pixels")
+    with pytest.raises(ValueError, match="no node head"):
+        Agent(PRESETS["tiny"].agent).node_scores(frames, memory, valid, feats, node_valid)

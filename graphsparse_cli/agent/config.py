@@ -17,12 +17,20 @@ def require_positive_fields(obj: object, section: str, names: tuple[str, ...]) -
 
 #: The actor parameterisations (the first is the default).
 ACTORS = ("authors", "v1")
+#: The action heads: the paper's GMM over the map (the default) or a score per node (issue 18,
+#: an extension: :mod:`graphsparse_cli.agent.nodes`).
+ACTIONS = ("gmm", "nodes")
 
 
 @dataclass(frozen=True)
 class AgentConfig:
     """Architecture of the pruning agent; the defaults are the paper's (Table II).
 
+    action : the action head: ``gmm`` (the paper's: a Gaussian mixture over the map scores the
+        nodes) or ``nodes`` (an extension, issue 18: a small MLP of ``node_hidden`` units scores
+        each prunable node from its patch's GTrXL token and its own features; deletions are a
+        Plackett-Luce draw inside each patch's share, :mod:`graphsparse_cli.agent.nodes`).
+        Checkpoints saved before this field existed are ``gmm``.
     actor : the actor's parameterisation of the GMM (:mod:`graphsparse_cli.agent.gmm`):
         ``authors`` (the default: the authors' later revision, docs/rules.md §6: squashed
         means, log-stds and weights with the policy noise on the squashed values, weights
@@ -47,6 +55,8 @@ class AgentConfig:
     """
 
     actor: str = "authors"
+    action: str = "gmm"
+    node_hidden: int = 64
     state: str = "gray"
     image_size: int = 250
     patch_size: int = PATCH_SIZE
@@ -68,6 +78,10 @@ class AgentConfig:
         object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
         positive = ("image_size", "patch_size", "d_model", "layers", "heads", "head_dim", "ff_dim", "d_comp", "components")
         require_positive_fields(self, "agent", positive)
+        if self.action not in ACTIONS:
+            raise ValueError(f"agent.action takes one of {', '.join(ACTIONS)}, got {self.action!r}")
+        if self.node_hidden <= 0:
+            raise ValueError(f"agent.node_hidden must be a positive integer, got {self.node_hidden}")
         if self.actor not in ACTORS:
             raise ValueError(f"agent.actor takes one of {', '.join(ACTORS)}, got {self.actor!r}")
         if self.state not in STATES:

@@ -31,6 +31,7 @@ from graphsparse_cli.agent.gmm import (
     require_finite,
 )
 from graphsparse_cli.agent.gtrxl import GTrXL
+from graphsparse_cli.agent.nodes import NODE_FEATURES, NodeScorer
 from graphsparse_cli.agent.tokenizer import PatchTokenizer
 
 
@@ -101,6 +102,9 @@ class Agent(nn.Module):
             self.actor[-1].bias.copy_(torch.from_numpy(bias))
         self.critic = mlp(cfg.features, cfg.hidden, 1, out_std=1.0)
         self.log_std = nn.Parameter(torch.full((cfg.action_dim,), cfg.init_log_std))
+        # The node head (agent.action = "nodes") beside the GMM actor: the same encoder and
+        # critic; the GMM actor is then unused (kept so that one checkpoint layout serves both).
+        self.node_scorer = NodeScorer(cfg.d_model, len(NODE_FEATURES), cfg.node_hidden) if cfg.action == "nodes" else None
 
     def mean_action(self, features: torch.Tensor) -> torch.Tensor:
         """The policy's mean action for ``features``: squashed (authors) or raw (v1) GMM values."""
@@ -111,6 +115,18 @@ class Agent(nn.Module):
         """uint8[B, H, W, C], [B, L, M, d], bool[B, M] -> (features [B, T * d_comp], entered [B, L, T, d])."""
         h, entered = self.encoder(self.tokenizer(frames), memory, valid)
         return self.compress(h).flatten(1), entered
+
+    def node_scores(
+        self, frames: torch.Tensor, memory: torch.Tensor, valid: torch.Tensor, node_feats: torch.Tensor, node_valid: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The node head: (deletion scores [B, T, M] (-inf on empty slots), value [B], entered
+        [B, L, T, d]) for node tables ``node_feats`` [B, T, M, F], ``node_valid`` bool[B, T, M]
+        (:func:`graphsparse_cli.prune.node_table.node_table`)."""
+        if self.node_scorer is None:
+            raise ValueError("this agent has no node head (agent.action is gmm)")
+        h, entered = self.encoder(self.tokenizer(frames), memory, valid)
+        value = self.critic(self.compress(h).flatten(1)).squeeze(-1)
+        return self.node_scorer(h, node_feats, node_valid), value, entered
 
     def act(self, frames: torch.Tensor, memory: torch.Tensor, valid: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The mean action and the memory entries, nothing else (no critic, no log-prob): what a
