@@ -178,3 +178,26 @@ def test_an_agent_with_the_node_head_scores_each_patch_s_nodes():
         AgentConfig(action="pixels")
     with pytest.raises(ValueError, match="no node head"):
         Agent(PRESETS["tiny"].agent).node_scores(frames, memory, valid, feats, node_valid)
+
+
+def test_the_learned_pruner_with_a_node_head_deletes_the_budget_deterministically(tmp_path):
+    from dataclasses import replace
+
+    from graphsparse_cli.agent.checkpoint import model_checkpoint, save_atomic
+    from graphsparse_cli.agent.policy import Agent
+    from graphsparse_cli.config import PROFILES, make_sim_config
+    from graphsparse_cli.experiments.episode import run_episode
+    from graphsparse_cli.prune.learned import LearnedPruner
+    from graphsparse_cli.train.config import PRESETS
+
+    cfg = replace(PRESETS["tiny"], agent=replace(PRESETS["tiny"].agent, action="nodes"))
+    torch.manual_seed(3)
+    agent = Agent(cfg.agent)
+    with torch.no_grad():
+        agent.node_scorer.net[-1].weight.normal_(0, 1.0)  # scores that differ between nodes
+    save_atomic(model_checkpoint(agent, cfg.to_json(), {"update": 0}), tmp_path / "nodes.pt")
+    sim = make_sim_config("dense", 30, rules=PROFILES["fair"])
+    rows = [run_episode(sim, LearnedPruner(tmp_path / "nodes.pt"), 2).row for _ in range(2)]
+    assert rows[0]["nodes_pruned"] == rows[0]["budget_sum"] > 0  # fair: exactly the budget
+    keys = ("coverage_pct", "nodes_end", "nodes_pruned", "moves")
+    assert [rows[0][k] for k in keys] == [rows[1][k] for k in keys]  # deterministic

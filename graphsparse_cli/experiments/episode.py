@@ -160,7 +160,8 @@ class Episode:
             km = self.explorer.km
             np.bitwise_and(km.flags, KNOWN_BITS, out=self._known_flags)  # no ground truth for pruners
             graph = MapGraph(self._known_flags, km.mode, t.xy, t.parent, t.first_child, t.next_sibling)
-            view = PruneView(ids, xy, (size, size), budget, self.frame, graph)
+            robot = (float(self.explorer.robot[0]), float(self.explorer.robot[1]))
+            view = PruneView(ids, xy, (size, size), budget, self.frame, graph, robot, t.n_total)
             t1 = time.perf_counter()
             pruner.observe(view)
             self.decide_s += time.perf_counter() - t1

@@ -66,6 +66,8 @@ class PruneView:
                              state, RGB or gray: :func:`~graphsparse_cli.sim.render.render_frame`);
                              rendered on demand, so pruners that do not look pay nothing
     graph : MapGraph | None  the known map and the tree (None in hand-made views without them)
+    robot_xy : (x, y)        the robot's position in px
+    n_total : int            nodes the tree has ever held (ids are 0 .. n_total - 1)
     """
 
     node_ids: np.ndarray
@@ -74,6 +76,8 @@ class PruneView:
     budget: int
     frame: Callable[..., np.ndarray]
     graph: MapGraph | None = None
+    robot_xy: tuple[float, float] = (0.0, 0.0)
+    n_total: int = 0
 
 
 class Pruner(ABC):

@@ -22,6 +22,7 @@ from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
 from graphsparse_cli.agent.policy import check_finite
 from graphsparse_cli.prune.base import PruneView
 from graphsparse_cli.prune.gmm import GMMScores
+from graphsparse_cli.prune.node_table import EMPTY, node_table
 from graphsparse_cli.prune.shipped import checkpoint_label, checkpoint_path
 
 
@@ -62,5 +63,32 @@ class LearnedPruner(GMMScores):
         return check_finite(action)[0]
 
     def observe(self, view: PruneView) -> None:
-        """Every timestep: the agent decides (and remembers); the scores then use its GMM."""
-        self.action = self.gmm_action(view.frame(state=self.cfg.state))
+        """Every timestep: the agent decides (and remembers); the scores then use its GMM, or
+        with the node head (``agent.action = nodes``) its score of every node."""
+        if self.cfg.action == "nodes":
+            self.node_retention = self.node_decision(view)
+        else:
+            self.action = self.gmm_action(view.frame(state=self.cfg.state))
+
+    def retention_scores(self, view: PruneView) -> np.ndarray:
+        if self.cfg.action == "nodes":
+            return self.node_retention
+        return super().retention_scores(view)
+
+    @torch.inference_mode()
+    def node_decision(self, view: PruneView) -> np.ndarray:
+        """The node head's retention score of each node of ``view.node_ids`` (minus its deletion
+        score: the patch rule then deletes each patch's best-scored nodes, the greedy draw);
+        updates the memory."""
+        table, feats = node_table(view, view.robot_xy, self.cfg.patch_size, view.n_total)
+        fr = torch.from_numpy(np.ascontiguousarray(view.frame(state=self.cfg.state))).unsqueeze(0).to(self.device)
+        occupied = torch.from_numpy(table != EMPTY)[None].to(self.device)
+        node_feats = torch.from_numpy(feats)[None].to(self.device)
+        scores, _, entered = self.agent.node_scores(fr, self.memory, self.valid, node_feats, occupied)
+        self.memory, self.valid = roll_memory(self.memory, self.valid, entered)
+        s = scores[0].double().cpu().numpy()
+        ids = np.asarray(view.node_ids, dtype=np.int64)
+        out = np.empty(len(ids))
+        where = table != EMPTY
+        out[np.searchsorted(ids, table[where])] = -s[where]  # node_ids are ascending
+        return out
