@@ -201,3 +201,34 @@ def test_the_learned_pruner_with_a_node_head_deletes_the_budget_deterministicall
     assert rows[0]["nodes_pruned"] == rows[0]["budget_sum"] > 0  # fair: exactly the budget
     keys = ("coverage_pct", "nodes_end", "nodes_pruned", "moves")
     assert [rows[0][k] for k in keys] == [rows[1][k] for k in keys]  # deterministic
+
+
+def test_the_env_with_the_node_head_deletes_the_largest_keys_of_each_patch():
+    from dataclasses import replace
+
+    from graphsparse_cli.config import PROFILES, make_sim_config
+    from graphsparse_cli.prune.node_table import EMPTY
+    from graphsparse_cli.train.config import PRESETS
+    from graphsparse_cli.train.env import PruneEnv
+
+    env = PruneEnv(make_sim_config("dense", 30, rules=PROFILES["fair"]), replace(PRESETS["tiny"].agent, action="nodes"))
+    env.reset(seed=5)
+    rng = np.random.default_rng(0)
+    checked = 0
+    for _ in range(12):
+        ids, feats = env.node_obs
+        keys = rng.normal(size=ids.shape)
+        _, _, terminated, truncated, info = env.step(keys)
+        drawn = env.drawn
+        assert int(drawn.sum()) == info["pruned"] and not drawn[ids == EMPTY].any()
+        for t in range(ids.shape[0]):
+            valid = ids[t] != EMPTY
+            if drawn[t].any() and (valid & ~drawn[t]).any():
+                assert keys[t][drawn[t]].min() > keys[t][valid & ~drawn[t]].max()  # the largest keys go
+                checked += 1
+        if terminated or truncated:
+            break
+    assert checked > 10
+    env.reset(seed=6)
+    with pytest.raises(ValueError, match="a key per slot"):
+        env.step(np.zeros(3))

@@ -144,24 +144,30 @@ class Episode:
             self.tree.n_alive, self.size_after_prune, self.config.episode.prune_frac, prunable
         )
 
+    def decision_view(self) -> PruneView:
+        """What a pruner sees at this timestep's decision: the prunable nodes (none while the tree
+        has not grown since the last prune), the budget, the frame, the known map and tree."""
+        size = self.config.world.size
+        if self.tree.n_alive > self.size_after_prune:
+            ids, xy = self.prunable_nodes()
+            budget = self.prune_budget(len(ids))
+        else:
+            ids, xy, budget = np.empty(0, dtype=np.int64), np.empty((0, 2)), 0
+        t = self.tree
+        km = self.explorer.km
+        np.bitwise_and(km.flags, KNOWN_BITS, out=self._known_flags)  # no ground truth for pruners
+        graph = MapGraph(self._known_flags, km.mode, t.xy, t.parent, t.first_child, t.next_sibling)
+        robot = (float(self.explorer.robot[0]), float(self.explorer.robot[1]))
+        return PruneView(ids, xy, (size, size), budget, self.frame, graph, robot, t.n_total)
+
     def prune(self, pruner: Pruner) -> tuple[int, int]:
         """The pruning half of a timestep; returns (budget, pruned)."""
         t0 = time.perf_counter()
         budget = 0
         pruned = 0
         if pruner.prunes:
-            size = self.config.world.size
-            if self.tree.n_alive > self.size_after_prune:
-                ids, xy = self.prunable_nodes()
-                budget = self.prune_budget(len(ids))
-            else:
-                ids, xy = np.empty(0, dtype=np.int64), np.empty((0, 2))
-            t = self.tree
-            km = self.explorer.km
-            np.bitwise_and(km.flags, KNOWN_BITS, out=self._known_flags)  # no ground truth for pruners
-            graph = MapGraph(self._known_flags, km.mode, t.xy, t.parent, t.first_child, t.next_sibling)
-            robot = (float(self.explorer.robot[0]), float(self.explorer.robot[1]))
-            view = PruneView(ids, xy, (size, size), budget, self.frame, graph, robot, t.n_total)
+            view = self.decision_view()
+            ids, xy, budget = view.node_ids, view.node_xy, view.budget
             t1 = time.perf_counter()
             pruner.observe(view)
             self.decide_s += time.perf_counter() - t1

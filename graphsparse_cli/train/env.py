@@ -42,7 +42,9 @@ from graphsparse_cli.agent.config import AgentConfig
 from graphsparse_cli.agent.gmm import action_bounds, require_finite
 from graphsparse_cli.config import SimConfig
 from graphsparse_cli.experiments.episode import END_TIME, Episode
+from graphsparse_cli.prune.base import Pruner, PruneView
 from graphsparse_cli.prune.gmm import GMMScores
+from graphsparse_cli.prune.node_table import EMPTY, node_table
 from graphsparse_cli.train.config import TRAIN_SEED_BASE, TRAIN_SEED_END
 from graphsparse_cli.train.reward import Reward
 from graphsparse_cli.workers import single_threaded_children
@@ -78,6 +80,24 @@ class StepInfo:
     end_reason: str | None
 
 
+class KeyScores(Pruner):
+    """The node head's action as a pruner: ``keys`` [T, M] over the node table ``ids`` [T, M];
+    a node's retention score is minus its key, so the patch rule deletes each patch's largest
+    keys within its share: for Gumbel-perturbed scores, a Plackett-Luce draw."""
+
+    name = "learned"
+
+    def __init__(self) -> None:
+        self.ids = np.full((1, 1), EMPTY, dtype=np.int64)
+        self.keys = np.zeros((1, 1))
+
+    def retention_scores(self, view: PruneView) -> np.ndarray:
+        where = self.ids != EMPTY
+        out = np.empty(len(view.node_ids))
+        out[np.searchsorted(view.node_ids, self.ids[where])] = -self.keys[where]
+        return out
+
+
 class PruneEnv(gymnasium.Env if gymnasium is not None else object):
     """The pruning MDP on one simulation config (module docstring)."""
 
@@ -88,7 +108,13 @@ class PruneEnv(gymnasium.Env if gymnasium is not None else object):
             raise ValueError(f"agent.image_size {agent.image_size} must equal the world size {sim.world.size}")
         self.sim = sim
         self.reward = reward
-        self.scorer = GMMScores(agent)
+        self.nodes = agent.action == "nodes"
+        self.patch_size = agent.patch_size
+        self.scorer = KeyScores() if self.nodes else GMMScores(agent)
+        #: With the node head: the node table of the next decision, (ids int64[T, M], feats
+        #: float32[T, M, F]) (:func:`~graphsparse_cli.prune.node_table.node_table`); the action
+        #: is then a key per slot, float[T, M].
+        self.node_obs: tuple[np.ndarray, np.ndarray] | None = None
         self.episode: Episode | None = None
         self.state = agent.state
         self._frame = np.zeros((sim.world.size, sim.world.size, agent.channels), dtype=np.uint8)
@@ -96,7 +122,8 @@ class PruneEnv(gymnasium.Env if gymnasium is not None else object):
         self.times = EnvTimes()
         #: The finite action space (low, high): an action is clipped into it (docs/rules.md §6).
         self.bounds = action_bounds(agent.actor, agent.components)
-        if spaces is not None:
+        self.drawn = np.zeros((1, 1), dtype=bool)
+        if spaces is not None and not self.nodes:  # the node head's action has no fixed shape
             self.observation_space = spaces.Box(0, 255, self._frame.shape, np.uint8)
             self.action_space = spaces.Box(*self.bounds, (agent.action_dim,), np.float32)
 
@@ -117,6 +144,9 @@ class PruneEnv(gymnasium.Env if gymnasium is not None else object):
 
     def _observe(self, t0: float) -> np.ndarray:
         """The state image of the episode now; the time since ``t0`` was simulation."""
+        if self.nodes and not self.episode.done:
+            view = self.episode.decision_view()
+            self.node_obs = node_table(view, view.robot_xy, self.patch_size, view.n_total)
         t1 = time.perf_counter()
         frame = self.episode.frame(self._frame, self.state).copy()
         self.times.sim += t1 - t0
@@ -128,8 +158,18 @@ class PruneEnv(gymnasium.Env if gymnasium is not None else object):
         if ep is None or ep.done:
             raise RuntimeError("reset() before step(): the episode has ended")
         t0 = time.perf_counter()
-        self.scorer.action = np.clip(require_finite(np.asarray(action, dtype=np.float64)), *self.bounds)
+        if self.nodes:
+            ids = self.node_obs[0]
+            keys = np.asarray(action, dtype=np.float64)
+            if keys.shape != ids.shape:
+                raise ValueError(f"the node head's action is a key per slot of shape {ids.shape}, got {keys.shape}")
+            self.scorer.ids, self.scorer.keys = ids, require_finite(np.where(ids != EMPTY, keys, 0.0))
+        else:
+            self.scorer.action = np.clip(require_finite(np.asarray(action, dtype=np.float64)), *self.bounds)
         _, pruned = ep.prune(self.scorer)
+        if self.nodes:  # the slots whose node this prune deleted (invalidation comes after)
+            ids = self.node_obs[0]
+            self.drawn = (ids != EMPTY) & (ep.tree.alive[np.maximum(ids, 0)] == 0)
         info = ep.advance()
         reward = self.reward(info.gain, info.mean_attempts, ep.done, ep.coverage)
         # A wall-clock limit (opt-in, time_limit_s) cuts the task short: truncated; every other end is the task's.
