@@ -232,3 +232,36 @@ def test_the_env_with_the_node_head_deletes_the_largest_keys_of_each_patch():
     env.reset(seed=6)
     with pytest.raises(ValueError, match="a key per slot"):
         env.step(np.zeros(3))
+
+
+def test_ranks_from_keys_order_the_drawn_slots_by_key_and_padding_keeps_slots():
+    from graphsparse_cli.agent.nodes import pad_slots, ranks_from_keys
+
+    keys = torch.tensor([[0.5, 2.0, -1.0, 1.0]])
+    drawn = torch.tensor([[True, True, False, True]])
+    assert ranks_from_keys(keys, drawn).tolist() == [[2, 0, NOT_DRAWN, 1]]
+    a, b = torch.ones(2, 3), torch.ones(2, 1) * 2
+    padded = pad_slots([a, b], 0.0)
+    assert padded.shape == (2, 2, 3) and padded[1, :, 1:].eq(0).all() and padded[1, :, 0].eq(2).all()
+
+
+@pytest.mark.parametrize("processes", [False, True])
+def test_training_with_the_node_head_runs_and_resumes_exactly(tmp_path, processes):
+    from graphsparse_cli.agent.checkpoint import read_checkpoint
+    from graphsparse_cli.train.config import resolve
+    from graphsparse_cli.train.loop import LATEST, train
+
+    cfg = resolve("tiny", sets=["agent.action=nodes", "run.timesteps=96", "run.density=moderate"], rules="fair")
+    whole = train(cfg, tmp_path / "whole", device="cpu", progress=False, processes=processes)
+    assert whole.updates == 3 and np.isfinite(whole.log["policy_loss"].to_numpy()).all()
+    assert (whole.log["approx_kl"].to_numpy() >= 0).all()
+    with pytest.raises(KeyboardInterrupt):
+        train(cfg, tmp_path / "cut", device="cpu", progress=False, processes=processes, interrupt_at=48)
+    resumed = train(cfg, tmp_path / "cut", resume=True, device="cpu", progress=False, processes=processes)
+    drop = ["wall_s", "sps"]
+    assert resumed.log.drop(drop).equals(whole.log.drop(drop))
+    a = read_checkpoint(tmp_path / "whole" / LATEST)["model"]
+    b = read_checkpoint(tmp_path / "cut" / LATEST)["model"]
+    assert any(k.startswith("node_scorer") for k in a) and all(torch.equal(a[k], b[k]) for k in a)
+    first = read_checkpoint(tmp_path / "whole" / "initial.pt")["model"]
+    assert not torch.equal(first["node_scorer.net.0.weight"], a["node_scorer.net.0.weight"])  # the head learned

@@ -70,3 +70,22 @@ def plackett_luce_log_prob(scores: torch.Tensor, rank: torch.Tensor) -> torch.Te
     drawn = torch.gather(rank, -1, order) != NOT_DRAWN
     terms = torch.where(drawn, sorted_scores - denominators, torch.zeros_like(sorted_scores))
     return terms.sum(dim=(-1, -2))
+
+
+def ranks_from_keys(keys: torch.Tensor, drawn: torch.Tensor) -> torch.Tensor:
+    """The draw ``rank`` [..., T, M] of the slots ``drawn`` (bool) taken in descending order of
+    ``keys`` within each patch (what the environment deleted for these keys)."""
+    masked = torch.where(drawn, keys, torch.full_like(keys, float("-inf")))
+    order = torch.argsort(masked, dim=-1, descending=True, stable=True)
+    position = torch.empty_like(order)
+    position.scatter_(-1, order, torch.arange(order.shape[-1]).expand_as(order).contiguous())
+    return torch.where(drawn, position, torch.full_like(position, NOT_DRAWN))
+
+
+def pad_slots(blocks: list[torch.Tensor], fill: float | int | bool) -> torch.Tensor:
+    """Stack per-state blocks [T, M_i, ...] into [B, T, max M_i, ...], ``fill`` in the new slots."""
+    m = max(b.shape[1] for b in blocks)
+    out = blocks[0].new_full((len(blocks), blocks[0].shape[0], m, *blocks[0].shape[2:]), fill)
+    for i, b in enumerate(blocks):
+        out[i, :, : b.shape[1]] = b
+    return out

@@ -55,3 +55,25 @@ class RolloutBuffer:
 
         return Batch(*(f(x) for x in (self.frames, self.memory, self.valid, self.actions, self.log_probs,
                                       self.values, self.advantages, self.returns)))  # fmt: skip
+
+
+class NodeRollout:
+    """The node head's part of a rollout (agent.action = nodes): per sample (flat index
+    ``t * envs + i``, as :meth:`RolloutBuffer.flat`) the node table's features [T, M, F], its
+    occupied slots [T, M] and the draw's ranks [T, M] (M varies from state to state)."""
+
+    def __init__(self, size: int) -> None:
+        self.feats: list[torch.Tensor | None] = [None] * size
+        self.valid: list[torch.Tensor | None] = [None] * size
+        self.rank: list[torch.Tensor | None] = [None] * size
+
+    def add(self, k: int, feats: torch.Tensor, valid: torch.Tensor, rank: torch.Tensor) -> None:
+        self.feats[k], self.valid[k], self.rank[k] = feats, valid, rank
+
+    def batch(self, idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(feats, valid, rank) of the samples ``idx``, padded to their largest M."""
+        from graphsparse_cli.agent.nodes import NOT_DRAWN, pad_slots
+
+        ks = idx.tolist()
+        return (pad_slots([self.feats[k] for k in ks], 0.0), pad_slots([self.valid[k] for k in ks], False),
+                pad_slots([self.rank[k] for k in ks], NOT_DRAWN))  # fmt: skip

@@ -185,11 +185,13 @@ class PruneEnv(gymnasium.Env if gymnasium is not None else object):
         }  # fmt: skip
 
     def get_state(self) -> bytes:
-        return pickle.dumps((self.episode, self.scorer.rng), protocol=pickle.HIGHEST_PROTOCOL)
+        return pickle.dumps((self.episode, getattr(self.scorer, "rng", None)), protocol=pickle.HIGHEST_PROTOCOL)
 
     def set_state(self, state: bytes) -> np.ndarray:
-        self.episode, self.scorer.rng = pickle.loads(state)
-        return self.episode.frame(self._frame, self.state).copy()
+        self.episode, rng = pickle.loads(state)
+        if not self.nodes:
+            self.scorer.rng = rng
+        return self._observe(time.perf_counter())
 
 
 def step_info(info: dict, done: bool) -> StepInfo:
@@ -210,9 +212,15 @@ def _times(env: PruneEnv) -> dict[str, float]:
     return asdict(env.times)
 
 
+def _node_info(env: PruneEnv) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray] | None]:
+    """The node head's (slots the last step's prune deleted, node table of the next decision)."""
+    return env.drawn, env.node_obs
+
+
 #: What the trainer asks of an environment, by name (the same in a worker and in process).
 _COMMANDS = {
     "reset": _reset, "step": _step, "get_state": PruneEnv.get_state, "set_state": PruneEnv.set_state, "times": _times,
+    "node_info": _node_info,
 }  # fmt: skip
 
 
@@ -280,6 +288,10 @@ class VecEnv:
 
     def step(self, actions: np.ndarray) -> list[tuple[np.ndarray, float, StepInfo]]:
         return self._call("step", [(a,) for a in actions])
+
+    def node_info(self) -> list[tuple[np.ndarray, tuple[np.ndarray, np.ndarray] | None]]:
+        """Every environment's :func:`_node_info` (the node head)."""
+        return self._call("node_info", [()] * self.n)
 
     def get_states(self) -> list[bytes]:
         return self._call("get_state", [()] * self.n)

@@ -56,9 +56,11 @@ from tqdm import tqdm
 from graphsparse_cli import __version__
 from graphsparse_cli.agent.checkpoint import CheckpointError, load_weights, model_checkpoint, read_checkpoint, save_atomic
 from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
+from graphsparse_cli.agent.nodes import pad_slots, plackett_luce_log_prob, ranks_from_keys
 from graphsparse_cli.agent.policy import Agent, check_finite
 from graphsparse_cli.config import SimConfig, make_sim_config
-from graphsparse_cli.train.buffer import RolloutBuffer
+from graphsparse_cli.prune.node_table import EMPTY
+from graphsparse_cli.train.buffer import NodeRollout, RolloutBuffer
 from graphsparse_cli.train.config import TRAIN_SEED_BASE, TRAIN_SEED_END, VALIDATION_SEED_BASE, TrainConfig
 from graphsparse_cli.train.env import PruneEnv, VecEnv
 from graphsparse_cli.train.gae import compute_gae
@@ -137,6 +139,14 @@ class WorldSeeds:
         return int(TRAIN_SEED_BASE + self.rng.integers(0, TRAIN_SEED_END - TRAIN_SEED_BASE))
 
 
+def node_batch(tables: list, device) -> tuple[torch.Tensor, torch.Tensor]:
+    """The node tables (ids [T, M_i], feats [T, M_i, F]) of several states as padded tensors
+    (feats [B, T, M, F], occupied bool[B, T, M])."""
+    feats = pad_slots([torch.from_numpy(f) for _, f in tables], 0.0).to(device)
+    occupied = pad_slots([torch.from_numpy(ids != EMPTY) for ids, _ in tables], False).to(device)
+    return feats, occupied
+
+
 def validation_seeds(n: int) -> list[int]:
     return [VALIDATION_SEED_BASE + i for i in range(n)]
 
@@ -157,10 +167,17 @@ def play_episodes(
     while active:
         idx = torch.tensor(active, device=device)
         fr = torch.from_numpy(np.stack([frames[i] for i in active])).to(device)
-        step = agent.get_action_and_value(fr, memory[idx], valid[idx], deterministic=deterministic)
-        m, v = roll_memory(memory[idx], valid[idx], step.entered)
+        if cfg.action == "nodes":  # the greedy draw: each patch's best scores (keys = scores)
+            feats, node_valid = node_batch([envs[i].node_obs for i in active], device)
+            scores, _, entered = agent.node_scores(fr, memory[idx], valid[idx], feats, node_valid)
+            keys = scores.masked_fill(~node_valid, 0.0).double().cpu().numpy()
+            actions = [keys[row, :, : envs[i].node_obs[0].shape[1]] for row, i in enumerate(active)]
+        else:
+            step = agent.get_action_and_value(fr, memory[idx], valid[idx], deterministic=deterministic)
+            entered = step.entered
+            actions = check_finite(step.action)
+        m, v = roll_memory(memory[idx], valid[idx], entered)
         memory[idx], valid[idx] = m, v
-        actions = check_finite(step.action)
         still = []
         for row, i in enumerate(active):
             frames[i], r, terminated, truncated, info = envs[i].step(actions[row])
@@ -380,6 +397,8 @@ def train(
             _save_latest(agent, optimizer, cfg, state, seeds, envs, memory, valid, dev, latest)
 
         welford = Welford(**state.welford)
+        nodes = acfg.action == "nodes"
+        tables = None  # the node head: each environment's node table of its next decision
         buffer = RolloutBuffer(steps, n, acfg, dev)
         recent: deque = deque(state.recent, maxlen=RECENT)
         clock = _Clock(timings, envs)
@@ -391,15 +410,38 @@ def train(
             if ppo.anneal_lr:
                 optimizer.param_groups[0]["lr"] = ppo.learning_rate * (1.0 - (1.0 - ppo.lr_end_frac) * state.update / n_updates)
             finished = 0
+            node_store = NodeRollout(steps * n) if nodes else None
             for t in range(steps):
                 clock.lap("other")
                 fr = torch.from_numpy(np.stack(frames)).to(dev)
-                with torch.no_grad():
-                    step = agent.get_action_and_value(fr, memory, valid)
-                buffer.add(t, fr, memory, valid, step.action, step.log_prob, step.value)
-                memory, valid = roll_memory(memory, valid, step.entered)
-                clock.lap("policy")
-                results = envs.step(check_finite(step.action))
+                if nodes:
+                    if tables is None:  # the first decision of the run (or of a resumed run)
+                        tables = [table for _, table in envs.node_info()]
+                    feats, node_valid = node_batch(tables, dev)
+                    with torch.no_grad():
+                        scores, value, entered = agent.node_scores(fr, memory, valid, feats, node_valid)
+                        u = torch.rand(scores.shape).clamp_(1e-20, 1.0).to(dev)  # Gumbel-top-k keys
+                        keys = (scores - torch.log(-torch.log(u))).masked_fill(~node_valid, 0.0)
+                    buffer.add(t, fr, memory, valid, torch.zeros_like(buffer.actions[t]), torch.zeros_like(value), value)
+                    memory, valid = roll_memory(memory, valid, entered)
+                    clock.lap("policy")
+                    results = envs.step([keys[i, :, : tb[0].shape[1]].double().cpu().numpy() for i, tb in enumerate(tables)])
+                    after = envs.node_info()
+                    with torch.no_grad():
+                        for i, (drawn, table) in enumerate(after):
+                            m_i = tables[i][0].shape[1]
+                            drawn_t = torch.from_numpy(drawn).to(dev)
+                            rank = ranks_from_keys(keys[i, :, :m_i], drawn_t)
+                            buffer.log_probs[t, i] = plackett_luce_log_prob(scores[i, :, :m_i], rank)
+                            node_store.add(t * n + i, feats[i, :, :m_i].cpu(), node_valid[i, :, :m_i].cpu(), rank.cpu())
+                            tables[i] = table
+                else:
+                    with torch.no_grad():
+                        step = agent.get_action_and_value(fr, memory, valid)
+                    buffer.add(t, fr, memory, valid, step.action, step.log_prob, step.value)
+                    memory, valid = roll_memory(memory, valid, step.entered)
+                    clock.lap("policy")
+                    results = envs.step(check_finite(step.action))
                 for i, (f, r, info) in enumerate(results):
                     buffer.rewards[t, i] = welford.normalise(r) if ppo.reward_norm == "welford" else r / state.reward_scale
                     buffer.dones[t, i] = float(info.done)
@@ -412,6 +454,8 @@ def train(
                         f = envs.call_one(i, "reset", state.env_seeds[i])
                         memory[i] = 0.0  # a new episode starts with an empty memory
                         valid[i] = False
+                        if nodes:
+                            tables[i] = envs.call_one(i, "node_info")[1]
                     frames[i] = f
                 clock.lap("env_wait")
                 state.timesteps += n
@@ -424,7 +468,8 @@ def train(
             clock.lap("policy")
             torch.set_num_threads(update_threads)
             buffer.compute_returns_and_advantage(last_value, ppo.gamma, ppo.gae_lambda)
-            stats = ppo_update(agent, optimizer, buffer.flat(), ppo, critic_only=state.update < ppo.critic_only_updates)
+            stats = ppo_update(agent, optimizer, buffer.flat(), ppo, critic_only=state.update < ppo.critic_only_updates,
+                               nodes=node_store)  # fmt: skip
             clock.lap("update")
             state.update += 1
             state.welford = asdict(welford)

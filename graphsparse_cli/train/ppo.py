@@ -8,8 +8,9 @@ import numpy as np
 import torch
 from torch import nn
 
+from graphsparse_cli.agent.nodes import plackett_luce_log_prob
 from graphsparse_cli.agent.policy import Agent
-from graphsparse_cli.train.buffer import Batch
+from graphsparse_cli.train.buffer import Batch, NodeRollout
 from graphsparse_cli.train.config import PPOConfig
 
 
@@ -30,12 +31,20 @@ def explained_variance(pred: torch.Tensor, target: torch.Tensor) -> float:
 
 
 def surrogate_loss(
-    agent: Agent, mb: Batch, cfg: PPOConfig, critic_only: bool = False
+    agent: Agent, mb: Batch, cfg: PPOConfig, critic_only: bool = False, nodes: tuple | None = None
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """(total loss, policy loss, value loss, entropy, approx KL, clip fraction) on a minibatch;
-    ``critic_only``: the total loss is the value term alone (the authors' warm-up)."""
-    step = agent.get_action_and_value(mb.frames, mb.memory, mb.valid, mb.actions)
-    log_ratio = step.log_prob - mb.log_probs
+    ``critic_only``: the total loss is the value term alone (the authors' warm-up). ``nodes``:
+    the node head's (feats, valid, rank) of the minibatch: the log-probability is the draw's
+    Plackett-Luce one, and the entropy term is 0 (it has no closed form; our rule)."""
+    if nodes is None:
+        step = agent.get_action_and_value(mb.frames, mb.memory, mb.valid, mb.actions)
+        new_log_prob, value, entropy_all = step.log_prob, step.value, step.entropy
+    else:
+        feats, node_valid, rank = nodes
+        scores, value, _ = agent.node_scores(mb.frames, mb.memory, mb.valid, feats, node_valid)
+        new_log_prob, entropy_all = plackett_luce_log_prob(scores, rank), torch.zeros_like(value)
+    log_ratio = new_log_prob - mb.log_probs
     ratio = log_ratio.exp()
     with torch.no_grad():
         approx_kl = ((ratio - 1) - log_ratio).mean()
@@ -45,17 +54,22 @@ def surrogate_loss(
         adv = (adv - adv.mean()) / (adv.std() + 1e-8)
     pg_loss = torch.max(-adv * ratio, -adv * torch.clamp(ratio, 1 - cfg.clip_coef, 1 + cfg.clip_coef)).mean()
     if cfg.clip_vloss:
-        v_clipped = mb.values + torch.clamp(step.value - mb.values, -cfg.clip_coef, cfg.clip_coef)
-        v_loss = 0.5 * torch.max((step.value - mb.returns) ** 2, (v_clipped - mb.returns) ** 2).mean()
+        v_clipped = mb.values + torch.clamp(value - mb.values, -cfg.clip_coef, cfg.clip_coef)
+        v_loss = 0.5 * torch.max((value - mb.returns) ** 2, (v_clipped - mb.returns) ** 2).mean()
     else:
-        v_loss = 0.5 * ((step.value - mb.returns) ** 2).mean()
-    entropy = step.entropy.mean()
+        v_loss = 0.5 * ((value - mb.returns) ** 2).mean()
+    entropy = entropy_all.mean()
     loss = cfg.vf_coef * v_loss if critic_only else pg_loss - cfg.ent_coef * entropy + cfg.vf_coef * v_loss
     return loss, pg_loss, v_loss, entropy, approx_kl, clip_frac
 
 
 def ppo_update(
-    agent: Agent, optimizer: torch.optim.Optimizer, batch: Batch, cfg: PPOConfig, critic_only: bool = False
+    agent: Agent,
+    optimizer: torch.optim.Optimizer,
+    batch: Batch,
+    cfg: PPOConfig,
+    critic_only: bool = False,
+    nodes: NodeRollout | None = None,
 ) -> UpdateStats:
     """``cfg.epochs`` passes over ``batch`` in ``cfg.minibatches`` shuffled minibatches; stops
     after an epoch whose approximate KL exceeds ``cfg.target_kl``. ``critic_only``: only the
@@ -72,7 +86,8 @@ def ppo_update(
         for start in range(0, size, mb_size):
             idx = order[start : start + mb_size]
             mb = Batch(*(x[idx] for x in batch))
-            loss, pg, vl, ent, kl, cf = surrogate_loss(agent, mb, cfg, critic_only)
+            node_mb = None if nodes is None else nodes.batch(idx)
+            loss, pg, vl, ent, kl, cf = surrogate_loss(agent, mb, cfg, critic_only, node_mb)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             nn.utils.clip_grad_norm_(agent.parameters(), cfg.max_grad_norm)
