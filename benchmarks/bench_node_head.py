@@ -26,11 +26,12 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from graphsparse_cli.agent.gtrxl import empty_memory  # noqa: E402
+from graphsparse_cli.agent.nodes import node_batch  # noqa: E402
 from graphsparse_cli.agent.policy import Agent  # noqa: E402
 from graphsparse_cli.config import PROFILES, make_sim_config  # noqa: E402
 from graphsparse_cli.experiments.episode import Episode  # noqa: E402
 from graphsparse_cli.prune.gmm import GMMScores  # noqa: E402
-from graphsparse_cli.prune.node_table import EMPTY, node_table  # noqa: E402
+from graphsparse_cli.prune.node_table import node_table  # noqa: E402
 from graphsparse_cli.prune.registry import make_pruner  # noqa: E402
 from graphsparse_cli.train.config import PRESETS  # noqa: E402
 
@@ -65,7 +66,7 @@ def main() -> None:
                 scorer.retention_scores(view)
                 t1 = time.perf_counter()
                 ids, feats = node_table(view, view.robot_xy, node_cfg.patch_size, view.n_total)
-                node_agent.node_scores(frame, memory, valid, torch.from_numpy(feats)[None], torch.from_numpy(ids != EMPTY)[None])
+                node_agent.node_scores(frame, memory, valid, *node_batch([(ids, feats)]))
                 t2 = time.perf_counter()
             times["gmm"].append(t1 - t0)
             times["node"].append(t2 - t1)

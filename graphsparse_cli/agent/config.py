@@ -20,6 +20,11 @@ ACTORS = ("authors", "v1")
 #: The action heads: the paper's GMM over the map (the default) or a score per node (issue 18,
 #: an extension: :mod:`graphsparse_cli.agent.nodes`).
 ACTIONS = ("gmm", "nodes")
+#: The node head's table (:mod:`graphsparse_cli.prune.node_table`): the features of a node, in
+#: the order of the feature axis, and the id of an empty slot. Here, not beside the head, so
+#: that the environments (which build the table) do not import torch.
+NODE_FEATURES = ("unknown_near", "reparent_blocked", "children", "depth", "age", "robot_distance")
+EMPTY_SLOT = -1
 
 
 @dataclass(frozen=True)

@@ -15,12 +15,13 @@ standard Gumbel, take the k largest in order) samples exactly that distribution.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 from torch import nn
 
+from graphsparse_cli.agent.config import EMPTY_SLOT, NODE_FEATURES
+
 NOT_DRAWN = -1
-#: Node features, in the order of the feature axis (each scaled to about [0, 1] by the caller).
-NODE_FEATURES = ("unknown_near", "reparent_blocked", "children", "depth", "age", "robot_distance")
 
 
 class NodeScorer(nn.Module):
@@ -38,16 +39,21 @@ class NodeScorer(nn.Module):
         return self.net(x).squeeze(-1).masked_fill(~valid, float("-inf"))
 
 
+def gumbel_keys(scores: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
+    """``scores`` plus independent standard Gumbel noise, drawn on the CPU (from ``generator``,
+    or torch's default one, which a training run saves): the k largest keys of a patch, in
+    order, are a Plackett-Luce draw of k."""
+    u = torch.rand(scores.shape, generator=generator, dtype=scores.dtype).clamp_(1e-20, 1.0).to(scores.device)
+    return scores - torch.log(-torch.log(u))
+
+
 def gumbel_top_k(scores: torch.Tensor, shares: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
     """A Plackett-Luce draw of ``shares[..., t]`` nodes in every patch: ranks [..., T, M].
 
     ``scores`` [..., T, M] (-inf on empty slots), ``shares`` int[..., T]; a patch asked for more
     nodes than it holds gives all it holds. With ``generator`` None the draw is the greedy one
     (the k best scores in order: the deterministic action)."""
-    keys = scores
-    if generator is not None:
-        u = torch.rand(scores.shape, generator=generator, dtype=scores.dtype).clamp_(1e-20, 1.0)
-        keys = scores - torch.log(-torch.log(u))
+    keys = scores if generator is None else gumbel_keys(scores, generator)
     order = torch.argsort(keys, dim=-1, descending=True, stable=True)
     position = torch.empty_like(order)
     position.scatter_(-1, order, torch.arange(order.shape[-1]).expand_as(order).contiguous())
@@ -80,6 +86,16 @@ def ranks_from_keys(keys: torch.Tensor, drawn: torch.Tensor) -> torch.Tensor:
     position = torch.empty_like(order)
     position.scatter_(-1, order, torch.arange(order.shape[-1]).expand_as(order).contiguous())
     return torch.where(drawn, position, torch.full_like(position, NOT_DRAWN))
+
+
+def node_batch(
+    tables: list[tuple[np.ndarray, np.ndarray]], device: torch.device | str = "cpu"
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Node tables (ids int64[T, M_i], feats float32[T, M_i, F]) of several states as padded
+    tensors: (feats [B, T, M, F], occupied bool[B, T, M])."""
+    feats = pad_slots([torch.from_numpy(f) for _, f in tables], 0.0).to(device)
+    occupied = pad_slots([torch.from_numpy(ids != EMPTY_SLOT) for ids, _ in tables], False).to(device)
+    return feats, occupied
 
 
 def pad_slots(blocks: list[torch.Tensor], fill: float | int | bool) -> torch.Tensor:

@@ -18,7 +18,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from graphsparse_cli.agent.config import AgentConfig
+from graphsparse_cli.agent.config import NODE_FEATURES, AgentConfig
 from graphsparse_cli.agent.gmm import (
     LOG_STD_LOW,
     LOG_STD_SPAN,
@@ -31,7 +31,7 @@ from graphsparse_cli.agent.gmm import (
     require_finite,
 )
 from graphsparse_cli.agent.gtrxl import GTrXL
-from graphsparse_cli.agent.nodes import NODE_FEATURES, NodeScorer
+from graphsparse_cli.agent.nodes import NodeScorer
 from graphsparse_cli.agent.tokenizer import PatchTokenizer
 
 

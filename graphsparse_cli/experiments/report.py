@@ -377,8 +377,8 @@ def build_report(
         if frame.height == 0:
             raise ResultsError(f"{ablation_dir} holds no ablation rows (paper profile and its variants, none and random)")
         texts[ABLATION_MD] = ablation_markdown(frame)
-        add(ABLATION_NONE, ablation_figure(frame, "none_pp", "Rule ablation: unpruned (none) coverage shift"), "")
-        add(ABLATION_GAP, ablation_figure(frame, "gap_pp", "Rule ablation: shift of the random - none gap"), "")
+        drawn[ABLATION_NONE] = ablation_figure(frame, "none_pp", "Rule ablation: unpruned (none) coverage shift")
+        drawn[ABLATION_GAP] = ablation_figure(frame, "gap_pp", "Rule ablation: shift of the random - none gap")
     if decomposition_dir is not None:
         patch_rows, _ = drop_repeats(read_kind(Path(decomposition_dir), "episodes", EPISODE_REQUIRED))
         frame = decomposition_frame(episodes, patch_rows)
@@ -387,7 +387,7 @@ def build_report(
                 f"no cell has rows of random ({decomposition_dir}: paper+random_scope=patch; {results_dir}: paper), "
                 "sticky and learned under paper on shared seeds; the decomposition needs all four"
             )
-        add(DECOMPOSITION_FIG, decomposition_figure(frame, pruner_colors(pruners)), "")
+        drawn[DECOMPOSITION_FIG] = decomposition_figure(frame, pruner_colors(pruners))
         decomp = frame
     images = {name: plots.render(fig, fmt) for stem, fig in drawn.items()
               for name, fmt in zip(figure_files(stem, formats), formats)}  # fmt: skip

@@ -246,13 +246,15 @@ def reserve(tree: Tree, extra: int) -> Tree:
 
 
 @njit(cache=True, inline="always")
-def _cell_index(tree, x, y):
-    g = tree.meta[M_GRID]
-    cs = tree.params[P_CELL]
+def _cell_at(x, y, cs, g):
+    """The grid cell of (x, y): cells of edge ``cs``, ``g`` per side, clamped into the grid."""
     # int() truncates toward zero, which the clamp makes a floor; float // is far slower.
-    cx = min(max(int(x / cs), 0), g - 1)
-    cy = min(max(int(y / cs), 0), g - 1)
-    return cy * g + cx
+    return min(max(int(y / cs), 0), g - 1) * g + min(max(int(x / cs), 0), g - 1)
+
+
+@njit(cache=True, inline="always")
+def _cell_index(tree, x, y):
+    return _cell_at(x, y, tree.params[P_CELL], tree.meta[M_GRID])
 
 
 @njit(cache=True, inline="always")
@@ -456,7 +458,7 @@ def _nearest(cell_count, cell_ids, cell_xy, pyramid, stack, g, levels, cs, qx, q
                     best_d2 = d2
         return best, best_d2
 
-    cx = min(max(int(qx / cs), 0), g - 1)  # a floor, once clamped (see _cell_index)
+    cx = min(max(int(qx / cs), 0), g - 1)  # a floor, once clamped (see _cell_at)
     cy = min(max(int(qy / cs), 0), g - 1)
     c0 = cy * g + cx
     if cell_count[c0]:
@@ -562,7 +564,7 @@ def grow(tree, flags, rng, k, step, max_tries, check_reach=True):
             prev_sibling[head] = i
         first_child[p] = i
         params[P_EDGE_BOUND] = max(params[P_EDGE_BOUND], math.hypot(x - xy[p, 0], y - xy[p, 1]))
-        c = min(max(int(y / cs), 0), g - 1) * g + min(max(int(x / cs), 0), g - 1)
+        c = _cell_at(x, y, cs, g)
         slot = cell_count[c]
         cell_ids[c, slot] = i
         cell_xy[c, slot, 0] = x
@@ -596,7 +598,7 @@ def grow(tree, flags, rng, k, step, max_tries, check_reach=True):
             start_d2 = np.inf
             sc = 0
             if hinted:
-                sc = min(max(int(sy / cs), 0), g - 1) * g + min(max(int(sx / cs), 0), g - 1)
+                sc = _cell_at(sx, sy, cs, g)
                 start = hint[sc]
                 if start != NONE and alive[start]:
                     start_d2 = (xy[start, 0] - sx) ** 2 + (xy[start, 1] - sy) ** 2

@@ -19,10 +19,11 @@ import torch
 
 from graphsparse_cli.agent.checkpoint import load_agent, rules_of
 from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
+from graphsparse_cli.agent.nodes import node_batch
 from graphsparse_cli.agent.policy import check_finite
 from graphsparse_cli.prune.base import PruneView
 from graphsparse_cli.prune.gmm import GMMScores
-from graphsparse_cli.prune.node_table import EMPTY, node_table
+from graphsparse_cli.prune.node_table import by_node, node_table
 from graphsparse_cli.prune.shipped import checkpoint_label, checkpoint_path
 
 
@@ -82,13 +83,7 @@ class LearnedPruner(GMMScores):
         updates the memory."""
         table, feats = node_table(view, view.robot_xy, self.cfg.patch_size, view.n_total)
         fr = torch.from_numpy(np.ascontiguousarray(view.frame(state=self.cfg.state))).unsqueeze(0).to(self.device)
-        occupied = torch.from_numpy(table != EMPTY)[None].to(self.device)
-        node_feats = torch.from_numpy(feats)[None].to(self.device)
+        node_feats, occupied = node_batch([(table, feats)], self.device)
         scores, _, entered = self.agent.node_scores(fr, self.memory, self.valid, node_feats, occupied)
         self.memory, self.valid = roll_memory(self.memory, self.valid, entered)
-        s = scores[0].double().cpu().numpy()
-        ids = np.asarray(view.node_ids, dtype=np.int64)
-        out = np.empty(len(ids))
-        where = table != EMPTY
-        out[np.searchsorted(ids, table[where])] = -s[where]  # node_ids are ascending
-        return out
+        return by_node(np.asarray(view.node_ids, dtype=np.int64), table, -scores[0].double().cpu().numpy())

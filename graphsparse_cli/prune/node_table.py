@@ -1,5 +1,5 @@
 """The per-node head's view of a state (issue 18, branch): every prunable node grouped by patch,
-with the features of :data:`graphsparse_cli.agent.nodes.NODE_FEATURES`, as ``[T, M]`` blocks.
+with the features of :data:`graphsparse_cli.agent.config.NODE_FEATURES`, as ``[T, M]`` blocks.
 
 Features, each scaled to about [0, 1]: unknown pixels in the (2 r + 1)^2 box around the node
 (r = 4, the frontier pruner's count / 81); whether deleting it would re-parent a child across a
@@ -15,14 +15,14 @@ import math
 import numpy as np
 from numba import njit
 
-from graphsparse_cli.agent.nodes import NODE_FEATURES
+from graphsparse_cli.agent.config import EMPTY_SLOT, NODE_FEATURES
 from graphsparse_cli.prune.base import PruneView, patch_of
 from graphsparse_cli.prune.frontier import NO_PARENT, reparent_blocked, unknown_near
 
 FRONTIER_RADIUS = 4
 CHILDREN_SCALE = 8.0
 DEPTH_SCALE = 100.0
-EMPTY = -1
+EMPTY = EMPTY_SLOT
 
 
 @njit(cache=True)
@@ -94,3 +94,12 @@ def node_table(
     table[patch[order], slot] = ids[order]
     out[patch[order], slot] = feats[order]
     return table, out
+
+
+def by_node(node_ids: np.ndarray, table: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """float64[n]: the value of each node of ``node_ids`` (ascending, as a view's) from
+    ``values`` [T, M], laid out as the node table ``table`` [T, M]."""
+    where = table != EMPTY
+    out = np.empty(len(node_ids))
+    out[np.searchsorted(node_ids, table[where])] = values[where]
+    return out

@@ -7,6 +7,7 @@ from typing import NamedTuple
 import torch
 
 from graphsparse_cli.agent.config import AgentConfig
+from graphsparse_cli.agent.nodes import NOT_DRAWN, pad_slots
 from graphsparse_cli.train.gae import compute_gae
 
 
@@ -72,8 +73,6 @@ class NodeRollout:
 
     def batch(self, idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """(feats, valid, rank) of the samples ``idx``, padded to their largest M."""
-        from graphsparse_cli.agent.nodes import NOT_DRAWN, pad_slots
-
         ks = idx.tolist()
         return (pad_slots([self.feats[k] for k in ks], 0.0), pad_slots([self.valid[k] for k in ks], False),
                 pad_slots([self.rank[k] for k in ks], NOT_DRAWN))  # fmt: skip

@@ -44,7 +44,7 @@ from graphsparse_cli.config import SimConfig
 from graphsparse_cli.experiments.episode import END_TIME, Episode
 from graphsparse_cli.prune.base import Pruner, PruneView
 from graphsparse_cli.prune.gmm import GMMScores
-from graphsparse_cli.prune.node_table import EMPTY, node_table
+from graphsparse_cli.prune.node_table import EMPTY, by_node, node_table
 from graphsparse_cli.train.config import TRAIN_SEED_BASE, TRAIN_SEED_END
 from graphsparse_cli.train.reward import Reward
 from graphsparse_cli.workers import single_threaded_children
@@ -78,6 +78,9 @@ class StepInfo:
     coverage: float  # fraction, after the step
     done: bool
     end_reason: str | None
+    #: The node head's (slots this step's prune deleted, node table of the next decision), so
+    #: that the trainer needs no second round trip per step; None under the GMM head.
+    nodes: tuple | None = None
 
 
 class KeyScores(Pruner):
@@ -92,10 +95,7 @@ class KeyScores(Pruner):
         self.keys = np.zeros((1, 1))
 
     def retention_scores(self, view: PruneView) -> np.ndarray:
-        where = self.ids != EMPTY
-        out = np.empty(len(view.node_ids))
-        out[np.searchsorted(view.node_ids, self.ids[where])] = -self.keys[where]
-        return out
+        return by_node(view.node_ids, self.ids, -self.keys)
 
 
 class PruneEnv(gymnasium.Env if gymnasium is not None else object):
@@ -168,7 +168,6 @@ class PruneEnv(gymnasium.Env if gymnasium is not None else object):
             self.scorer.action = np.clip(require_finite(np.asarray(action, dtype=np.float64)), *self.bounds)
         _, pruned = ep.prune(self.scorer)
         if self.nodes:  # the slots whose node this prune deleted (invalidation comes after)
-            ids = self.node_obs[0]
             self.drawn = (ids != EMPTY) & (ep.tree.alive[np.maximum(ids, 0)] == 0)
         info = ep.advance()
         reward = self.reward(info.gain, info.mean_attempts, ep.done, ep.coverage)
@@ -205,7 +204,10 @@ def _reset(env: PruneEnv, seed: int) -> np.ndarray:
 
 def _step(env: PruneEnv, action: np.ndarray) -> tuple[np.ndarray, float, StepInfo]:
     frame, reward, terminated, truncated, info = env.step(action)
-    return frame, reward, step_info(info, terminated or truncated)
+    out = step_info(info, terminated or truncated)
+    if env.nodes:
+        out.nodes = _node_info(env)
+    return frame, reward, out
 
 
 def _times(env: PruneEnv) -> dict[str, float]:
@@ -290,7 +292,8 @@ class VecEnv:
         return self._call("step", [(a,) for a in actions])
 
     def node_info(self) -> list[tuple[np.ndarray, tuple[np.ndarray, np.ndarray] | None]]:
-        """Every environment's :func:`_node_info` (the node head)."""
+        """Every environment's :func:`_node_info` (the node head; after a step, each
+        :attr:`StepInfo.nodes` holds it already)."""
         return self._call("node_info", [()] * self.n)
 
     def get_states(self) -> list[bytes]:

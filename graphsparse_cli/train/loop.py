@@ -56,10 +56,9 @@ from tqdm import tqdm
 from graphsparse_cli import __version__
 from graphsparse_cli.agent.checkpoint import CheckpointError, load_weights, model_checkpoint, read_checkpoint, save_atomic
 from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
-from graphsparse_cli.agent.nodes import pad_slots, plackett_luce_log_prob, ranks_from_keys
+from graphsparse_cli.agent.nodes import gumbel_keys, node_batch, plackett_luce_log_prob, ranks_from_keys
 from graphsparse_cli.agent.policy import Agent, check_finite
 from graphsparse_cli.config import SimConfig, make_sim_config
-from graphsparse_cli.prune.node_table import EMPTY
 from graphsparse_cli.train.buffer import NodeRollout, RolloutBuffer
 from graphsparse_cli.train.config import TRAIN_SEED_BASE, TRAIN_SEED_END, VALIDATION_SEED_BASE, TrainConfig
 from graphsparse_cli.train.env import PruneEnv, VecEnv
@@ -137,14 +136,6 @@ class WorldSeeds:
 
     def next(self) -> int:
         return int(TRAIN_SEED_BASE + self.rng.integers(0, TRAIN_SEED_END - TRAIN_SEED_BASE))
-
-
-def node_batch(tables: list, device) -> tuple[torch.Tensor, torch.Tensor]:
-    """The node tables (ids [T, M_i], feats [T, M_i, F]) of several states as padded tensors
-    (feats [B, T, M, F], occupied bool[B, T, M])."""
-    feats = pad_slots([torch.from_numpy(f) for _, f in tables], 0.0).to(device)
-    occupied = pad_slots([torch.from_numpy(ids != EMPTY) for ids, _ in tables], False).to(device)
-    return feats, occupied
 
 
 def validation_seeds(n: int) -> list[int]:
@@ -420,21 +411,19 @@ def train(
                     feats, node_valid = node_batch(tables, dev)
                     with torch.no_grad():
                         scores, value, entered = agent.node_scores(fr, memory, valid, feats, node_valid)
-                        u = torch.rand(scores.shape).clamp_(1e-20, 1.0).to(dev)  # Gumbel-top-k keys
-                        keys = (scores - torch.log(-torch.log(u))).masked_fill(~node_valid, 0.0)
+                        keys = gumbel_keys(scores).masked_fill(~node_valid, 0.0)  # Gumbel-top-k
                     buffer.add(t, fr, memory, valid, torch.zeros_like(buffer.actions[t]), torch.zeros_like(value), value)
                     memory, valid = roll_memory(memory, valid, entered)
                     clock.lap("policy")
                     results = envs.step([keys[i, :, : tb[0].shape[1]].double().cpu().numpy() for i, tb in enumerate(tables)])
-                    after = envs.node_info()
-                    with torch.no_grad():
-                        for i, (drawn, table) in enumerate(after):
-                            m_i = tables[i][0].shape[1]
-                            drawn_t = torch.from_numpy(drawn).to(dev)
-                            rank = ranks_from_keys(keys[i, :, :m_i], drawn_t)
+                    for i, (_, _, info) in enumerate(results):  # the draws, scored as PPO will score them
+                        drawn, next_table = info.nodes
+                        m_i = tables[i][0].shape[1]
+                        rank = ranks_from_keys(keys[i, :, :m_i], torch.from_numpy(drawn).to(dev))
+                        with torch.no_grad():
                             buffer.log_probs[t, i] = plackett_luce_log_prob(scores[i, :, :m_i], rank)
-                            node_store.add(t * n + i, feats[i, :, :m_i].cpu(), node_valid[i, :, :m_i].cpu(), rank.cpu())
-                            tables[i] = table
+                        node_store.add(t * n + i, feats[i, :, :m_i].cpu(), node_valid[i, :, :m_i].cpu(), rank.cpu())
+                        tables[i] = next_table
                 else:
                     with torch.no_grad():
                         step = agent.get_action_and_value(fr, memory, valid)
