@@ -12,6 +12,7 @@ environments stepped bare, in one run.
    learner, for the same number of timesteps.
 
 Run:  python benchmarks/bench_train.py [--preset cpu] [--timesteps 2048] [--density dense] [--moves 100]
+      [--rules paper] [--set agent.action=nodes]
 Last line: ``train_over_env: <train/env> (train <X> timesteps/s, env <Y> timesteps/s)``.
 """
 
@@ -49,13 +50,21 @@ def bare_env_rate(cfg, timesteps: int) -> tuple[float, dict[str, float]]:
         with torch.inference_mode():
             action, _ = agent.act(torch.from_numpy(frames[0]).unsqueeze(0), memory, valid)
         actions = np.repeat(action.numpy().astype(np.float64), n, axis=0)
+        nodes = cfg.agent.action == "nodes"  # the node head's fixed action: equal keys (the patch rule's tie order)
+        tables = [table for _, table in envs.node_info()] if nodes else None
         before = envs.times()
         t0 = time.perf_counter()
         done = 0
         while done < timesteps:
+            if nodes:
+                actions = [np.zeros(ids.shape) for ids, _ in tables]
             for i, (_, _, info) in enumerate(envs.step(actions)):
+                if nodes:
+                    tables[i] = info.nodes[1]
                 if info.done:
                     envs.call_one(i, "reset", seeds.next())
+                    if nodes:
+                        tables[i] = envs.call_one(i, "node_info")[1]
             done += n
         wall = time.perf_counter() - t0
         after = envs.times()
@@ -71,12 +80,14 @@ def main() -> None:
     ap.add_argument("--timesteps", type=int, default=2048)
     ap.add_argument("--density", default="dense")
     ap.add_argument("--moves", type=int, default=100)
+    ap.add_argument("--rules", default="paper", help="rule profile: paper, clean or fair")
     ap.add_argument("--set", dest="sets", action="append", default=[], help="extra section.field=value (repeatable)")
     args = ap.parse_args()
     sets = [f"run.timesteps={args.timesteps}", f"run.density={args.density}", f"run.moves={args.moves}", *args.sets]
-    cfg = resolve(args.preset, sets=sets)
+    cfg = resolve(args.preset, sets=sets, rules=args.rules)
     n = cfg.run.envs
-    print(f"preset {cfg.preset}, {args.density} {args.moves}, {n} envs, update {cfg.ppo.update_timesteps} timesteps, "
+    print(f"preset {cfg.preset}, head {cfg.agent.action}, rules {args.rules}, {args.density} {args.moves}, {n} envs, "
+          f"update {cfg.ppo.update_timesteps} timesteps, "
           f"{os.cpu_count()} cores, torch threads {torch.get_num_threads()} in the trainer")  # fmt: skip
     timings: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as tmp:

@@ -265,3 +265,71 @@ def test_training_with_the_node_head_runs_and_resumes_exactly(tmp_path, processe
     assert any(k.startswith("node_scorer") for k in a) and all(torch.equal(a[k], b[k]) for k in a)
     first = read_checkpoint(tmp_path / "whole" / "initial.pt")["model"]
     assert not torch.equal(first["node_scorer.net.0.weight"], a["node_scorer.net.0.weight"])  # the head learned
+
+
+def test_frontier_keys_make_the_env_delete_what_the_frontier_pruner_deletes():
+    from dataclasses import replace
+
+    from graphsparse_cli.agent.nodes import frontier_keys
+    from graphsparse_cli.config import PROFILES, make_sim_config
+    from graphsparse_cli.experiments.episode import run_episode
+    from graphsparse_cli.prune.frontier import FrontierPruner
+    from graphsparse_cli.train.config import PRESETS
+    from graphsparse_cli.train.env import PruneEnv
+
+    sim = make_sim_config("moderate", 30, rules=PROFILES["fair"])
+    env = PruneEnv(sim, replace(PRESETS["tiny"].agent, action="nodes"))
+    for seed in (3, 4):
+        env.reset(seed=seed)
+        pruned = 0
+        while not env.episode.done:
+            ids, feats = env.node_obs
+            keys = frontier_keys(torch.from_numpy(feats), torch.from_numpy(ids != -1)).double().numpy()
+            pruned += env.step(keys)[4]["pruned"]
+        row = run_episode(sim, FrontierPruner(), seed).row
+        assert pruned == row["nodes_pruned"] > 0
+        assert env.episode.coverage * 100 == pytest.approx(row["coverage_final_pct"], abs=1e-9)
+        assert env.episode.tree.n_alive == row["nodes_end"]
+
+
+def test_imitation_warm_start_fits_the_frontier_draws_then_hands_over_to_ppo(tmp_path):
+    from graphsparse_cli.agent.checkpoint import load_weights, read_checkpoint
+    from graphsparse_cli.agent.gtrxl import empty_memory
+    from graphsparse_cli.agent.nodes import frontier_keys, node_batch
+    from graphsparse_cli.agent.policy import Agent
+    from graphsparse_cli.train.config import resolve
+    from graphsparse_cli.train.env import PruneEnv
+    from graphsparse_cli.train.loop import sim_config_of, train
+
+    sets = ["agent.action=nodes", "run.timesteps=224", "run.density=moderate", "run.imitate_updates=6", "ppo.epochs=4"]
+    cfg = resolve("tiny", sets=sets, rules="fair")
+    log = train(cfg, tmp_path / "run", device="cpu", progress=False, processes=False).log
+    assert (log["approx_kl"].to_numpy()[:6] == 0).all() and log["approx_kl"][6] > 0  # imitation, then PPO
+    # On states of a world training never saw, the frontier pruner's draws: how much retention
+    # (its own score) the clone's greedy draw of the same counts deletes beyond them (0 = the same set).
+    env = PruneEnv(sim_config_of(cfg), cfg.agent)
+    frame, _ = env.reset(seed=11)
+    states = []
+    while not env.episode.done and len(states) < 20:
+        ids, feats = env.node_obs
+        keys = frontier_keys(torch.from_numpy(feats), torch.from_numpy(ids != -1))
+        nxt = env.step(keys.double().numpy())[0]
+        states.append((frame, (ids, feats), keys, torch.from_numpy(env.drawn)))
+        frame = nxt
+
+    def regret(weights: str) -> float:
+        agent = Agent(cfg.agent)
+        load_weights(agent, read_checkpoint(tmp_path / "run" / weights), weights)
+        total = 0.0
+        with torch.no_grad():
+            for fr, table, keys, drawn in states:
+                memory, valid = empty_memory(1, cfg.agent, "cpu")
+                scores, _, _ = agent.node_scores(torch.from_numpy(fr[None]), memory, valid, *node_batch([table]))
+                mine = gumbel_top_k(scores[0], drawn.sum(-1)) != NOT_DRAWN
+                total += float(keys[drawn].sum() - keys[mine].sum())
+        return total
+
+    before, after = regret("initial.pt"), regret("latest.pt")
+    assert before > 0 and after < 0.6 * before
+    with pytest.raises(ValueError, match="agent.action=nodes"):
+        resolve("tiny", sets=["run.imitate_updates=2"], rules="fair")

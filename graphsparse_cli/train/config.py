@@ -112,9 +112,16 @@ class RunConfig:
     eval_every: int = 10
     eval_episodes: int = 32
     checkpoint_every: int = 1
+    #: The node head's warm start (issue 18, our rule; 0 = off): the first ``imitate_updates``
+    #: updates let the ``frontier`` pruner act and fit the head to its draws (behaviour
+    #: cloning, :func:`graphsparse_cli.train.ppo.imitation_update`) and the critic to the
+    #: returns of those rollouts; PPO takes over after them.
+    imitate_updates: int = 0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "density", Density(self.density))
+        if self.imitate_updates < 0:
+            raise ValueError(f"run.imitate_updates must be >= 0, got {self.imitate_updates}")
         require_positive_fields(self, "run", ("timesteps", "moves", "envs", "eval_every", "eval_episodes", "checkpoint_every"))
         if self.seed < 0:
             raise ValueError(f"run.seed must be >= 0, got {self.seed}")
@@ -139,6 +146,10 @@ class TrainConfig:
     ppo: PPOConfig = field(default_factory=PPOConfig)
     run: RunConfig = field(default_factory=RunConfig)
     sim: Rules = field(default_factory=Rules)
+
+    def __post_init__(self) -> None:
+        if self.run.imitate_updates and self.agent.action != "nodes":
+            raise ValueError("run.imitate_updates warm-starts the node head; it needs agent.action=nodes")
 
     def to_dict(self) -> dict:
         run = asdict(self.run)

@@ -27,6 +27,15 @@ returns' mean (measured: explained variance ~0 after 5 updates). Advantages are 
 minibatch anyway, so the constant does not change the policy gradient's direction. The warm-up's
 timesteps do not count toward ``run.timesteps``; the policy is not updated by them.
 
+The node head's imitation warm start (``run.imitate_updates``, 0 = off; issue 18, our rule):
+in the first updates the ``frontier`` pruner acts (its choice handed to the environments as
+keys, :func:`~graphsparse_cli.agent.nodes.frontier_keys`) and the update is behaviour cloning
+of its draws with the critic fitted to the rollout's returns
+(:func:`~graphsparse_cli.train.ppo.imitation_update`); PPO takes over from there. These updates
+count toward ``run.timesteps`` and toward ``ppo.critic_only_updates`` (the critic learns during
+them), and validation plays the learner's own greedy draws throughout, so the curve shows how
+close the clone gets to its teacher.
+
 Validation: every ``run.eval_every`` updates the mean action (no noise) plays
 ``run.eval_episodes`` episodes on the held-out worlds ``VALIDATION_SEED_BASE + i``; the best
 mean coverage so far is kept as ``best.pt`` (weights only).
@@ -56,14 +65,14 @@ from tqdm import tqdm
 from graphsparse_cli import __version__
 from graphsparse_cli.agent.checkpoint import CheckpointError, load_weights, model_checkpoint, read_checkpoint, save_atomic
 from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
-from graphsparse_cli.agent.nodes import gumbel_keys, node_batch, plackett_luce_log_prob, ranks_from_keys
+from graphsparse_cli.agent.nodes import frontier_keys, gumbel_keys, node_batch, plackett_luce_log_prob, ranks_from_keys
 from graphsparse_cli.agent.policy import Agent, check_finite
 from graphsparse_cli.config import SimConfig, make_sim_config
 from graphsparse_cli.train.buffer import NodeRollout, RolloutBuffer
 from graphsparse_cli.train.config import TRAIN_SEED_BASE, TRAIN_SEED_END, VALIDATION_SEED_BASE, TrainConfig
 from graphsparse_cli.train.env import PruneEnv, VecEnv
 from graphsparse_cli.train.gae import compute_gae
-from graphsparse_cli.train.ppo import fit_value, ppo_update
+from graphsparse_cli.train.ppo import fit_value, imitation_update, ppo_update
 from graphsparse_cli.train.reward import Reward
 from graphsparse_cli.train.tensorboard import ScalarLog
 from graphsparse_cli.train.welford import Welford
@@ -402,6 +411,7 @@ def train(
                 optimizer.param_groups[0]["lr"] = ppo.learning_rate * (1.0 - (1.0 - ppo.lr_end_frac) * state.update / n_updates)
             finished = 0
             node_store = NodeRollout(steps * n) if nodes else None
+            imitating = state.update < run.imitate_updates  # the frontier pruner acts (RunConfig)
             for t in range(steps):
                 clock.lap("other")
                 fr = torch.from_numpy(np.stack(frames)).to(dev)
@@ -411,7 +421,10 @@ def train(
                     feats, node_valid = node_batch(tables, dev)
                     with torch.no_grad():
                         scores, value, entered = agent.node_scores(fr, memory, valid, feats, node_valid)
-                        keys = gumbel_keys(scores).masked_fill(~node_valid, 0.0)  # Gumbel-top-k
+                        if imitating:
+                            keys = frontier_keys(feats, node_valid)
+                        else:
+                            keys = gumbel_keys(scores).masked_fill(~node_valid, 0.0)  # Gumbel-top-k
                     buffer.add(t, fr, memory, valid, torch.zeros_like(buffer.actions[t]), torch.zeros_like(value), value)
                     memory, valid = roll_memory(memory, valid, entered)
                     clock.lap("policy")
@@ -457,8 +470,11 @@ def train(
             clock.lap("policy")
             torch.set_num_threads(update_threads)
             buffer.compute_returns_and_advantage(last_value, ppo.gamma, ppo.gae_lambda)
-            stats = ppo_update(agent, optimizer, buffer.flat(), ppo, critic_only=state.update < ppo.critic_only_updates,
-                               nodes=node_store)  # fmt: skip
+            if imitating:
+                stats = imitation_update(agent, optimizer, buffer.flat(), ppo, node_store)
+            else:
+                stats = ppo_update(agent, optimizer, buffer.flat(), ppo, critic_only=state.update < ppo.critic_only_updates,
+                                   nodes=node_store)  # fmt: skip
             clock.lap("update")
             state.update += 1
             state.welford = asdict(welford)

@@ -101,6 +101,37 @@ def ppo_update(
     return UpdateStats(m[0], m[1], m[2], m[3], m[4], explained_variance(batch.values, batch.returns), epochs)
 
 
+def imitation_update(
+    agent: Agent, optimizer: torch.optim.Optimizer, batch: Batch, cfg: PPOConfig, nodes: NodeRollout
+) -> UpdateStats:
+    """Behaviour cloning of the node head (``run.imitate_updates``): ``cfg.epochs`` passes in
+    ``cfg.minibatches`` shuffled minibatches minimising minus the Plackett-Luce log-probability
+    of the expert's draws (reported as the policy loss) plus ``cfg.vf_coef`` x the value loss
+    on the rollout's returns. No clipping, no KL stop: the draws are the expert's, not the
+    policy's."""
+    size = batch.actions.shape[0]
+    mb_size = max(size // cfg.minibatches, 1)
+    sums = np.zeros(2)
+    count = 0
+    for _ in range(cfg.epochs):
+        order = torch.randperm(size, device=batch.actions.device)
+        for start in range(0, size, mb_size):
+            idx = order[start : start + mb_size]
+            mb = Batch(*(x[idx] for x in batch))
+            feats, node_valid, rank = nodes.batch(idx)
+            scores, value, _ = agent.node_scores(mb.frames, mb.memory, mb.valid, feats, node_valid)
+            nll = -plackett_luce_log_prob(scores, rank).mean()
+            v_loss = 0.5 * ((value - mb.returns) ** 2).mean()
+            optimizer.zero_grad(set_to_none=True)
+            (nll + cfg.vf_coef * v_loss).backward()
+            nn.utils.clip_grad_norm_(agent.parameters(), cfg.max_grad_norm)
+            optimizer.step()
+            sums += [float(nll.detach()), float(v_loss.detach())]
+            count += 1
+    m = sums / max(count, 1)
+    return UpdateStats(m[0], m[1], 0.0, 0.0, 0.0, explained_variance(batch.values, batch.returns), cfg.epochs)
+
+
 def fit_value(
     agent: Agent,
     optimizer: torch.optim.Optimizer,
