@@ -28,6 +28,15 @@ clipped. Stable-Baselines3 takes it as it is (README, "Gymnasium")::
 
 The episode ends (``terminated``) by docs/rules.md §5; Gymnasium's ``max_episode_steps`` is not
 set, since the budget ends every episode.
+
+The node head (``action="nodes"``, issue 18): the same MDP with fixed shapes
+(:class:`NodeHeadEnv`, our rule). The observation is a Dict: ``frame`` (the state image),
+``nodes`` (float32[T, max_slots, F]: each patch's prunable nodes in ascending id with the
+features of :data:`~graphsparse_cli.agent.config.NODE_FEATURES`, zeros after them) and
+``occupied`` (int8[T, max_slots]: 1 where a slot holds a node); the action is a deletion key
+per slot (float32[T, max_slots] in [-KEY_BOUND, KEY_BOUND]): each patch deletes its share of
+largest keys. A patch holding more than ``max_slots`` (64) nodes shows its first 64; the rest
+take a key below the Box (they go only when a share exceeds what is shown).
 """
 
 from __future__ import annotations
@@ -37,12 +46,62 @@ from dataclasses import replace
 import gymnasium
 import numpy as np
 
-from graphsparse_cli.agent.config import AgentConfig
-from graphsparse_cli.config import make_rules, make_sim_config, parse_sim_sets
+from graphsparse_cli.agent.config import NODE_FEATURES, AgentConfig
+from graphsparse_cli.config import PROFILES, make_rules, make_sim_config, parse_sim_sets
 from graphsparse_cli.train.env import PruneEnv
 from graphsparse_cli.train.reward import Reward
 
 ENV_ID = "graphsparse/Prune-v0"
+#: The node head's keys lie in [-KEY_BOUND, KEY_BOUND]; slots beyond ``max_slots`` get less.
+KEY_BOUND = 1.0e3
+MAX_SLOTS = 64
+
+
+class NodeHeadEnv(gymnasium.Wrapper):
+    """:class:`PruneEnv` under the node head with fixed observation and action shapes (module
+    docstring): the node table padded or cut to ``max_slots`` slots per patch."""
+
+    def __init__(self, env: PruneEnv, max_slots: int = MAX_SLOTS) -> None:
+        if not env.nodes:
+            raise ValueError("NodeHeadEnv wraps a PruneEnv built with agent.action=nodes")
+        if max_slots < 1:
+            raise ValueError(f"max_slots must be a positive integer, got {max_slots}")
+        super().__init__(env)
+        size = env.sim.world.size
+        self.patches = (size // env.patch_size) ** 2
+        self.max_slots = max_slots
+        shape = (self.patches, max_slots)
+        frame = gymnasium.spaces.Box(0, 255, env._frame.shape, np.uint8)
+        self.observation_space = gymnasium.spaces.Dict({
+            "frame": frame,
+            "nodes": gymnasium.spaces.Box(0.0, 1.0, (*shape, len(NODE_FEATURES)), np.float32),
+            "occupied": gymnasium.spaces.Box(0, 1, shape, np.int8),
+        })  # fmt: skip
+        self.action_space = gymnasium.spaces.Box(-KEY_BOUND, KEY_BOUND, shape, np.float32)
+
+    def _observation(self, frame: np.ndarray) -> dict[str, np.ndarray]:
+        ids, feats = self.env.unwrapped.node_obs
+        m = min(ids.shape[1], self.max_slots)
+        nodes = np.zeros((self.patches, self.max_slots, len(NODE_FEATURES)), dtype=np.float32)
+        occupied = np.zeros((self.patches, self.max_slots), dtype=np.int8)
+        nodes[:, :m] = feats[:, :m]
+        occupied[:, :m] = ids[:, :m] != -1
+        return {"frame": frame, "nodes": nodes, "occupied": occupied}
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        frame, info = self.env.reset(seed=seed, options=options)
+        return self._observation(frame), info
+
+    def step(self, action: np.ndarray):
+        ids = self.env.unwrapped.node_obs[0]
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != self.action_space.shape:
+            raise ValueError(f"the node head's action is a key per slot of shape {self.action_space.shape}, got {action.shape}")
+        keys = np.full(ids.shape, -KEY_BOUND - 1.0)
+        m = min(ids.shape[1], self.max_slots)
+        keys[:, :m] = np.clip(action[:, :m], -KEY_BOUND, KEY_BOUND)
+        frame, reward, terminated, truncated, info = self.env.step(keys)
+        return self._observation(frame), reward, terminated, truncated, info
 
 
 def make_prune_env(
@@ -59,23 +118,31 @@ def make_prune_env(
     lambda_b: float = Reward.lambda_b,
     reward_constant: float = Reward.constant,
     render_mode: str | None = None,
-) -> PruneEnv:
-    """The pruning environment for one config; bad values raise ValueError naming what is accepted."""
+    action: str = "gmm",
+    max_slots: int = MAX_SLOTS,
+) -> PruneEnv | NodeHeadEnv:
+    """The pruning environment for one config (``action="nodes"``: the node head's,
+    :class:`NodeHeadEnv`); bad values raise ValueError naming what is accepted."""
     if render_mode is not None:
         raise ValueError(f"Prune-v0 renders nothing itself (the observation is the frame); got render_mode={render_mode!r}")
     sim_rules = make_rules(rules, parse_sim_sets(sets or []))
     sim = make_sim_config(density, moves, prune_frac=prune_frac, rules=sim_rules)
-    agent = replace(AgentConfig(), state=state, components=components, actor=actor)
-    return PruneEnv(sim, agent, Reward(gain_coef, lambda_a, lambda_b, reward_constant))
+    agent = replace(AgentConfig(), state=state, components=components, actor=actor, action=action)
+    env = PruneEnv(sim, agent, Reward(gain_coef, lambda_a, lambda_b, reward_constant))
+    return NodeHeadEnv(env, max_slots) if agent.action == "nodes" else env
 
 
 class LearnedPolicy:
     """A trained checkpoint as a policy for other libraries' loops: ``predict(obs, state,
     episode_start, deterministic)`` as Stable-Baselines3 calls it (``evaluate_policy``), batched
     over environments, the GTrXL memory carried in ``state`` and emptied where ``episode_start``.
-    ``deterministic=True`` is the mean action, as ``gsparse eval`` takes it. Loads torch."""
+    ``deterministic=True`` is the mean action, as ``gsparse eval`` takes it. Loads torch.
+    A node-head checkpoint reads :class:`NodeHeadEnv`'s Dict observations and gives its keys
+    (deterministic: the scores, the greedy draw; else Gumbel-perturbed scores, a
+    Plackett-Luce draw). ``rules``: without ``checkpoint``, the shipped default of that
+    profile."""
 
-    def __init__(self, checkpoint: str | None = None) -> None:
+    def __init__(self, checkpoint: str | None = None, rules: str = "paper") -> None:
         import torch  # here, not at module level: registering the env needs no torch
 
         from graphsparse_cli.agent.checkpoint import load_agent
@@ -83,17 +150,20 @@ class LearnedPolicy:
         from graphsparse_cli.prune.shipped import checkpoint_path
 
         self._torch, self._empty_memory, self._roll_memory = torch, empty_memory, roll_memory
-        self.agent, _ = load_agent(checkpoint_path(checkpoint))
+        if rules not in PROFILES:
+            raise ValueError(f"rules takes a profile name: {', '.join(PROFILES)}; got {rules!r}")
+        self.agent, _ = load_agent(checkpoint_path(checkpoint, PROFILES[rules]))
         self.cfg = self.agent.cfg
 
     @property
     def env_kwargs(self) -> dict:
         """What ``make_prune_env`` needs to match this policy's state and action."""
-        return {"state": self.cfg.state, "components": self.cfg.components, "actor": self.cfg.actor}
+        return {"state": self.cfg.state, "components": self.cfg.components, "actor": self.cfg.actor, "action": self.cfg.action}
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         torch = self._torch
-        frames = torch.from_numpy(np.ascontiguousarray(observation))
+        nodes = self.cfg.action == "nodes"
+        frames = torch.from_numpy(np.ascontiguousarray(observation["frame"] if nodes else observation))
         if frames.dim() == 3:
             frames = frames.unsqueeze(0)
         n = frames.shape[0]
@@ -103,6 +173,8 @@ class LearnedPolicy:
             memory, valid = memory.clone(), valid.clone()
             memory[fresh], valid[fresh] = 0.0, False
         with torch.inference_mode():
+            if nodes:
+                return self._node_keys(observation, frames, memory, valid, deterministic)
             if deterministic:
                 action, entered = self.agent.act(frames, memory, valid)
             else:
@@ -110,6 +182,21 @@ class LearnedPolicy:
                 action, entered = step.action, step.entered
         memory, valid = self._roll_memory(memory, valid, entered)
         return action.numpy().astype(np.float32), (memory, valid)
+
+    def _node_keys(self, observation, frames, memory, valid, deterministic: bool):
+        """The node head's keys for one or a batch of :class:`NodeHeadEnv` observations."""
+        from graphsparse_cli.agent.nodes import gumbel_keys
+
+        torch = self._torch
+        n = frames.shape[0]
+        feats = np.asarray(observation["nodes"], dtype=np.float32)
+        feats = torch.from_numpy(feats.reshape(n, *feats.shape[-3:]))
+        occupied = torch.from_numpy(np.asarray(observation["occupied"]).reshape(feats.shape[:3]) != 0)
+        scores, _, entered = self.agent.node_scores(frames, memory, valid, feats, occupied)
+        keys = scores if deterministic else gumbel_keys(scores)
+        keys = keys.masked_fill(~occupied, 0.0).clamp(-KEY_BOUND, KEY_BOUND)
+        memory, valid = self._roll_memory(memory, valid, entered)
+        return keys.numpy().astype(np.float32), (memory, valid)
 
 
 def register() -> None:

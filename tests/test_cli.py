@@ -208,3 +208,36 @@ def test_eval_rows_carry_the_rules(tmp_path, capsys):
     rows = pl.read_parquet(out / "episodes-*.parquet")
     assert rows["rules"].to_list() == ["paper+node_clearance=3"] * 2
     assert rows["rule_node_clearance"].to_list() == [3, 3] and rows["rule_travel"].to_list() == ["authors"] * 2
+
+
+@pytest.mark.parametrize(
+    "rules, file, trained",
+    [("fair", "learned-fair-cpu.pt", "fair"), ("paper", "learned-dense-paper-authors-cpu.pt", "paper"),
+     ("fair+node_clearance=3", "learned-fair-cpu.pt", "fair")],  # fmt: skip
+)
+def test_the_default_checkpoint_follows_the_run_s_rules(tmp_path, capsys, rules, file, trained):
+    """Without --checkpoint, a fair run takes the checkpoint shipped for fair and a paper run
+    the paper one (rules near a profile: that profile's); rows say which, and under what rules
+    it was trained."""
+    profile, _, change = rules.partition("+")
+    out = tmp_path / "res"
+    args = ["eval", "--out", str(out), "--episodes", "1", "--moves", "6", "--pruner", "learned", "--workers", "1",
+            "--no-progress", "--density", "dense", "--rules", profile, *(["--set", f"sim.{change}"] if change else [])]  # fmt: skip
+    code, _, err = run(args, capsys)
+    assert code == 0
+    rows = pl.read_parquet(out / "episodes-*.parquet")
+    assert rows["checkpoint"].to_list() == [f"shipped:{file}"]
+    assert rows["checkpoint_rules"].to_list() == [trained]
+    assert rows["rules_mismatch"].to_list() == [bool(change)] and ("warning" in err) == bool(change)
+
+
+def test_every_profile_has_a_shipped_checkpoint_trained_under_it():
+    from graphsparse_cli.agent.checkpoint import read_checkpoint, rules_of
+    from graphsparse_cli.config import PROFILES
+    from graphsparse_cli.prune.learned import LearnedPruner
+    from graphsparse_cli.prune.shipped import SHIPPED_CHECKPOINT, shipped_checkpoint
+
+    assert shipped_checkpoint(None) == SHIPPED_CHECKPOINT == shipped_checkpoint(PROFILES["paper"])
+    for name, rules in PROFILES.items():
+        assert rules_of(read_checkpoint(shipped_checkpoint(rules))) == rules, name
+    assert LearnedPruner(rules=PROFILES["fair"]).checkpoint == "shipped:learned-fair-cpu.pt"

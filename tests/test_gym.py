@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -110,3 +112,50 @@ def test_learned_policy_acts_as_the_learned_pruner_with_memory_across_steps():
         frame, _, terminated, _, _ = env.step(action[0])
         start, steps = np.array([False]), steps + 1
     assert steps >= 3
+
+
+def _node_checkpoint(path):
+    """A node-head checkpoint (tiny agent, scores that differ between nodes) at ``path``."""
+    from dataclasses import replace
+
+    import torch
+
+    from graphsparse_cli.agent.checkpoint import model_checkpoint, save_atomic
+    from graphsparse_cli.agent.policy import Agent
+    from graphsparse_cli.train.config import PRESETS
+
+    cfg = replace(PRESETS["tiny"], agent=replace(PRESETS["tiny"].agent, action="nodes"))
+    torch.manual_seed(4)
+    agent = Agent(cfg.agent)
+    with torch.no_grad():
+        agent.node_scorer.net[-1].weight.normal_(0, 1.0)
+    save_atomic(model_checkpoint(agent, cfg.to_json(), {"update": 0}), path)
+    return path
+
+
+def test_the_node_head_through_gymnasium_passes_check_env_and_gives_the_eval_row(tmp_path):
+    from graphsparse_cli.config import PROFILES
+    from graphsparse_cli.gym import LearnedPolicy, NodeHeadEnv
+    from graphsparse_cli.prune.learned import LearnedPruner
+
+    ckpt = _node_checkpoint(tmp_path / "nodes.pt")
+    policy = LearnedPolicy(str(ckpt))
+    assert policy.env_kwargs["action"] == "nodes"
+    made = gymnasium.make(ENV_ID, density="dense", moves=30, rules="fair", **policy.env_kwargs)
+    with warnings.catch_warnings():  # the spaces are the wrapper's: it is the env to check
+        warnings.filterwarnings("ignore", message=".*different from the unwrapped version")
+        check_env(made.env.env, skip_render_check=True)  # inside gymnasium.make's own wrappers
+    env = make_prune_env(density="dense", moves=30, rules="fair", **policy.env_kwargs)
+    assert isinstance(env, NodeHeadEnv) and env.action_space.shape == (100, 64)
+    obs, _ = env.reset(seed=2)
+    state, start, done = None, np.array([True]), False
+    while not done:
+        assert env.observation_space.contains(obs)
+        keys, state = policy.predict(obs, state, start, deterministic=True)
+        obs, _, terminated, truncated, _ = env.step(keys[0])
+        start, done = np.array([False]), terminated or truncated
+    row = run_episode(make_sim_config("dense", 30, rules=PROFILES["fair"]), LearnedPruner(ckpt), 2).row
+    assert env.unwrapped.episode.coverage * 100 == pytest.approx(row["coverage_final_pct"], abs=1e-9)
+    assert env.unwrapped.episode.tree.n_alive == row["nodes_end"] and row["nodes_pruned"] > 0
+    with pytest.raises(ValueError, match="a key per slot"):
+        env.step(np.zeros(3))

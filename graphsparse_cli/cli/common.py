@@ -56,14 +56,18 @@ def parse_pruners(text: str) -> list[str]:
 #: ``--checkpoint`` of eval, render and sweep.
 CheckpointOption = Annotated[
     Optional[Path],
-    typer.Option(help="Learned pruner weights [default: the checkpoint shipped in the package].", show_default=False),
+    typer.Option(
+        help="Learned pruner weights [default: the checkpoint shipped for the run's rules: paper, fair or clean].",
+        show_default=False,
+    ),
 ]
 
 
-def resolve_checkpoint(pruners: list[str], checkpoint: Path | None) -> tuple[str | None, Rules | None]:
+def resolve_checkpoint(pruners: list[str], checkpoint: Path | None, rules: Rules) -> tuple[str | None, Rules | None]:
     """(label, rules it was trained under) of the learned pruner's checkpoint, (None, None) when
-    it is not asked for; checked by loading it: a missing, corrupt or mismatched checkpoint is a
-    usage error."""
+    it is not asked for; without ``checkpoint``, the shipped default of the run's ``rules``
+    (:func:`~graphsparse_cli.prune.shipped.shipped_checkpoint`). Checked by loading it: a
+    missing, corrupt or mismatched checkpoint is a usage error."""
     if "learned" not in pruners:
         if checkpoint is not None:
             raise usage_error("--checkpoint applies to the learned pruner; add learned to --pruner")
@@ -71,7 +75,7 @@ def resolve_checkpoint(pruners: list[str], checkpoint: Path | None) -> tuple[str
     from graphsparse_cli.agent.checkpoint import CheckpointError, load_agent, rules_of
     from graphsparse_cli.prune.shipped import checkpoint_label, checkpoint_path
 
-    label = checkpoint_label(checkpoint)
+    label = checkpoint_label(checkpoint, rules)
     try:
         _, ckpt = load_agent(checkpoint_path(label))
     except CheckpointError as err:

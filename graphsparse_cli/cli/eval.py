@@ -67,7 +67,7 @@ def eval_command(
     require_seeds(seed, episodes)
     names = parse_pruners(pruner)
     config = build_config(density.value, moves, growth_budget, prune_frac, time_limit, build_rules(rules, set_))
-    label, trained = resolve_checkpoint(names, checkpoint)
+    label, trained = resolve_checkpoint(names, checkpoint, config.rules)
     pool, where = build_executor(executor, ray_address, workers, episodes * len(names))
     out = output_dir(out)
     warn_rules_mismatch(label, trained, [config.rules])  # after every check: bad input stays one line

@@ -43,7 +43,7 @@ def render_command(
         raise usage_error(f"--scale must be an integer in 1..8, got {scale}")
     names = parse_pruners(pruner)
     config = build_config(density.value, moves, None, prune_frac, None, build_rules(rules, set_))
-    label, _ = resolve_checkpoint(names, checkpoint)
+    label, _ = resolve_checkpoint(names, checkpoint, config.rules)
     out = output_dir(out)
     try:
         written = render_episode_files(config, names, seed, out, scale, video, label)

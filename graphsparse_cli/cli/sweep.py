@@ -25,7 +25,7 @@ from graphsparse_cli.cli.common import (
     warn_rules_mismatch,
 )
 from graphsparse_cli.experiments.sweep import GRIDS, GridError, load_grid, plan, run_sweep
-from graphsparse_cli.prune.shipped import SHIPPED_CHECKPOINT
+from graphsparse_cli.prune.shipped import shipped_checkpoint
 
 
 def sweep_command(
@@ -53,8 +53,8 @@ def sweep_command(
     except GridError as err:
         raise usage_error(str(err)) from None
     label, trained = None, None
-    if "learned" in spec.pruners and (checkpoint is not None or SHIPPED_CHECKPOINT.is_file()):
-        label, trained = resolve_checkpoint(["learned"], checkpoint)
+    if "learned" in spec.pruners and (checkpoint is not None or shipped_checkpoint(sim_rules).is_file()):
+        label, trained = resolve_checkpoint(["learned"], checkpoint, sim_rules)
     elif checkpoint is not None:
         raise usage_error(f"--checkpoint applies to the learned pruner, which grid {spec.name} does not run")
     try:

@@ -7,7 +7,8 @@ the episode seed's pruner stream: see :mod:`graphsparse_cli.agent.gmm`). Evaluat
 policy's mean action (no sampling noise), so an episode is a deterministic function of the
 world seed and the checkpoint.
 
-With no checkpoint given, the one shipped in the package is used (:mod:`.shipped`).
+With no checkpoint given, the one shipped in the package for the given rules is used (the
+``paper`` one without rules: :mod:`.shipped`).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from graphsparse_cli.agent.checkpoint import load_agent, rules_of
 from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
 from graphsparse_cli.agent.nodes import node_batch
 from graphsparse_cli.agent.policy import check_finite
+from graphsparse_cli.config import Rules
 from graphsparse_cli.prune.base import PruneView
 from graphsparse_cli.prune.gmm import GMMScores
 from graphsparse_cli.prune.node_table import by_node, node_table
@@ -31,20 +33,26 @@ class LearnedPruner(GMMScores):
     name = "learned"
 
     def __init__(
-        self, checkpoint: str | Path | None = None, device: str = "cpu", label: str | None = None, threads: int | None = 1
+        self,
+        checkpoint: str | Path | None = None,
+        device: str = "cpu",
+        label: str | None = None,
+        threads: int | None = 1,
+        rules: Rules | None = None,
     ) -> None:
-        """``label``: what rows record as the checkpoint [default: the label of ``checkpoint``];
+        """``rules``: with ``checkpoint`` None, the shipped default of these rules is loaded
+        (None: ``paper``'s). ``label``: what rows record as the checkpoint [default: the label of ``checkpoint``];
         the Ray executor loads a copy of the driver's file and keeps the driver's label.
         ``threads``: torch threads for this process (``torch.set_num_threads``, process-wide),
         1 by default: one decision of the shipped checkpoint takes about as long on one thread
         as on two when the machine is quiet (1.8 vs 1.6 ms on 2 cores) and a third as long
         beside a busy core (2.1 vs 6.2 ms; ``benchmarks/bench_decision_load.py``); in a pool
         every worker is one process on one core anyway. None leaves the process's setting."""
-        agent, ckpt = load_agent(checkpoint_path(checkpoint), device)
+        agent, ckpt = load_agent(checkpoint_path(checkpoint, rules), device)
         super().__init__(agent.cfg)
         self.agent = agent
         self.device = torch.device(device)
-        self.checkpoint = label if label is not None else checkpoint_label(checkpoint)
+        self.checkpoint = label if label is not None else checkpoint_label(checkpoint, rules)
         self.trained = ckpt["meta"]
         self.trained_rules = rules_of(ckpt)
         if threads is not None:

@@ -1,35 +1,60 @@
 """Where the learned pruner's checkpoint comes from, without importing torch.
 
-Result rows record the checkpoint as a *label*: ``shipped:<file>`` for the checkpoint shipped in
+The default checkpoint follows the run's rules (issue 18): each rule profile has the checkpoint
+trained under it (:data:`SHIPPED_BY_PROFILE`), and rules that are no profile take the one of the
+profile they are nearest to (:meth:`graphsparse_cli.config.Rules.profile`: fewest fields
+changed, ``paper`` on ties). Every checkpoint records its rules (``config.sim``), so a row of a
+checkpoint run under other rules is still flagged (``rules_mismatch``).
+
+Result rows record the checkpoint as a *label*: ``shipped:<file>`` for a checkpoint shipped in
 the package (``graphsparse_cli/checkpoints/``), otherwise the path the user gave.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from graphsparse_cli.config import Rules
 
 CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints"
-#: The default: the authors' actor trained under ``paper`` (README, "The shipped checkpoint").
+#: ``paper``'s default: the authors' actor trained under ``paper`` (README, "The shipped checkpoints").
 SHIPPED_CHECKPOINT = CHECKPOINT_DIR / "learned-dense-paper-authors-cpu.pt"
+#: ``fair``'s default: trained under ``fair`` (README, "The shipped checkpoints", says which head).
+FAIR_CHECKPOINT = CHECKPOINT_DIR / "learned-fair-cpu.pt"
 #: The previous default (v1 actor, trained under ``paper`` before the patch count and tie
 #: order existed), kept so its rows stay rerunnable.
 PAPER_V1_ACTOR_CHECKPOINT = CHECKPOINT_DIR / "learned-dense-paper-cpu.pt"
-#: The v1 checkpoint (``clean`` rules, RGB state), kept so rows of old runs stay rerunnable.
+#: The v1 checkpoint (``clean`` rules, RGB state): ``clean``'s default, the one trained under it.
 V1_CHECKPOINT = CHECKPOINT_DIR / "learned-dense-cpu.pt"
+#: The default checkpoint of each rule profile.
+SHIPPED_BY_PROFILE: dict[str, Path] = {"paper": SHIPPED_CHECKPOINT, "clean": V1_CHECKPOINT, "fair": FAIR_CHECKPOINT}
 SHIPPED_PREFIX = "shipped:"
 SHIPPED_LABEL = SHIPPED_PREFIX + SHIPPED_CHECKPOINT.name
 
 
-def checkpoint_label(path: Path | str | None) -> str:
-    """The label rows record for a ``--checkpoint`` value (None = the shipped checkpoint)."""
-    return SHIPPED_LABEL if path is None else str(path)
+def shipped_checkpoint(rules: Rules | None = None) -> Path:
+    """The default checkpoint of a run under ``rules`` (None: the ``paper`` profile's)."""
+    return SHIPPED_CHECKPOINT if rules is None else SHIPPED_BY_PROFILE[rules.profile()]
 
 
-def checkpoint_path(label: Path | str | None) -> Path:
-    """The file behind a label: None or ``shipped:<file>`` -> the packaged file."""
+def checkpoint_label(path: Path | str | None, rules: Rules | None = None) -> str:
+    """The label rows record for a ``--checkpoint`` value (None = the default of ``rules``)."""
+    return SHIPPED_PREFIX + shipped_checkpoint(rules).name if path is None else str(path)
+
+
+def checkpoint_path(label: Path | str | None, rules: Rules | None = None) -> Path:
+    """The file behind a label: ``shipped:<file>`` -> the packaged file, None -> the default
+    of ``rules``."""
     if label is None:
-        return SHIPPED_CHECKPOINT
+        return shipped_checkpoint(rules)
     text = str(label)
     if text.startswith(SHIPPED_PREFIX):
         return CHECKPOINT_DIR / text[len(SHIPPED_PREFIX) :]
     return Path(text)
+
+
+def is_shipped(label: str | None) -> bool:
+    """Whether a row's checkpoint label names a checkpoint shipped in the package."""
+    return label is not None and label.startswith(SHIPPED_PREFIX)
