@@ -221,8 +221,9 @@ def test_the_default_checkpoint_follows_the_run_s_rules(tmp_path, capsys, rules,
     it was trained."""
     profile, _, change = rules.partition("+")
     out = tmp_path / "res"
+    sets = ["--set", f"sim.{change}"] if change else []
     args = ["eval", "--out", str(out), "--episodes", "1", "--moves", "6", "--pruner", "learned", "--workers", "1",
-            "--no-progress", "--density", "dense", "--rules", profile, *(["--set", f"sim.{change}"] if change else [])]  # fmt: skip
+            "--no-progress", "--density", "dense", "--rules", profile, *sets]  # fmt: skip
     code, _, err = run(args, capsys)
     assert code == 0
     rows = pl.read_parquet(out / "episodes-*.parquet")

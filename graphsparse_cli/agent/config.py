@@ -23,7 +23,7 @@ ACTIONS = ("gmm", "nodes")
 #: The node head's table (:mod:`graphsparse_cli.prune.node_table`): the features of a node, in
 #: the order of the feature axis, and the id of an empty slot. Here, not beside the head, so
 #: that the environments (which build the table) do not import torch.
-NODE_FEATURES = ("unknown_near", "reparent_blocked", "children", "depth", "age", "robot_distance")
+NODE_FEATURES = ("unknown_near", "reparent_blocked", "children", "depth", "age", "robot_distance", "destination_order")
 EMPTY_SLOT = -1
 
 

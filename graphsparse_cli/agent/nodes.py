@@ -93,13 +93,16 @@ def plackett_luce_log_prob(scores: torch.Tensor, rank: torch.Tensor) -> torch.Te
 
 def frontier_keys(feats: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
     """The ``frontier`` pruner's choice as node-head keys [..., T, M] from the node features
-    [..., T, M, F]: minus its retention score (unknown pixels + :data:`GUARD` x the guard
-    test), 0 on empty slots. Handed to the environment they delete what the frontier pruner
-    deletes, equal keys going by the patch rule's tie order as its ties do (the imitation
-    warm start, ``run.imitate_updates``)."""
+    [..., T, M, F] (the imitation warm start, ``run.imitate_updates``): minus its retention
+    score (unknown pixels + :data:`GUARD` x the guard test; integers) plus half the node's
+    place in the explorer's destination order (< 0.5: it only orders equal scores, the
+    explorer's last try first, which is the ``persistent`` tie order), 0 on empty slots. Handed
+    to the environment they delete what the frontier pruner deletes (under ``fresh`` ties its
+    ties are random draws instead), in the order the teacher's draw is scored."""
     unknown = feats[..., NODE_FEATURES.index("unknown_near")] * UNKNOWN_BOX
     guard = feats[..., NODE_FEATURES.index("reparent_blocked")]
-    return torch.where(valid, -(unknown.round() + GUARD * guard), torch.zeros_like(unknown))
+    later = feats[..., NODE_FEATURES.index("destination_order")]
+    return torch.where(valid, -(unknown.round() + GUARD * guard) + 0.5 * later, torch.zeros_like(unknown))
 
 
 def ranks_from_keys(keys: torch.Tensor, drawn: torch.Tensor) -> torch.Tensor:

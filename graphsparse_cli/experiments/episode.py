@@ -158,7 +158,15 @@ class Episode:
         np.bitwise_and(km.flags, KNOWN_BITS, out=self._known_flags)  # no ground truth for pruners
         graph = MapGraph(self._known_flags, km.mode, t.xy, t.parent, t.first_child, t.next_sibling)
         robot = (float(self.explorer.robot[0]), float(self.explorer.robot[1]))
-        return PruneView(ids, xy, (size, size), budget, self.frame, graph, robot, t.n_total)
+        return PruneView(ids, xy, (size, size), budget, self.frame, graph, robot, t.n_total, self.destination_order)
+
+    def destination_order(self, ids: np.ndarray) -> np.ndarray:
+        """float64[n] in [0, 1): where each node of ``ids`` stands in the order the explorer tries
+        destinations (``candidate_order``, docs/rules.md §4; 0 = tried first): its hash priority
+        / 2^64, or under ``newest`` its age. The ``persistent`` tie key is this order reversed."""
+        if self.config.rules.candidate_order == "hash":
+            return rrt.hash_priorities(np.asarray(ids, dtype=np.int64), self.explorer.salt) / 2.0**64
+        return (self.tree.n_total - 1 - np.asarray(ids)) / max(self.tree.n_total - 1, 1)
 
     def prune(self, pruner: Pruner) -> tuple[int, int]:
         """The pruning half of a timestep; returns (budget, pruned)."""

@@ -68,6 +68,9 @@ class PruneView:
     graph : MapGraph | None  the known map and the tree (None in hand-made views without them)
     robot_xy : (x, y)        the robot's position in px
     n_total : int            nodes the tree has ever held (ids are 0 .. n_total - 1)
+    destination : (ids) -> float64[n] in [0, 1)   where each node stands in the explorer's
+                             destination order (0 = tried first; ``candidate_order``), None in
+                             hand-made views
     """
 
     node_ids: np.ndarray
@@ -78,6 +81,7 @@ class PruneView:
     graph: MapGraph | None = None
     robot_xy: tuple[float, float] = (0.0, 0.0)
     n_total: int = 0
+    destination: Callable[[np.ndarray], np.ndarray] | None = None
 
 
 class Pruner(ABC):

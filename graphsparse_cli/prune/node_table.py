@@ -5,7 +5,9 @@ Features, each scaled to about [0, 1]: unknown pixels in the (2 r + 1)^2 box aro
 (r = 4, the frontier pruner's count / 81); whether deleting it would re-parent a child across a
 known obstacle (the frontier pruner's guard test, 0 / 1); children (/ 8, capped at 1); depth in
 the tree (/ 100, capped); age (nodes grown since it, / nodes grown, so the newest is 0); distance
-to the robot (/ the map's diagonal). Reads the known map and the tree (``PruneView.graph``).
+to the robot (/ the map's diagonal); its place in the explorer's destination order
+(``PruneView.destination``: 0 = the explorer's first try, the node the ``persistent`` tie order
+keeps longest; 0 in views without it). Reads the known map and the tree (``PruneView.graph``).
 """
 
 from __future__ import annotations
@@ -80,6 +82,7 @@ def node_table(
             np.minimum(depth / DEPTH_SCALE, 1.0),
             (n_total - 1 - ids) / max(n_total - 1, 1),
             np.hypot(xy[:, 0] - robot_xy[0], xy[:, 1] - robot_xy[1]) / math.hypot(width, height),
+            view.destination(ids) if view.destination is not None else np.zeros(len(ids)),
         ],
         axis=1,
     )
