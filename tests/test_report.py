@@ -507,3 +507,22 @@ def test_pruned_per_budget_in_the_report(tmp_path):
     by_pruner = {line.split(" | ")[1]: line.rstrip(" |").split(" | ")[-1] for line in lines
                  if line.count("|") == 8 and line.split(" | ")[1] in ("none", "random", "learned")}  # fmt: skip
     assert by_pruner == {"none": "-", "random": "1.000", "learned": "0.889"}
+
+
+def test_fig4_takes_the_checkpoint_the_rows_rules_default_to(tmp_path):
+    """Under fair rows with the paper and the fair shipped checkpoints, Fig. 4 is the fair one's;
+    under paper rows, the paper one's."""
+    from graphsparse_cli.experiments.speedup import speedup_arm
+    from graphsparse_cli.experiments.summary import label_checkpoints
+
+    rows = []
+    for rules in ("fair", "paper"):
+        for ckpt in ("shipped:learned-dense-paper-authors-cpu.pt", "shipped:learned-fair-cpu.pt"):
+            row = episode_row("dense", 100, "learned", 0)
+            row.update(checkpoint=ckpt, rules=rules)
+            rows.append(row)
+    episodes = label_checkpoints(pl.from_dicts(rows))
+    pruners = episodes["pruner"].unique().to_list()
+    assert speedup_arm(episodes.filter(pl.col("rules") == "fair"), pruners) == "learned@learned-fair-cpu"
+    assert speedup_arm(episodes.filter(pl.col("rules") == "paper"), pruners) == "learned@learned-dense-paper-authors-cpu"
+    assert speedup_arm(episodes, pruners) is None  # two defaults in one dataset: no single arm

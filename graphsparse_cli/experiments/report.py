@@ -294,7 +294,7 @@ def check_targets(out_dir: Path, formats: tuple[str, ...] = plots.FORMATS) -> di
 def fig4_reason(episodes: pl.DataFrame, table: pl.DataFrame, pruners: list[str], arm: str | None) -> str:
     """Why Fig. 4 has nothing to show."""
     if arm is None and any(base_pruner(p) == "learned" for p in pruners):
-        return ("the dataset holds several learned checkpoints, none of them the shipped default; Fig. 4 takes "
+        return ("the dataset holds several learned checkpoints, none of them the default of its rules; Fig. 4 takes "
                 "one (report each checkpoint's rows apart)")  # fmt: skip
     if "learned" not in pruners or table.filter((pl.col("pruner") == "learned") & (pl.col("n") > 0)).height == 0:
         return "the dataset has no learned rows"

@@ -14,7 +14,7 @@ from graphsparse_cli.config import DENSITY_ORDER
 from graphsparse_cli.experiments import plots
 from graphsparse_cli.experiments.dataset import BASELINE, with_rules
 from graphsparse_cli.experiments.summary import CONFIG_KEYS, base_pruner, md_table
-from graphsparse_cli.prune.shipped import is_shipped
+from graphsparse_cli.prune.shipped import default_label
 
 
 @dataclass(frozen=True)
@@ -64,13 +64,15 @@ def speedup_grid(episodes: pl.DataFrame, pruner: str = "learned") -> SpeedupGrid
 
 def speedup_arm(episodes: pl.DataFrame, pruners: list[str]) -> str | None:
     """The learned arm Fig. 4 shows: ``learned`` when there is one checkpoint, else the arm of
-    a checkpoint shipped in the package (the default of the rows' rules,
-    :func:`~graphsparse_cli.prune.shipped.is_shipped`); None when neither or several."""
+    the checkpoint a run under the rows' rules takes by default
+    (:func:`~graphsparse_cli.prune.shipped.default_label`: under ``fair`` the fair checkpoint);
+    None when neither or several."""
     if "learned" in pruners:
         return "learned"
     arms = [p for p in pruners if base_pruner(p) == "learned"]
     rows = episodes.filter(pl.col("pruner").is_in(arms))
-    shipped = rows.filter(pl.Series([is_shipped(c) for c in rows["checkpoint"]]))["pruner"].unique()
+    defaults = [default_label(r) for r in rows["rules"].unique().to_list()]
+    shipped = rows.filter(pl.col("checkpoint").is_in(defaults))["pruner"].unique()
     return shipped[0] if len(shipped) == 1 else None
 
 

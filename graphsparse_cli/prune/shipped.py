@@ -55,6 +55,7 @@ def checkpoint_path(label: Path | str | None, rules: Rules | None = None) -> Pat
     return Path(text)
 
 
-def is_shipped(label: str | None) -> bool:
-    """Whether a row's checkpoint label names a checkpoint shipped in the package."""
-    return label is not None and label.startswith(SHIPPED_PREFIX)
+def default_label(rules_label: str) -> str:
+    """The checkpoint label a run under the rules ``rules_label`` (a row's ``rules``:
+    ``<profile>`` or ``<profile>+<changes>``) takes by default."""
+    return SHIPPED_PREFIX + SHIPPED_BY_PROFILE[rules_label.split("+")[0]].name
