@@ -337,3 +337,51 @@ def test_imitation_warm_start_fits_the_frontier_draws_then_hands_over_to_ppo(tmp
     assert after < 0.96 * before  # measured: 191.0 -> 179.0
     with pytest.raises(ValueError, match="agent.action=nodes"):
         resolve("tiny", sets=["run.imitate_updates=2"], rules="fair")
+
+
+def test_per_patch_log_probs_sum_to_the_draw_s_and_patches_without_draws_give_0():
+    torch.manual_seed(2)
+    scores = torch.randn(3, 5, 4)
+    scores[:, :, 3] = float("-inf")  # an empty slot in every patch
+    shares = torch.tensor([[2, 0, 1, 3, 0]] * 3)
+    rank = gumbel_top_k(scores, shares, torch.Generator().manual_seed(5))
+    per_patch = plackett_luce_log_prob(scores, rank, per_patch=True)
+    assert per_patch.shape == (3, 5) and (per_patch[:, [1, 4]] == 0).all() and (per_patch[:, [0, 2, 3]] < 0).all()
+    torch.testing.assert_close(per_patch.sum(-1), plackett_luce_log_prob(scores, rank))
+
+
+@pytest.mark.parametrize("ratio", ["joint", "patch"])
+def test_both_node_ratios_train_and_a_bad_one_is_refused(tmp_path, ratio):
+    from graphsparse_cli.train.config import ConfigError, resolve
+    from graphsparse_cli.train.loop import train
+
+    sets = ["agent.action=nodes", "run.timesteps=64", "run.density=moderate", "ppo.critic_only_updates=0",
+            f"ppo.node_ratio={ratio}"]  # fmt: skip
+    log = train(resolve("tiny", sets=sets, rules="fair"), tmp_path / "run", device="cpu", progress=False, processes=False).log
+    assert log.height == 2 and (log["approx_kl"].to_numpy() > 0).all() and (log["clip_frac"].to_numpy() >= 0).all()
+    with pytest.raises((ConfigError, ValueError), match="ppo.node_ratio takes one of patch, joint"):
+        resolve("tiny", sets=["ppo.node_ratio=slot"], rules="fair")
+
+
+def test_a_gmm_run_saved_before_node_ratio_resumes_and_a_node_run_must_keep_its_ratio(tmp_path):
+    import json
+
+    from graphsparse_cli.agent.checkpoint import CheckpointError
+    from graphsparse_cli.train.config import resolve
+    from graphsparse_cli.train.loop import LATEST, check_resume, train
+
+    for action in ("gmm", "nodes"):
+        sets = [f"agent.action={action}", "run.timesteps=32", "ppo.critic_only_updates=0"]
+        run = tmp_path / action
+        train(resolve("tiny", sets=sets, rules="fair"), run, device="cpu", progress=False, processes=False)
+        saved = torch.load(run / LATEST, weights_only=False)
+        config = json.loads(saved["config"])
+        del config["ppo"]["node_ratio"]  # as saved before the field existed: read as joint
+        saved["config"] = json.dumps(config)
+        torch.save(saved, run / LATEST)
+        if action == "gmm":
+            check_resume(resolve("tiny", sets=sets, rules="fair"), run)  # the field does not apply
+        else:
+            with pytest.raises(CheckpointError, match="node_ratio"):
+                check_resume(resolve("tiny", sets=sets, rules="fair"), run)
+            check_resume(resolve("tiny", sets=[*sets, "ppo.node_ratio=joint"], rules="fair"), run)

@@ -74,9 +74,10 @@ def gumbel_top_k(scores: torch.Tensor, shares: torch.Tensor, generator: torch.Ge
     return torch.where(drawn, position, torch.full_like(position, NOT_DRAWN))
 
 
-def plackett_luce_log_prob(scores: torch.Tensor, rank: torch.Tensor) -> torch.Tensor:
+def plackett_luce_log_prob(scores: torch.Tensor, rank: torch.Tensor, per_patch: bool = False) -> torch.Tensor:
     """log p of the draw ``rank`` [..., T, M] under ``scores`` [..., T, M] (-inf on empty
-    slots), summed over patches: [...]. Differentiable in ``scores``."""
+    slots), summed over patches: [...] (``per_patch``: each patch's, [..., T]; 0 where a patch
+    drew nothing). Differentiable in ``scores``."""
     big = rank.shape[-1] + 1
     # Within a patch, the slots in descending order of "how late they were drawn" (undrawn
     # first, empty slots last): the nodes still in the running at draw i are then the prefix
@@ -88,7 +89,7 @@ def plackett_luce_log_prob(scores: torch.Tensor, rank: torch.Tensor) -> torch.Te
     denominators = torch.logcumsumexp(sorted_scores, dim=-1)
     drawn = torch.gather(rank, -1, order) != NOT_DRAWN
     terms = torch.where(drawn, sorted_scores - denominators, torch.zeros_like(sorted_scores))
-    return terms.sum(dim=(-1, -2))
+    return terms.sum(dim=-1) if per_patch else terms.sum(dim=(-1, -2))
 
 
 def frontier_keys(feats: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:

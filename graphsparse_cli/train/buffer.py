@@ -61,18 +61,21 @@ class RolloutBuffer:
 class NodeRollout:
     """The node head's part of a rollout (agent.action = nodes): per sample (flat index
     ``t * envs + i``, as :meth:`RolloutBuffer.flat`) the node table's features [T, M, F], its
-    occupied slots [T, M] and the draw's ranks [T, M] (M varies from state to state)."""
+    occupied slots [T, M], the draw's ranks [T, M] (M varies from state to state) and each
+    patch's log-probability of the draw under the rollout's policy [T]."""
 
     def __init__(self, size: int) -> None:
         self.feats: list[torch.Tensor | None] = [None] * size
         self.valid: list[torch.Tensor | None] = [None] * size
         self.rank: list[torch.Tensor | None] = [None] * size
+        self.log_prob: list[torch.Tensor | None] = [None] * size
 
-    def add(self, k: int, feats: torch.Tensor, valid: torch.Tensor, rank: torch.Tensor) -> None:
-        self.feats[k], self.valid[k], self.rank[k] = feats, valid, rank
+    def add(self, k: int, feats: torch.Tensor, valid: torch.Tensor, rank: torch.Tensor, log_prob: torch.Tensor) -> None:
+        self.feats[k], self.valid[k], self.rank[k], self.log_prob[k] = feats, valid, rank, log_prob
 
-    def batch(self, idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """(feats, valid, rank) of the samples ``idx``, padded to their largest M."""
+    def batch(self, idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(feats, valid, rank, per-patch log-probability) of the samples ``idx``, padded to
+        their largest M."""
         ks = idx.tolist()
         return (pad_slots([self.feats[k] for k in ks], 0.0), pad_slots([self.valid[k] for k in ks], False),
-                pad_slots([self.rank[k] for k in ks], NOT_DRAWN))  # fmt: skip
+                pad_slots([self.rank[k] for k in ks], NOT_DRAWN), torch.stack([self.log_prob[k] for k in ks]))  # fmt: skip

@@ -34,6 +34,8 @@ from graphsparse_cli.train.reward import Reward
 
 #: ppo.reward_norm: the authors' online normalisation, or none (the rewards as they are).
 REWARD_NORMS = ("welford", "none")
+#: ppo.node_ratio: the node head's PPO ratio, of the whole draw or per patch (PPOConfig).
+NODE_RATIOS = ("patch", "joint")
 
 
 @dataclass(frozen=True)
@@ -50,6 +52,11 @@ class PPOConfig:
         default): play that many episodes first, divide every reward by the std of their
         discounted returns and fit the critic to them; runs saved before the authors' rules
         carry 15.
+    node_ratio : the node head's PPO ratio (issue 18, our rule): ``joint`` = one ratio per state,
+        of the whole draw's Plackett-Luce probability (a product over some hundred patches,
+        so a small step moves it far: 25-55 % of the samples clipped, measured); ``patch`` =
+        one ratio per patch that deletes, each clipped on its own with the state's advantage
+        (a factorised action's usual PPO). Runs saved before it existed: ``joint``.
     """
 
     learning_rate: float = 1e-4
@@ -72,8 +79,11 @@ class PPOConfig:
     warmup_value_epochs: int = 4
     critic_only_updates: int = 15
     reward_norm: str = "welford"
+    node_ratio: str = "patch"
 
     def __post_init__(self) -> None:
+        if self.node_ratio not in NODE_RATIOS:
+            raise ValueError(f"ppo.node_ratio takes one of {', '.join(NODE_RATIOS)}, got {self.node_ratio!r}")
         require_positive_fields(self, "ppo", ("update_timesteps", "epochs", "minibatches"))
         if self.learning_rate <= 0:
             raise ValueError(f"ppo.learning_rate must be > 0, got {self.learning_rate}")
@@ -129,7 +139,7 @@ class RunConfig:
 
 #: What the training fields added with the authors' actor were before they existed (runs
 #: saved then: no constant, no normalisation, no critic-only updates, the rate annealed to 0).
-BEFORE_PPO: dict[str, object] = {"lr_end_frac": 0.0, "critic_only_updates": 0, "reward_norm": "none"}
+BEFORE_PPO: dict[str, object] = {"lr_end_frac": 0.0, "critic_only_updates": 0, "reward_norm": "none", "node_ratio": "joint"}
 BEFORE_RUN: dict[str, object] = {"reward_constant": 0.0}
 
 #: World seeds: training worlds are drawn in [TRAIN_SEED_BASE, TRAIN_SEED_END), validation

@@ -295,6 +295,8 @@ def _check_resumable(saved: dict, cfg: TrainConfig, path: Path) -> None:
         b = dict(new[section])
         if section == "run":
             a.pop("timesteps"), b.pop("timesteps")
+        if section == "ppo" and new["agent"]["action"] != "nodes":  # only the node head reads it
+            a.pop("node_ratio", None), b.pop("node_ratio", None)
         if a != b:
             diff = [k for k in b if a.get(k) != b[k]]
             raise CheckpointError(
@@ -434,8 +436,10 @@ def train(
                         m_i = tables[i][0].shape[1]
                         rank = ranks_from_keys(keys[i, :, :m_i], torch.from_numpy(drawn).to(dev))
                         with torch.no_grad():
-                            buffer.log_probs[t, i] = plackett_luce_log_prob(scores[i, :, :m_i], rank)
-                        node_store.add(t * n + i, feats[i, :, :m_i].cpu(), node_valid[i, :, :m_i].cpu(), rank.cpu())
+                            patch_lp = plackett_luce_log_prob(scores[i, :, :m_i], rank, per_patch=True)
+                        buffer.log_probs[t, i] = patch_lp.sum()
+                        node_store.add(t * n + i, feats[i, :, :m_i].cpu(), node_valid[i, :, :m_i].cpu(), rank.cpu(),
+                                       patch_lp.cpu())  # fmt: skip
                         tables[i] = next_table
                 else:
                     with torch.no_grad():

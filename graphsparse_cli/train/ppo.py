@@ -8,7 +8,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from graphsparse_cli.agent.nodes import plackett_luce_log_prob
+from graphsparse_cli.agent.nodes import NOT_DRAWN, plackett_luce_log_prob
 from graphsparse_cli.agent.policy import Agent
 from graphsparse_cli.train.buffer import Batch, NodeRollout
 from graphsparse_cli.train.config import PPOConfig
@@ -35,24 +35,39 @@ def surrogate_loss(
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """(total loss, policy loss, value loss, entropy, approx KL, clip fraction) on a minibatch;
     ``critic_only``: the total loss is the value term alone (the authors' warm-up). ``nodes``:
-    the node head's (feats, valid, rank) of the minibatch: the log-probability is the draw's
-    Plackett-Luce one, and the entropy term is 0 (it has no closed form; our rule)."""
+    the node head's (feats, valid, rank, per-patch log-probability) of the minibatch: the
+    log-probability is the draw's Plackett-Luce one, the entropy term is 0 (it has no closed
+    form; our rule), and with ``cfg.node_ratio = patch`` every patch that deleted has its own
+    ratio, clipped on its own with the state's advantage (the losses, KL and clip fraction are
+    means over those patches)."""
+    counts = None  # per-sample weights of the ratio terms: None = one term per sample
     if nodes is None:
         step = agent.get_action_and_value(mb.frames, mb.memory, mb.valid, mb.actions)
-        new_log_prob, value, entropy_all = step.log_prob, step.value, step.entropy
+        new_log_prob, old_log_prob, value, entropy_all = step.log_prob, mb.log_probs, step.value, step.entropy
     else:
-        feats, node_valid, rank = nodes
+        feats, node_valid, rank, patch_lp = nodes
         scores, value, _ = agent.node_scores(mb.frames, mb.memory, mb.valid, feats, node_valid)
-        new_log_prob, entropy_all = plackett_luce_log_prob(scores, rank), torch.zeros_like(value)
-    log_ratio = new_log_prob - mb.log_probs
+        entropy_all = torch.zeros_like(value)
+        if cfg.node_ratio == "patch":
+            new_log_prob, old_log_prob = plackett_luce_log_prob(scores, rank, per_patch=True), patch_lp
+            counts = (rank != NOT_DRAWN).any(dim=-1).float()  # [B, T]: the patches that deleted
+        else:
+            new_log_prob, old_log_prob = plackett_luce_log_prob(scores, rank), mb.log_probs
+    log_ratio = new_log_prob - old_log_prob
     ratio = log_ratio.exp()
-    with torch.no_grad():
-        approx_kl = ((ratio - 1) - log_ratio).mean()
-        clip_frac = ((ratio - 1.0).abs() > cfg.clip_coef).float().mean()
     adv = mb.advantages
     if cfg.norm_adv and adv.numel() > 1:
         adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-    pg_loss = torch.max(-adv * ratio, -adv * torch.clamp(ratio, 1 - cfg.clip_coef, 1 + cfg.clip_coef)).mean()
+    if counts is not None:
+        adv = adv[:, None]
+
+    def mean(x: torch.Tensor) -> torch.Tensor:
+        return x.mean() if counts is None else (x * counts).sum() / counts.sum().clamp(min=1.0)
+
+    with torch.no_grad():
+        approx_kl = mean((ratio - 1) - log_ratio)
+        clip_frac = mean(((ratio - 1.0).abs() > cfg.clip_coef).float())
+    pg_loss = mean(torch.max(-adv * ratio, -adv * torch.clamp(ratio, 1 - cfg.clip_coef, 1 + cfg.clip_coef)))
     if cfg.clip_vloss:
         v_clipped = mb.values + torch.clamp(value - mb.values, -cfg.clip_coef, cfg.clip_coef)
         v_loss = 0.5 * torch.max((value - mb.returns) ** 2, (v_clipped - mb.returns) ** 2).mean()
@@ -118,7 +133,7 @@ def imitation_update(
         for start in range(0, size, mb_size):
             idx = order[start : start + mb_size]
             mb = Batch(*(x[idx] for x in batch))
-            feats, node_valid, rank = nodes.batch(idx)
+            feats, node_valid, rank, _ = nodes.batch(idx)
             scores, value, _ = agent.node_scores(mb.frames, mb.memory, mb.valid, feats, node_valid)
             nll = -plackett_luce_log_prob(scores, rank).mean()
             v_loss = 0.5 * ((value - mb.returns) ** 2).mean()
