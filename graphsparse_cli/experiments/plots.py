@@ -288,10 +288,15 @@ def stacked_panels(
 
 @styled
 def line_plot(series: Sequence[Series], *, title: str, x_label: str, y_label: str,
-              x_range: tuple[float, float] | None = None) -> Figure:  # fmt: skip
-    """One line plot with a legend (the training curve)."""
+              x_range: tuple[float, float] | None = None, marks: Sequence[tuple[float, str]] = ()) -> Figure:  # fmt: skip
+    """One line plot with a legend (the training curve); ``marks``: (x, label) of dashed
+    vertical lines (e.g. where imitation hands over to PPO)."""
     fig = new_figure(9.0, 5.5)
     ax = fig.add_subplot()
+    for x, label in marks:
+        ax.axvline(x, color="#888888", linestyle="--", linewidth=1.0)
+        ax.annotate(label, (x, 0.02), xycoords=("data", "axes fraction"), xytext=(4, 0), textcoords="offset points",
+                    color="#555555", fontsize=8)  # fmt: skip
     for s in series:
         ax.plot(s.x, s.y, color=rgb(s.color), linewidth=1.6, label=s.label, marker="o" if len(s.x) < 40 else None,
                 markersize=3)  # fmt: skip

@@ -257,8 +257,9 @@ def write_log(log: list[dict], run_dir: Path) -> pl.DataFrame:
     return df
 
 
-def learning_curve(df: pl.DataFrame, title: str) -> bytes:
-    """PNG bytes: recent training-episode coverage and validation coverage per timestep."""
+def learning_curve(df: pl.DataFrame, title: str, imitation_end: int = 0) -> bytes:
+    """PNG bytes: recent training-episode coverage and validation coverage per timestep;
+    ``imitation_end`` (timesteps, 0 = none) is marked where the imitation warm start ends."""
     from graphsparse_cli.experiments import plots
 
     x = df["timesteps"].to_numpy().astype(float)
@@ -269,7 +270,8 @@ def learning_curve(df: pl.DataFrame, title: str) -> bytes:
         series.append(plots.Series("held-out validation worlds (mean action)", val["timesteps"].to_numpy().astype(float),
                                    val["val_coverage_pct"].to_numpy().astype(float), plots.PALETTE[1]))  # fmt: skip
     fig = plots.line_plot(series, title=title, x_label="training timesteps", y_label="final explored area (%)",
-                          x_range=(0.0, max(float(x.max()) if len(x) else 1.0, 1.0)))  # fmt: skip
+                          x_range=(0.0, max(float(x.max()) if len(x) else 1.0, 1.0)),
+                          marks=[(float(imitation_end), "imitation ends, PPO starts")] if imitation_end else [])  # fmt: skip
     return plots.render(fig, "png")
 
 
@@ -517,7 +519,8 @@ def train(
                 scalars.flush()
                 title = (f"gsparse train: {cfg.preset} preset, {run.density.value} {run.moves} moves, "
                          f"rules {cfg.sim.label()}, seed {run.seed}")  # fmt: skip
-                _write_atomic_bytes(learning_curve(df, title), run_dir / CURVE)
+                imitation_end = run.imitate_updates * ppo.update_timesteps
+                _write_atomic_bytes(learning_curve(df, title, imitation_end), run_dir / CURVE)
         clock.close()
     finally:
         torch.set_num_threads(update_threads)
