@@ -1,0 +1,89 @@
+"""Pick a checkpoint on validation worlds only: each candidate against ``sticky`` (and ``random``,
+``frontier``), paired on the same worlds, in the cells the fair bar names.
+
+A training run keeps ``best.pt`` by its validation coverage on 24 worlds (``VALIDATION_SEED_BASE
++ i``, i < ``run.eval_episodes``), which is noisy (a paired SE of about 2.5 pp at moderate 100)
+and, being a maximum over many evaluations, biased upward. This script is the second stage: more
+validation worlds, ``VALIDATION_SEED_BASE + 1000 + i`` at moderate 100 and ``+ 2000 + i`` at
+dense 1000 (above the loop's 24, far from the reported seeds 0..n-1 and from the training
+worlds >= 2^40), under ``--rules`` (fair). The criterion, fixed before looking (our rule): the
+mean over the cells of the paired learned - sticky difference; the candidate with the largest
+wins. Every episode runs through ``gsparse eval`` (rows in ``--out``: the baselines once per cell,
+each candidate's learned rows apart; a rerun reads what is there).
+
+Run:  python benchmarks/select_checkpoint.py CKPT [CKPT ...] [--moderate 200] [--dense1000 50]
+      [--workers 2] [--out results/scratch/select]
+Last line: ``selected: <path> (mean learned - sticky <X> pp)``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # repo root
+
+import polars as pl  # noqa: E402
+
+from graphsparse_cli.train.config import VALIDATION_SEED_BASE  # noqa: E402
+
+BASELINES = ("random", "sticky", "frontier")
+
+
+def paired(rows: pl.DataFrame, a: str, b: str) -> tuple[float, float, int]:
+    """(mean, SE, n) of ``a - b`` in coverage pp, paired by seed."""
+    j = rows.filter(pl.col("pruner") == a).select("seed", pl.col("coverage_pct").alias("a")).join(
+        rows.filter(pl.col("pruner") == b).select("seed", pl.col("coverage_pct").alias("b")), on="seed"
+    )
+    d = j["a"] - j["b"]
+    n = len(d)
+    return float(d.mean()), float(d.std()) / math.sqrt(n) if n > 1 else math.nan, n
+
+
+def evaluate(pruners: list[str], ckpt: Path | None, cell: tuple, rules: str, workers: int, out: Path) -> pl.DataFrame:
+    """The rows of ``gsparse eval`` of ``pruners`` in ``cell`` (a rerun reads the rows there)."""
+    density, moves, episodes, seed = cell
+    if not out.exists():
+        cmd = ["gsparse", "eval", "--rules", rules, "--density", density, "--moves", str(moves), "--episodes", str(episodes),
+               "--seed", str(seed), "--pruner", ",".join(pruners), "--workers", str(workers), "--no-progress", "--out", str(out),
+               *(["--checkpoint", str(ckpt)] if ckpt is not None else [])]  # fmt: skip
+        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+    return pl.read_parquet(out / "episodes-*.parquet")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("checkpoints", nargs="+", type=Path)
+    ap.add_argument("--moderate", type=int, default=200, help="validation worlds at moderate 100")
+    ap.add_argument("--dense1000", type=int, default=50, help="validation worlds at dense 1000")
+    ap.add_argument("--rules", default="fair")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", type=Path, default=Path("results/scratch/select"))
+    args = ap.parse_args()
+    cells = [("moderate", 100, args.moderate, VALIDATION_SEED_BASE + 1000),
+             ("dense", 1000, args.dense1000, VALIDATION_SEED_BASE + 2000)]  # fmt: skip
+    best = None
+    for ckpt in args.checkpoints:
+        gains = []
+        for cell in cells:
+            name = f"{cell[0]}-{cell[1]}"
+            base = evaluate(list(BASELINES), None, cell, args.rules, args.workers, args.out / "baselines" / name)
+            folder = args.out / f"{ckpt.parent.name}-{ckpt.stem}" / name
+            mine = evaluate(["learned"], ckpt, cell, args.rules, args.workers, folder)
+            rows = pl.concat([base, mine], how="diagonal_relaxed")
+            line = ", ".join(f"- {b} {m:+.2f} +- {se:.2f}" for b in BASELINES for m, se, _ in [paired(rows, "learned", b)])
+            gains.append(paired(rows, "learned", "sticky")[0])
+            print(f"{ckpt}: {name} (n = {cell[2]}, seeds {cell[3]}..): learned {line} pp (SE)")
+        score = sum(gains) / len(gains)
+        print(f"{ckpt}: mean learned - sticky {score:+.2f} pp")
+        if best is None or score > best[1]:
+            best = (ckpt, score)
+    print(f"selected: {best[0]} (mean learned - sticky {best[1]:+.2f} pp)")
+
+
+if __name__ == "__main__":
+    main()
