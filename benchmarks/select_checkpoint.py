@@ -52,7 +52,10 @@ def evaluate(pruners: list[str], ckpt: Path | None, cell: tuple, rules: str, wor
                "--seed", str(seed), "--pruner", ",".join(pruners), "--workers", str(workers), "--no-progress", "--out", str(out),
                *(["--checkpoint", str(ckpt)] if ckpt is not None else [])]  # fmt: skip
         subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
-    return pl.read_parquet(out / "episodes-*.parquet")
+    rows = pl.read_parquet(out / "episodes-*.parquet")
+    if rows.height != episodes * len(pruners):  # an interrupted eval: its rows are not the cell
+        raise SystemExit(f"{out} holds {rows.height} rows, not {episodes * len(pruners)}: remove it and rerun")
+    return rows
 
 
 def main() -> None:
