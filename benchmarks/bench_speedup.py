@@ -27,6 +27,7 @@ import torch  # noqa: E402
 from graphsparse_cli.config import PROFILES, make_sim_config  # noqa: E402
 from graphsparse_cli.experiments.episode import run_episode, warm_up  # noqa: E402
 from graphsparse_cli.prune.registry import make_pruner  # noqa: E402
+from graphsparse_cli.prune.shipped import checkpoint_label  # noqa: E402
 
 
 def _configs(text: str) -> list[tuple[str, int]]:
@@ -44,7 +45,7 @@ def main() -> None:
     ap.add_argument("--configs", type=_configs, default=_configs("dense:1000,dense:2000"))
     ap.add_argument("--episodes", type=int, default=5)
     ap.add_argument("--pruners", default="none,random,learned")
-    ap.add_argument("--checkpoint", default=None, help="learned checkpoint [default: the shipped one]")
+    ap.add_argument("--checkpoint", default=None, help="learned checkpoint [default: the one shipped for --rules]")
     ap.add_argument("--rules", default="paper", choices=sorted(PROFILES))
     ap.add_argument("--seed-base", type=int, default=0)
     args = ap.parse_args()
@@ -53,7 +54,8 @@ def main() -> None:
         ap.error("--pruners must include none (the speedup's reference)")
     torch.set_num_threads(1)
     warm_up()
-    pruners = {n: make_pruner(n, args.checkpoint if n == "learned" else None) for n in names}
+    label = checkpoint_label(args.checkpoint, PROFILES[args.rules])
+    pruners = {n: make_pruner(n, label if n == "learned" else None) for n in names}
     for n in names:  # one short unmeasured episode each: every pruner's own kernels loaded too
         run_episode(make_sim_config("dense", 10, rules=args.rules), pruners[n], 0)
     print(f"rules {args.rules}; seeds {args.seed_base}..{args.seed_base + args.episodes - 1}; one core, torch threads 1")
