@@ -54,8 +54,8 @@ def main() -> None:
         ap.error("--pruners must include none (the speedup's reference)")
     torch.set_num_threads(1)
     warm_up()
-    label = checkpoint_label(args.checkpoint, PROFILES[args.rules])
-    pruners = {n: make_pruner(n, label if n == "learned" else None) for n in names}
+    learned_ckpt = checkpoint_label(args.checkpoint, PROFILES[args.rules])
+    pruners = {n: make_pruner(n, learned_ckpt if n == "learned" else None) for n in names}
     for n in names:  # one short unmeasured episode each: every pruner's own kernels loaded too
         run_episode(make_sim_config("dense", 10, rules=args.rules), pruners[n], 0)
     print(f"rules {args.rules}; seeds {args.seed_base}..{args.seed_base + args.episodes - 1}; one core, torch threads 1")
