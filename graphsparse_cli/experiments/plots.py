@@ -290,10 +290,12 @@ def stacked_panels(
 def line_plot(series: Sequence[Series], *, title: str, x_label: str, y_label: str,
               x_range: tuple[float, float] | None = None, marks: Sequence[tuple[float, str]] = ()) -> Figure:  # fmt: skip
     """One line plot with a legend (the training curve); ``marks``: (x, label) of dashed
-    vertical lines (e.g. where imitation hands over to PPO)."""
+    vertical lines (e.g. where imitation hands over to PPO), those inside ``x_range`` only."""
     fig = new_figure(9.0, 5.5)
     ax = fig.add_subplot()
     for x, label in marks:
+        if x_range is not None and not x_range[0] <= x <= x_range[1]:
+            continue  # a mark beyond the data (a run not there yet) is not drawn
         ax.axvline(x, color="#888888", linestyle="--", linewidth=1.0)
         ax.annotate(label, (x, 0.02), xycoords=("data", "axes fraction"), xytext=(4, 0), textcoords="offset points",
                     color="#555555", fontsize=8)  # fmt: skip
