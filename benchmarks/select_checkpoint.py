@@ -19,7 +19,6 @@ Last line: ``selected: <path> (mean learned - sticky <X> pp)``.
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import subprocess
 import sys
@@ -29,6 +28,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__)))) 
 
 import polars as pl  # noqa: E402
 
+from graphsparse_cli.experiments.summary import paired_difference  # noqa: E402
 from graphsparse_cli.train.config import VALIDATION_SEED_BASE  # noqa: E402
 
 BASELINES = ("random", "sticky", "frontier")
@@ -39,9 +39,7 @@ def paired(rows: pl.DataFrame, a: str, b: str) -> tuple[float, float, int]:
     j = rows.filter(pl.col("pruner") == a).select("seed", pl.col("coverage_pct").alias("a")).join(
         rows.filter(pl.col("pruner") == b).select("seed", pl.col("coverage_pct").alias("b")), on="seed"
     )
-    d = j["a"] - j["b"]
-    n = len(d)
-    return float(d.mean()), float(d.std()) / math.sqrt(n) if n > 1 else math.nan, n
+    return paired_difference(j["a"].to_list(), j["b"].to_list())
 
 
 def evaluate(pruners: list[str], ckpt: Path | None, cell: tuple, rules: str, workers: int, out: Path) -> pl.DataFrame:

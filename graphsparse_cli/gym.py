@@ -46,7 +46,7 @@ from dataclasses import replace
 import gymnasium
 import numpy as np
 
-from graphsparse_cli.agent.config import NODE_FEATURES, AgentConfig
+from graphsparse_cli.agent.config import EMPTY_SLOT, NODE_FEATURES, AgentConfig
 from graphsparse_cli.config import PROFILES, make_rules, make_sim_config, parse_sim_sets
 from graphsparse_cli.train.env import PruneEnv
 from graphsparse_cli.train.reward import Reward
@@ -85,7 +85,7 @@ class NodeHeadEnv(gymnasium.Wrapper):
         nodes = np.zeros((self.patches, self.max_slots, len(NODE_FEATURES)), dtype=np.float32)
         occupied = np.zeros((self.patches, self.max_slots), dtype=np.int8)
         nodes[:, :m] = feats[:, :m]
-        occupied[:, :m] = ids[:, :m] != -1
+        occupied[:, :m] = ids[:, :m] != EMPTY_SLOT
         return {"frame": frame, "nodes": nodes, "occupied": occupied}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):

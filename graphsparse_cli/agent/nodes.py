@@ -21,11 +21,9 @@ from torch import nn
 
 from graphsparse_cli.agent.config import EMPTY_SLOT, NODE_FEATURES
 from graphsparse_cli.prune.frontier import GUARD
-from graphsparse_cli.prune.node_table import FRONTIER_RADIUS
+from graphsparse_cli.prune.node_table import UNKNOWN_BOX
 
 NOT_DRAWN = -1
-#: The node table's scale of the unknown-pixel feature: the frontier box's (2 r + 1)^2 pixels.
-UNKNOWN_BOX = float((2 * FRONTIER_RADIUS + 1) ** 2)
 
 
 class NodeScorer(nn.Module):

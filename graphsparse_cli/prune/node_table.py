@@ -22,6 +22,8 @@ from graphsparse_cli.prune.base import PruneView, patch_of
 from graphsparse_cli.prune.frontier import NO_PARENT, reparent_blocked, unknown_near
 
 FRONTIER_RADIUS = 4
+#: The scale of the unknown-pixel feature: the pixels of the frontier pruner's box.
+UNKNOWN_BOX = (2 * FRONTIER_RADIUS + 1) ** 2
 CHILDREN_SCALE = 8.0
 DEPTH_SCALE = 100.0
 EMPTY = EMPTY_SLOT
@@ -76,7 +78,7 @@ def node_table(
     kids, depth = children_and_depth(g.parent, g.first_child, g.next_sibling, ids, np.full(g.parent.shape[0], -1, np.int64))
     feats = np.stack(
         [
-            unknown_near(g.flags, g.xy, ids, FRONTIER_RADIUS) / (2 * FRONTIER_RADIUS + 1) ** 2,
+            unknown_near(g.flags, g.xy, ids, FRONTIER_RADIUS) / UNKNOWN_BOX,
             reparent_blocked(g.parent, g.first_child, g.next_sibling, g.xy, g.flags, g.mode, ids).astype(np.float64),
             np.minimum(kids / CHILDREN_SCALE, 1.0),
             np.minimum(depth / DEPTH_SCALE, 1.0),

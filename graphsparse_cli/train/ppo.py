@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -78,6 +79,21 @@ def surrogate_loss(
     return loss, pg_loss, v_loss, entropy, approx_kl, clip_frac
 
 
+def minibatches(size: int, mb_size: int, device: torch.device) -> Iterator[torch.Tensor]:
+    """One epoch's shuffled minibatch indices over ``size`` samples (one ``randperm`` per epoch)."""
+    order = torch.randperm(size, device=device)
+    for start in range(0, size, mb_size):
+        yield order[start : start + mb_size]
+
+
+def descend(agent: Agent, optimizer: torch.optim.Optimizer, loss: torch.Tensor, max_grad_norm: float) -> None:
+    """One gradient step on ``loss``, the gradient's norm clipped to ``max_grad_norm``."""
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    nn.utils.clip_grad_norm_(agent.parameters(), max_grad_norm)
+    optimizer.step()
+
+
 def ppo_update(
     agent: Agent,
     optimizer: torch.optim.Optimizer,
@@ -96,17 +112,12 @@ def ppo_update(
     epochs = 0
     for _ in range(cfg.epochs):
         epochs += 1
-        order = torch.randperm(size, device=batch.actions.device)
         kls = []
-        for start in range(0, size, mb_size):
-            idx = order[start : start + mb_size]
+        for idx in minibatches(size, mb_size, batch.actions.device):
             mb = Batch(*(x[idx] for x in batch))
             node_mb = None if nodes is None else nodes.batch(idx)
             loss, pg, vl, ent, kl, cf = surrogate_loss(agent, mb, cfg, critic_only, node_mb)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            nn.utils.clip_grad_norm_(agent.parameters(), cfg.max_grad_norm)
-            optimizer.step()
+            descend(agent, optimizer, loss, cfg.max_grad_norm)
             sums += [float(x.detach()) for x in (pg, vl, ent, kl, cf)] + [0.0]
             kls.append(float(kl))
             count += 1
@@ -129,18 +140,13 @@ def imitation_update(
     sums = np.zeros(2)
     count = 0
     for _ in range(cfg.epochs):
-        order = torch.randperm(size, device=batch.actions.device)
-        for start in range(0, size, mb_size):
-            idx = order[start : start + mb_size]
+        for idx in minibatches(size, mb_size, batch.actions.device):
             mb = Batch(*(x[idx] for x in batch))
             feats, node_valid, rank, _ = nodes.batch(idx)
             scores, value, _ = agent.node_scores(mb.frames, mb.memory, mb.valid, feats, node_valid)
             nll = -plackett_luce_log_prob(scores, rank).mean()
             v_loss = 0.5 * ((value - mb.returns) ** 2).mean()
-            optimizer.zero_grad(set_to_none=True)
-            (nll + cfg.vf_coef * v_loss).backward()
-            nn.utils.clip_grad_norm_(agent.parameters(), cfg.max_grad_norm)
-            optimizer.step()
+            descend(agent, optimizer, nll + cfg.vf_coef * v_loss, cfg.max_grad_norm)
             sums += [float(nll.detach()), float(v_loss.detach())]
             count += 1
     m = sums / max(count, 1)
@@ -163,15 +169,10 @@ def fit_value(
     size = returns.shape[0]
     loss_sum = 0.0
     for _ in range(epochs):
-        order = torch.randperm(size, device=returns.device)
         losses = []
-        for start in range(0, size, minibatch):
-            idx = order[start : start + minibatch]
+        for idx in minibatches(size, minibatch, returns.device):
             loss = 0.5 * ((agent.get_value(frames[idx], memory[idx], valid[idx]) - returns[idx]) ** 2).mean()
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            nn.utils.clip_grad_norm_(agent.parameters(), max_grad_norm)
-            optimizer.step()
+            descend(agent, optimizer, loss, max_grad_norm)
             losses.append(float(loss.detach()))
         loss_sum = float(np.mean(losses)) if losses else 0.0
     return loss_sum
