@@ -1,5 +1,5 @@
 """Pick a checkpoint on validation worlds only: each candidate against ``sticky`` (and ``random``,
-``frontier``), paired on the same worlds, in the cells the fair bar names.
+``frontier``, ``tips``), paired on the same worlds, in the cells the fair bar names.
 
 A training run keeps ``best.pt`` by its validation coverage on 24 worlds (``VALIDATION_SEED_BASE
 + i``, i < ``run.eval_episodes``), which is noisy (a paired SE of about 2.5 pp at moderate 100)
@@ -32,6 +32,9 @@ from graphsparse_cli.experiments.summary import paired_difference  # noqa: E402
 from graphsparse_cli.train.config import VALIDATION_SEED_BASE  # noqa: E402
 
 BASELINES = ("random", "sticky", "frontier")
+#: Baselines added later (the tips pruner, issue 18): evaluated apart, so the cached rows of the
+#: first ones stay valid.
+LATER_BASELINES = ("tips",)
 
 
 def paired(rows: pl.DataFrame, a: str, b: str) -> tuple[float, float, int]:
@@ -72,11 +75,15 @@ def main() -> None:
         gains = []
         for cell in cells:
             name = f"{cell[0]}-{cell[1]}"
-            base = evaluate(list(BASELINES), None, cell, args.rules, args.workers, args.out / "baselines" / name)
+            base = pl.concat([
+                evaluate(list(BASELINES), None, cell, args.rules, args.workers, args.out / "baselines" / name),
+                evaluate(list(LATER_BASELINES), None, cell, args.rules, args.workers, args.out / "baselines-later" / name),
+            ], how="diagonal_relaxed")  # fmt: skip
             folder = args.out / f"{ckpt.parent.name}-{ckpt.stem}" / name
             mine = evaluate(["learned"], ckpt, cell, args.rules, args.workers, folder)
             rows = pl.concat([base, mine], how="diagonal_relaxed")
-            line = ", ".join(f"- {b} {m:+.2f} +- {se:.2f}" for b in BASELINES for m, se, _ in [paired(rows, "learned", b)])
+            line = ", ".join(f"- {b} {m:+.2f} +- {se:.2f}" for b in (*BASELINES, *LATER_BASELINES)
+                             for m, se, _ in [paired(rows, "learned", b)])  # fmt: skip
             gains.append(paired(rows, "learned", "sticky")[0])
             print(f"{ckpt}: {name} (n = {cell[2]}, seeds {cell[3]}..): learned {line} pp (SE)")
         score = sum(gains) / len(gains)

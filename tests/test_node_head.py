@@ -272,26 +272,27 @@ def test_training_with_the_node_head_runs_and_resumes_exactly(tmp_path, processe
     assert not torch.equal(first["node_scorer.net.0.weight"], a["node_scorer.net.0.weight"])  # the head learned
 
 
-def test_frontier_keys_make_the_env_delete_what_the_frontier_pruner_deletes():
+@pytest.mark.parametrize("teacher", ["frontier", "tips"])
+def test_teacher_keys_make_the_env_delete_what_the_teacher_pruner_deletes(teacher):
     from dataclasses import replace
 
-    from graphsparse_cli.agent.nodes import frontier_keys
+    from graphsparse_cli.agent.nodes import teacher_keys
     from graphsparse_cli.config import PROFILES, make_sim_config
     from graphsparse_cli.experiments.episode import run_episode
-    from graphsparse_cli.prune.frontier import FrontierPruner
+    from graphsparse_cli.prune.registry import make_pruner
     from graphsparse_cli.train.config import PRESETS
     from graphsparse_cli.train.env import PruneEnv
 
-    sim = make_sim_config("moderate", 30, rules=PROFILES["fair"])
+    sim = make_sim_config("moderate", 60, rules=PROFILES["fair"])
     env = PruneEnv(sim, replace(PRESETS["tiny"].agent, action="nodes"))
     for seed in (3, 4):
         env.reset(seed=seed)
         pruned = 0
         while not env.episode.done:
             ids, feats = env.node_obs
-            keys = frontier_keys(torch.from_numpy(feats), torch.from_numpy(ids != -1)).double().numpy()
+            keys = teacher_keys(teacher, torch.from_numpy(feats), torch.from_numpy(ids != -1)).double().numpy()
             pruned += env.step(keys)[4]["pruned"]
-        row = run_episode(sim, FrontierPruner(), seed).row
+        row = run_episode(sim, make_pruner(teacher), seed).row
         assert pruned == row["nodes_pruned"] > 0
         assert env.episode.coverage * 100 == pytest.approx(row["coverage_final_pct"], abs=1e-9)
         assert env.episode.tree.n_alive == row["nodes_end"]
@@ -337,6 +338,8 @@ def test_imitation_warm_start_fits_the_frontier_draws_then_hands_over_to_ppo(tmp
     assert after < 0.96 * before  # measured: 191.0 -> 179.0
     with pytest.raises(ValueError, match="agent.action=nodes"):
         resolve("tiny", sets=["run.imitate_updates=2"], rules="fair")
+    with pytest.raises(ValueError, match="run.imitate_teacher takes one of frontier, tips"):
+        resolve("tiny", sets=["agent.action=nodes", "run.imitate_teacher=sticky"], rules="fair")
 
 
 def test_per_patch_log_probs_sum_to_the_draw_s_and_patches_without_draws_give_0():

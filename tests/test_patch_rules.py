@@ -145,3 +145,28 @@ def test_the_patch_rules_do_not_act_on_none_or_the_global_random_arm(change):
             keys = ("coverage_pct", "nodes_end", "nodes_pruned", "budget_sum", "moves", "growth_attempts")
             assert [rows[0][k] for k in keys] == [rows[1][k] for k in keys]
             assert rows[0]["rules"] == "paper" and rows[1]["rules"] != "paper"
+
+
+def test_tips_keeps_the_guard_then_deletes_the_oldest_and_shallowest_first():
+    from graphsparse_cli.agent.config import NODE_FEATURES
+    from graphsparse_cli.prune.tips import tips_retention
+
+    f = np.zeros((1, 4, len(NODE_FEATURES)))
+    col = {name: i for i, name in enumerate(NODE_FEATURES)}
+    # node: 0 old and shallow, 1 old but deep, 2 the newest, 3 the oldest but guarded
+    f[0, :, col["age"]] = [0.9, 0.9, 0.0, 1.0]
+    f[0, :, col["depth"]] = [0.1, 0.8, 0.1, 0.1]
+    f[0, :, col["reparent_blocked"]] = [0, 0, 0, 1]
+    f[0, :, col["unknown_near"]] = [1.0, 0.0, 0.0, 0.0]  # the tips rule does not look at it
+    order = np.argsort(tips_retention(f)[0])  # lowest retention: deleted first
+    assert order.tolist() == [0, 1, 2, 3]
+
+
+def test_tips_under_fair_deletes_exactly_the_budget_and_the_same_seed_gives_the_same_row():
+    from graphsparse_cli.prune.tips import TipsPruner
+
+    sim = make_sim_config("moderate", 40, rules="fair")
+    row = run_episode(sim, TipsPruner(), 3).row
+    assert row["nodes_pruned"] == row["budget_sum"] > 0
+    again = run_episode(sim, TipsPruner(), 3).row
+    assert (again["coverage_pct"], again["nodes_end"]) == (row["coverage_pct"], row["nodes_end"])

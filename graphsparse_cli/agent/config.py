@@ -25,6 +25,9 @@ ACTIONS = ("gmm", "nodes")
 #: that the environments (which build the table) do not import torch.
 NODE_FEATURES = ("unknown_near", "reparent_blocked", "children", "depth", "age", "robot_distance", "destination_order")
 EMPTY_SLOT = -1
+#: The node head's imitation teachers (``run.imitate_teacher``): the zero-training rules whose
+#: choice :func:`graphsparse_cli.agent.nodes.teacher_keys` hands to the environments.
+IMITATION_TEACHERS = ("frontier", "tips")
 
 
 @dataclass(frozen=True)

@@ -19,9 +19,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from graphsparse_cli.agent.config import EMPTY_SLOT, NODE_FEATURES
+from graphsparse_cli.agent.config import EMPTY_SLOT, IMITATION_TEACHERS, NODE_FEATURES
 from graphsparse_cli.prune.frontier import GUARD
 from graphsparse_cli.prune.node_table import UNKNOWN_BOX
+from graphsparse_cli.prune.tips import tips_retention
 
 NOT_DRAWN = -1
 
@@ -102,6 +103,19 @@ def frontier_keys(feats: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
     guard = feats[..., NODE_FEATURES.index("reparent_blocked")]
     later = feats[..., NODE_FEATURES.index("destination_order")]
     return torch.where(valid, -(unknown.round() + GUARD * guard) + 0.5 * later, torch.zeros_like(unknown))
+
+
+def teacher_keys(teacher: str, feats: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    """The choice of the pruner ``teacher`` (one of
+    :data:`~graphsparse_cli.agent.config.IMITATION_TEACHERS`) as node-head keys
+    [..., T, M] (higher = deleted first), 0 on empty slots: :func:`frontier_keys`, or minus the
+    ``tips`` rule's retention (:func:`~graphsparse_cli.prune.tips.tips_retention`, in float64;
+    age makes every key distinct, so the keys delete exactly what the tips pruner deletes)."""
+    if teacher == "frontier":
+        return frontier_keys(feats, valid)
+    if teacher == "tips":
+        return torch.where(valid, -tips_retention(feats.double()), torch.zeros_like(feats[..., 0].double()))
+    raise ValueError(f"the imitation teacher takes one of {', '.join(IMITATION_TEACHERS)}, got {teacher!r}")
 
 
 def ranks_from_keys(keys: torch.Tensor, drawn: torch.Tensor) -> torch.Tensor:

@@ -12,6 +12,7 @@ from typing import Callable
 
 from graphsparse_cli.prune.base import NonePruner, Pruner, RandomPruner, StickyPruner
 from graphsparse_cli.prune.frontier import FrontierPruner
+from graphsparse_cli.prune.tips import TipsPruner
 
 #: A colour in figures, (B, G, R) as OpenCV draws.
 Color = tuple[int, int, int]
@@ -45,7 +46,8 @@ PRUNERS: dict[str, PrunerSpec] = {
     "random": PrunerSpec(lambda checkpoint=None: RandomPruner(), (14, 127, 255)),
     "sticky": PrunerSpec(lambda checkpoint=None: StickyPruner(), (189, 103, 148), ("none", "random")),
     "frontier": PrunerSpec(lambda checkpoint=None: FrontierPruner(), (44, 160, 44), ("none", "random")),
-    "learned": PrunerSpec(_learned, (180, 119, 31), ("none", "random", "sticky", "frontier")),
+    "tips": PrunerSpec(lambda checkpoint=None: TipsPruner(), (40, 39, 214), ("none", "random", "sticky")),
+    "learned": PrunerSpec(_learned, (180, 119, 31), ("none", "random", "sticky", "frontier", "tips")),
 }
 
 

@@ -28,7 +28,7 @@ import tomllib
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
-from graphsparse_cli.agent.config import AgentConfig, require_positive_fields
+from graphsparse_cli.agent.config import IMITATION_TEACHERS, AgentConfig, require_positive_fields
 from graphsparse_cli.config import PROFILES, Density, Rules, rules_from_dict
 from graphsparse_cli.train.reward import Reward
 
@@ -123,15 +123,20 @@ class RunConfig:
     eval_episodes: int = 32
     checkpoint_every: int = 1
     #: The node head's warm start (issue 18, our rule; 0 = off): the first ``imitate_updates``
-    #: updates let the ``frontier`` pruner act and fit the head to its draws (behaviour
+    #: updates let the teacher pruner (``imitate_teacher``) act and fit the head to its draws (behaviour
     #: cloning, :func:`graphsparse_cli.train.ppo.imitation_update`) and the critic to the
     #: returns of those rollouts; PPO takes over after them.
     imitate_updates: int = 0
+    #: Whose choice the warm start imitates: ``frontier`` or ``tips``
+    #: (:data:`graphsparse_cli.agent.config.IMITATION_TEACHERS`; runs saved before the field read frontier).
+    imitate_teacher: str = "frontier"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "density", Density(self.density))
         if self.imitate_updates < 0:
             raise ValueError(f"run.imitate_updates must be >= 0, got {self.imitate_updates}")
+        if self.imitate_teacher not in IMITATION_TEACHERS:
+            raise ValueError(f"run.imitate_teacher takes one of {', '.join(IMITATION_TEACHERS)}, got {self.imitate_teacher!r}")
         require_positive_fields(self, "run", ("timesteps", "moves", "envs", "eval_every", "eval_episodes", "checkpoint_every"))
         if self.seed < 0:
             raise ValueError(f"run.seed must be >= 0, got {self.seed}")

@@ -28,9 +28,9 @@ minibatch anyway, so the constant does not change the policy gradient's directio
 timesteps do not count toward ``run.timesteps``; the policy is not updated by them.
 
 The node head's imitation warm start (``run.imitate_updates``, 0 = off; issue 18, our rule):
-in the first updates the ``frontier`` pruner acts (its choice handed to the environments as
-keys, :func:`~graphsparse_cli.agent.nodes.frontier_keys`) and the update is behaviour cloning
-of its draws with the critic fitted to the rollout's returns
+in the first updates the teacher pruner acts (``run.imitate_teacher``: ``frontier`` or ``tips``;
+its choice handed to the environments as keys, :func:`~graphsparse_cli.agent.nodes.teacher_keys`)
+and the update is behaviour cloning of its draws with the critic fitted to the rollout's returns
 (:func:`~graphsparse_cli.train.ppo.imitation_update`); PPO takes over from there. These updates
 count toward ``run.timesteps`` and toward ``ppo.critic_only_updates`` (the critic learns during
 them), and validation plays the learner's own greedy draws throughout, so the curve shows how
@@ -65,7 +65,7 @@ from tqdm import tqdm
 from graphsparse_cli import __version__
 from graphsparse_cli.agent.checkpoint import CheckpointError, load_weights, model_checkpoint, read_checkpoint, save_atomic
 from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
-from graphsparse_cli.agent.nodes import frontier_keys, gumbel_keys, node_batch, plackett_luce_log_prob, ranks_from_keys
+from graphsparse_cli.agent.nodes import gumbel_keys, node_batch, plackett_luce_log_prob, ranks_from_keys, teacher_keys
 from graphsparse_cli.agent.policy import Agent, check_finite
 from graphsparse_cli.config import SimConfig, make_sim_config
 from graphsparse_cli.train.buffer import NodeRollout, RolloutBuffer
@@ -415,7 +415,7 @@ def train(
                 optimizer.param_groups[0]["lr"] = ppo.learning_rate * (1.0 - (1.0 - ppo.lr_end_frac) * state.update / n_updates)
             finished = 0
             node_store = NodeRollout(steps * n) if nodes else None
-            imitating = state.update < run.imitate_updates  # the frontier pruner acts (RunConfig)
+            imitating = state.update < run.imitate_updates  # the teacher pruner acts (RunConfig)
             for t in range(steps):
                 clock.lap("other")
                 fr = torch.from_numpy(np.stack(frames)).to(dev)
@@ -426,7 +426,7 @@ def train(
                     with torch.no_grad():
                         scores, value, entered = agent.node_scores(fr, memory, valid, feats, node_valid)
                         if imitating:
-                            keys = frontier_keys(feats, node_valid)
+                            keys = teacher_keys(run.imitate_teacher, feats, node_valid)
                         else:
                             keys = gumbel_keys(scores).masked_fill(~node_valid, 0.0)  # Gumbel-top-k
                     buffer.add(t, fr, memory, valid, torch.zeros_like(buffer.actions[t]), torch.zeros_like(value), value)
