@@ -200,6 +200,23 @@ def test_tiny_run_writes_its_files(tmp_path):
         train(TINY, tmp_path / "run", device="cpu", progress=False, processes=False)
 
 
+def test_init_from_starts_a_run_from_another_run_s_weights_and_refuses_other_agent_settings(tmp_path):
+    from graphsparse_cli.agent.checkpoint import CheckpointError
+
+    train(TINY, tmp_path / "a", device="cpu", progress=False, processes=False)
+    source = read_checkpoint(tmp_path / "a" / LATEST)["model"]
+    cfg = resolve("tiny", sets=[f"run.init_from={tmp_path / 'a' / LATEST}"])
+    train(cfg, tmp_path / "b", device="cpu", progress=False, processes=False)
+    initial = read_checkpoint(tmp_path / "b" / "initial.pt")
+    assert all(torch.equal(initial["model"][k], source[k]) for k in source)  # not a fresh init
+    assert initial["meta"]["init_from"] == str(tmp_path / "a" / LATEST) and not initial["meta"]["untrained"]
+    fresh = read_checkpoint(tmp_path / "a" / "initial.pt")["model"]
+    assert not all(torch.equal(fresh[k], source[k]) for k in source)
+    other = resolve("tiny", sets=[f"run.init_from={tmp_path / 'a' / LATEST}", "agent.action=nodes"])
+    with pytest.raises(CheckpointError, match="other agent settings"):
+        train(other, tmp_path / "c", device="cpu", progress=False, processes=False)
+
+
 @pytest.mark.parametrize("processes", [False, True])  # in process, and workers with the thread rules
 def test_killed_and_resumed_run_matches_an_uninterrupted_one(tmp_path, processes):
     cfg = resolve("tiny", sets=["run.timesteps=96"])

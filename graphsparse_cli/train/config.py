@@ -130,6 +130,11 @@ class RunConfig:
     #: Whose choice the warm start imitates: ``frontier`` or ``tips``
     #: (:data:`graphsparse_cli.agent.config.IMITATION_TEACHERS`; runs saved before the field read frontier).
     imitate_teacher: str = "frontier"
+    #: A checkpoint whose model weights start the run instead of a fresh initialisation ("" =
+    #: fresh; our rule): e.g. a clone to imitate for longer, or a run to continue under another
+    #: config. Only the weights are read (not the optimizer, the counters or the environments);
+    #: its agent settings must equal this run's. ``initial.pt`` then holds those weights.
+    init_from: str = ""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "density", Density(self.density))

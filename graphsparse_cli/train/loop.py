@@ -41,7 +41,7 @@ Validation: every ``run.eval_every`` updates the mean action (no noise) plays
 mean coverage so far is kept as ``best.pt`` (weights only).
 
 Files in the run folder: ``config.json`` (resolved config), ``initial.pt`` (the untrained
-policy's weights, written once at the start: the paper notes the untrained model already
+policy's weights, or those of ``run.init_from``, written once at the start: the paper notes the untrained model already
 explores well, and its rows go beside the trained one's), ``latest.pt``, ``best.pt``,
 ``train_log.parquet`` (one row per update), ``learning_curve.png``.
 """
@@ -63,7 +63,14 @@ import torch
 from tqdm import tqdm
 
 from graphsparse_cli import __version__
-from graphsparse_cli.agent.checkpoint import CheckpointError, load_weights, model_checkpoint, read_checkpoint, save_atomic
+from graphsparse_cli.agent.checkpoint import (
+    CheckpointError,
+    agent_config_of,
+    load_weights,
+    model_checkpoint,
+    read_checkpoint,
+    save_atomic,
+)
 from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
 from graphsparse_cli.agent.nodes import gumbel_keys, node_batch, plackett_luce_log_prob, ranks_from_keys, teacher_keys
 from graphsparse_cli.agent.policy import Agent, check_finite
@@ -307,6 +314,17 @@ def _check_resumable(saved: dict, cfg: TrainConfig, path: Path) -> None:
             )
 
 
+def _load_init(agent: Agent, path: Path, device: torch.device | str) -> None:
+    """``run.init_from``: the weights of the checkpoint at ``path`` into ``agent``, whose agent
+    settings they must have been trained with."""
+    ckpt = read_checkpoint(path, device)
+    theirs = agent_config_of(ckpt)
+    if theirs != agent.cfg:
+        diff = [k for k, v in agent.cfg.to_dict().items() if theirs.to_dict().get(k) != v]
+        raise CheckpointError(f"run.init_from {path} has other agent settings ({', '.join(diff)}); start with the same ones")
+    load_weights(agent, ckpt, path)
+
+
 def check_resume(cfg: TrainConfig, run_dir: Path, device: torch.device | str = "cpu") -> dict:
     """The run's ``latest.pt``, checked to be a training checkpoint of the same config."""
     latest = Path(run_dir) / LATEST
@@ -359,6 +377,8 @@ def train(
 
     torch.manual_seed(run.seed)
     agent = Agent(acfg).to(dev)
+    if saved is None and run.init_from:
+        _load_init(agent, Path(run.init_from), dev)
     optimizer = torch.optim.Adam(agent.parameters(), lr=ppo.learning_rate, eps=ppo.adam_eps)
     seeds = WorldSeeds(run.seed)
     state = TrainState()
@@ -396,7 +416,8 @@ def train(
             memory, valid = empty_memory(n, acfg, dev)
             state.ep_return = [0.0] * n
             state.warmed = True
-            meta = {"update": 0, "timesteps": 0, "untrained": True, "version": __version__}
+            meta = {"update": 0, "timesteps": 0, "untrained": not run.init_from, "version": __version__,
+                    **({"init_from": run.init_from} if run.init_from else {})}  # fmt: skip
             save_atomic(model_checkpoint(agent, cfg.to_json(), meta), run_dir / INITIAL)
             _save_latest(agent, optimizer, cfg, state, seeds, envs, memory, valid, dev, latest)
 
