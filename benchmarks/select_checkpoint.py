@@ -31,10 +31,9 @@ import polars as pl  # noqa: E402
 from graphsparse_cli.experiments.summary import paired_difference  # noqa: E402
 from graphsparse_cli.train.config import VALIDATION_SEED_BASE  # noqa: E402
 
-BASELINES = ("random", "sticky", "frontier")
-#: Baselines added later (the tips pruner, issue 18): evaluated apart, so the cached rows of the
-#: first ones stay valid.
-LATER_BASELINES = ("tips",)
+#: The baselines, each evaluated into its own folder (``baselines/<pruner>/<cell>``), so adding
+#: one leaves the cached rows of the others valid.
+BASELINES = ("random", "sticky", "frontier", "tips")
 
 
 def paired(rows: pl.DataFrame, a: str, b: str) -> tuple[float, float, int]:
@@ -75,15 +74,12 @@ def main() -> None:
         gains = []
         for cell in cells:
             name = f"{cell[0]}-{cell[1]}"
-            base = pl.concat([
-                evaluate(list(BASELINES), None, cell, args.rules, args.workers, args.out / "baselines" / name),
-                evaluate(list(LATER_BASELINES), None, cell, args.rules, args.workers, args.out / "baselines-later" / name),
-            ], how="diagonal_relaxed")  # fmt: skip
+            base = pl.concat([evaluate([b], None, cell, args.rules, args.workers, args.out / "baselines" / b / name)
+                              for b in BASELINES], how="diagonal_relaxed")  # fmt: skip
             folder = args.out / f"{ckpt.parent.name}-{ckpt.stem}" / name
             mine = evaluate(["learned"], ckpt, cell, args.rules, args.workers, folder)
             rows = pl.concat([base, mine], how="diagonal_relaxed")
-            line = ", ".join(f"- {b} {m:+.2f} +- {se:.2f}" for b in (*BASELINES, *LATER_BASELINES)
-                             for m, se, _ in [paired(rows, "learned", b)])  # fmt: skip
+            line = ", ".join(f"- {b} {m:+.2f} +- {se:.2f}" for b in BASELINES for m, se, _ in [paired(rows, "learned", b)])
             gains.append(paired(rows, "learned", "sticky")[0])
             print(f"{ckpt}: {name} (n = {cell[2]}, seeds {cell[3]}..): learned {line} pp (SE)")
         score = sum(gains) / len(gains)

@@ -61,6 +61,16 @@ def children_and_depth(parent, first_child, next_sibling, ids, depth):
     return kids, out
 
 
+def depth_feature(depth: np.ndarray) -> np.ndarray:
+    """The table's depth feature: depth / :data:`DEPTH_SCALE`, capped at 1."""
+    return np.minimum(depth / DEPTH_SCALE, 1.0)
+
+
+def age_feature(ids: np.ndarray, n_total: int) -> np.ndarray:
+    """The table's age feature: nodes grown since each of ``ids`` / nodes grown (0 = the newest)."""
+    return (n_total - 1 - ids) / max(n_total - 1, 1)
+
+
 def node_table(
     view: PruneView, robot_xy: tuple[float, float], patch_size: int, n_total: int
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -81,8 +91,8 @@ def node_table(
             unknown_near(g.flags, g.xy, ids, FRONTIER_RADIUS) / UNKNOWN_BOX,
             reparent_blocked(g.parent, g.first_child, g.next_sibling, g.xy, g.flags, g.mode, ids).astype(np.float64),
             np.minimum(kids / CHILDREN_SCALE, 1.0),
-            np.minimum(depth / DEPTH_SCALE, 1.0),
-            (n_total - 1 - ids) / max(n_total - 1, 1),
+            depth_feature(depth),
+            age_feature(ids, n_total),
             np.hypot(xy[:, 0] - robot_xy[0], xy[:, 1] - robot_xy[1]) / math.hypot(width, height),
             view.destination(ids) if view.destination is not None else np.zeros(len(ids)),
         ],

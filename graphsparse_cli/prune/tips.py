@@ -26,32 +26,45 @@ from __future__ import annotations
 import numpy as np
 
 from graphsparse_cli.agent.config import NODE_FEATURES
-from graphsparse_cli.config import PATCH_SIZE
 from graphsparse_cli.prune.base import Pruner, PruneView
-from graphsparse_cli.prune.frontier import GUARD
-from graphsparse_cli.prune.node_table import by_node, node_table
+from graphsparse_cli.prune.frontier import GUARD, reparent_blocked
+from graphsparse_cli.prune.node_table import age_feature, children_and_depth, depth_feature
 
 #: The weight of depth (/ 100, capped at 1) against age (in [0, 1]).
 DEPTH_WEIGHT = 1.0
 
 
-def tips_retention(feats):  # noqa: ANN001, ANN201 - numpy or torch, the same arithmetic
-    """The tips rule's retention score of node features ``[..., F]`` (numpy or torch; float64,
-    so that the guard's 1e4 does not round the age away): higher = kept."""
-    blocked = feats[..., NODE_FEATURES.index("reparent_blocked")]
-    depth = feats[..., NODE_FEATURES.index("depth")]
-    age = feats[..., NODE_FEATURES.index("age")]
+def tips_score(blocked, depth, age):  # noqa: ANN001, ANN201 - numpy or torch, the same arithmetic
+    """The tips rule's retention from its three features (float64, so that the guard's 1e4 does
+    not round the age away): higher = kept."""
     return GUARD * blocked + DEPTH_WEIGHT * depth - age
 
 
+def tips_retention(feats):  # noqa: ANN001, ANN201 - numpy or torch
+    """:func:`tips_score` of node features ``[..., F]`` laid out as :data:`NODE_FEATURES`."""
+    return tips_score(*(feats[..., NODE_FEATURES.index(name)] for name in ("reparent_blocked", "depth", "age")))
+
+
+def _as_table(x: np.ndarray) -> np.ndarray:
+    """A feature as the node table holds it (float32), back in float64."""
+    return x.astype(np.float32).astype(np.float64)
+
+
 class TipsPruner(Pruner):
-    """Keep the guard's nodes, then the young and deep ones: module docstring."""
+    """Keep the guard's nodes, then the young and deep ones: module docstring. Computes only its
+    three features (the node table's own functions and float32 rounding, so the scores equal
+    :func:`tips_retention` of the table), not the whole table."""
 
     name = "tips"
 
     def retention_scores(self, view: PruneView) -> np.ndarray:
+        g = view.graph
+        if g is None:
+            raise ValueError("the tips pruner needs the known map and the tree (PruneView.graph)")
         ids = np.asarray(view.node_ids, dtype=np.int64)
         if len(ids) == 0:
             return np.empty(0)
-        table, feats = node_table(view, view.robot_xy, PATCH_SIZE, view.n_total)
-        return by_node(ids, table, tips_retention(feats.astype(np.float64)))
+        blocked = reparent_blocked(g.parent, g.first_child, g.next_sibling, g.xy, g.flags, g.mode, ids)
+        _, depth = children_and_depth(g.parent, g.first_child, g.next_sibling, ids, np.full(g.parent.shape[0], -1, np.int64))
+        return tips_score(_as_table(blocked.astype(np.float64)), _as_table(depth_feature(depth)),
+                          _as_table(age_feature(ids, view.n_total)))  # fmt: skip

@@ -282,6 +282,11 @@ def learning_curve(df: pl.DataFrame, title: str, imitation_end: int = 0) -> byte
     return plots.render(fig, "png")
 
 
+def _differing(old: dict, new: dict) -> list[str]:
+    """The keys of ``new`` whose value ``old`` lacks or holds otherwise."""
+    return [k for k in new if old.get(k) != new[k]]
+
+
 def _check_resumable(saved: dict, cfg: TrainConfig, path: Path) -> None:
     """The saved run's config must equal ``cfg`` but for run.timesteps (which may be raised).
     A saved config is read as :meth:`TrainConfig.from_dict` reads it (fields it lacks take the
@@ -293,7 +298,7 @@ def _check_resumable(saved: dict, cfg: TrainConfig, path: Path) -> None:
         raise CheckpointError(f"checkpoint {path} has a config this version cannot read ({err})") from None
     new = cfg.to_dict()
     if old_cfg["agent"] != new["agent"]:
-        diff = [k for k in new["agent"] if old_cfg["agent"].get(k) != new["agent"][k]]
+        diff = _differing(old_cfg["agent"], new["agent"])
         hint = " (--set agent.state=rgb for a run saved before the grayscale state)" if "state" in diff else ""
         raise CheckpointError(
             f"checkpoint {path} was trained with preset {old.get('preset')!r}, whose agent differs in {', '.join(diff)}; "
@@ -307,7 +312,7 @@ def _check_resumable(saved: dict, cfg: TrainConfig, path: Path) -> None:
         if section == "ppo" and new["agent"]["action"] != "nodes":  # only the node head reads it
             a.pop("node_ratio", None), b.pop("node_ratio", None)
         if a != b:
-            diff = [k for k in b if a.get(k) != b[k]]
+            diff = _differing(a, b)
             raise CheckpointError(
                 f"checkpoint {path} was trained with other {section} settings ({', '.join(diff)}); "
                 "resume with the settings in the run's config.json"
@@ -320,7 +325,7 @@ def _load_init(agent: Agent, path: Path, device: torch.device | str) -> None:
     ckpt = read_checkpoint(path, device)
     theirs = agent_config_of(ckpt)
     if theirs != agent.cfg:
-        diff = [k for k, v in agent.cfg.to_dict().items() if theirs.to_dict().get(k) != v]
+        diff = _differing(theirs.to_dict(), agent.cfg.to_dict())
         raise CheckpointError(f"run.init_from {path} has other agent settings ({', '.join(diff)}); start with the same ones")
     load_weights(agent, ckpt, path)
 
