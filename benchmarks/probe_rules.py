@@ -1,6 +1,6 @@
 """Hand rules over the node head's own features under ``fair``, paired with sticky and random.
 
-The probe that found the ``tips`` pruner (issue 18): each rule is a retention score computed
+The probe that found the ``tips`` and ``tipsdest`` pruners (issue 18): each rule is a retention score computed
 from the node table (:mod:`graphsparse_cli.prune.node_table`, the features the node head sees:
 ``unknown_near``, ``reparent_blocked``, ``children``, ``depth``, ``age``, ``robot_distance``,
 ``destination_order``, each about [0, 1]); inside each patch's exact share the lowest scores
@@ -10,7 +10,11 @@ go (ties by the ``persistent`` order). ``GUARD`` is the frontier pruner's guard 
 World seeds 5000 .. 5000 + n - 1 (as ``bench_headroom.py``): none of the reported seeds
 0 .. n - 1, the validation worlds (2^36 + i) or the training worlds (>= 2^40). Which rule
 became ``tips`` was chosen here (our rule: the largest mean over the two bar cells of the
-paired difference to sticky), never on reported seeds.
+paired difference to sticky), never on reported seeds. ``tipsdest`` (round 5, n = 1000 at
+moderate 100 and 200 at dense 1000) by the bar's own test instead, which needs both cells: the
+largest minimum over the two cells of that difference in units of its SE (tips 2.8; depth -
+age - w x destination order: w = 0.5 3.9, w = 1 3.3; 2 depth - age - dest 3.2). ``switch<T>`` rules (frontier, then tips
+after T timesteps) test whether the episode's clock would do it.
 
 Run:  python benchmarks/probe_rules.py DENSITY MOVES EPISODES [RULE,RULE,...] [--workers 2]
 Lines: ``<density> <moves> <rule> cov <mean %> -sticky <pp>+-<SE> -random <pp>+-<SE>``.
@@ -47,6 +51,7 @@ def _f(name: str) -> Callable[[np.ndarray], np.ndarray]:
 
 
 guard, unknown, depth, age = _f("reparent_blocked"), _f("unknown_near"), _f("depth"), _f("age")
+dest = _f("destination_order")
 
 #: name -> retention score of the features [T, M, F] (higher = kept).
 RULES: dict[str, Callable[[np.ndarray], np.ndarray]] = {
@@ -71,6 +76,13 @@ RULES: dict[str, Callable[[np.ndarray], np.ndarray]] = {
     "yd_f2": lambda f: depth(f) - age(f) + 2 * unknown(f) + GUARD * guard(f),
     "yd2": lambda f: 2 * depth(f) - age(f) + GUARD * guard(f),
     "yd_h": lambda f: 0.5 * depth(f) - age(f) + GUARD * guard(f),
+    "yd_dest": lambda f: depth(f) - age(f) - dest(f) + GUARD * guard(f),
+    "yd_dest2": lambda f: depth(f) - age(f) - 2 * dest(f) + GUARD * guard(f),
+    "yd_dest05": lambda f: depth(f) - age(f) - 0.5 * dest(f) + GUARD * guard(f),  # became tipsdest
+    "yd2_dest": lambda f: 2 * depth(f) - age(f) - dest(f) + GUARD * guard(f),
+    "fd_yd": lambda f: unknown(f) + depth(f) - age(f) - dest(f) + GUARD * guard(f),
+    "f_yd_dest": lambda f: np.round(unknown(f) * 81) + 0.5 * (depth(f) - age(f) - dest(f)) + GUARD * guard(f),
+    "f_tips": lambda f: np.round(unknown(f) * 81) + depth(f) - age(f) + GUARD * guard(f),  # frontier, ties by tips
 }
 
 
@@ -85,7 +97,34 @@ class Rule(Pruner):
         return by_node(np.asarray(view.node_ids, np.int64), table, self.score(feats))
 
 
+class Switch(Pruner):
+    """``switch<T>``: the frontier pruner's scores for the first T timesteps of an episode, then
+    the tips pruner's (a clock rule: the head would need to see the timestep)."""
+
+    def __init__(self, name: str) -> None:
+        self.name, self.until = name, int(name.removeprefix("switch"))
+        self.early, self.late = make_pruner("frontier"), make_pruner("tips")
+        self.t = 0
+
+    def reset(self, seed: int) -> None:
+        self.t = 0
+        self.early.reset(seed)
+        self.late.reset(seed)
+
+    def observe(self, view: PruneView) -> None:
+        self.t += 1
+
+    def retention_scores(self, view: PruneView) -> np.ndarray:
+        return (self.early if self.t <= self.until else self.late).retention_scores(view)
+
+
+def is_switch(name: str) -> bool:
+    return name.startswith("switch") and name.removeprefix("switch").isdigit()
+
+
 def make(name: str) -> Pruner:
+    if is_switch(name):
+        return Switch(name)
     return Rule(name) if name in RULES else make_pruner(name)
 
 
@@ -105,8 +144,8 @@ def main() -> None:
     args = ap.parse_args()
     names = list(dict.fromkeys(["sticky", "random", *args.rules.split(",")]))
     accepted = [*RULES, *(p for p in PRUNERS if p != "learned")]
-    if unknown_names := [n for n in names if n not in accepted]:
-        ap.error(f"rules take a comma list of {', '.join(accepted)}, got {', '.join(unknown_names)}")
+    if unknown_names := [n for n in names if n not in accepted and not is_switch(n)]:
+        ap.error(f"rules take a comma list of {', '.join(accepted)} or switch<T>, got {', '.join(unknown_names)}")
     if args.episodes < 2 or args.moves < 1 or args.workers < 1:
         ap.error("episodes takes an integer >= 2 (for an SE), moves and --workers integers >= 1")
     seeds = range(args.seed_base, args.seed_base + args.episodes)

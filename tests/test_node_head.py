@@ -272,7 +272,7 @@ def test_training_with_the_node_head_runs_and_resumes_exactly(tmp_path, processe
     assert not torch.equal(first["node_scorer.net.0.weight"], a["node_scorer.net.0.weight"])  # the head learned
 
 
-@pytest.mark.parametrize("teacher", ["frontier", "tips"])
+@pytest.mark.parametrize("teacher", ["frontier", "tips", "tipsdest"])
 def test_teacher_keys_make_the_env_delete_what_the_teacher_pruner_deletes(teacher):
     from dataclasses import replace
 
@@ -338,7 +338,7 @@ def test_imitation_warm_start_fits_the_frontier_draws_then_hands_over_to_ppo(tmp
     assert after < 0.96 * before  # measured: 191.0 -> 179.0
     with pytest.raises(ValueError, match="agent.action=nodes"):
         resolve("tiny", sets=["run.imitate_updates=2"], rules="fair")
-    with pytest.raises(ValueError, match="run.imitate_teacher takes one of frontier, tips"):
+    with pytest.raises(ValueError, match="run.imitate_teacher takes one of frontier, tips, tipsdest"):
         resolve("tiny", sets=["agent.action=nodes", "run.imitate_teacher=sticky"], rules="fair")
 
 

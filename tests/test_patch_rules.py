@@ -162,6 +162,19 @@ def test_tips_keeps_the_guard_then_deletes_the_oldest_and_shallowest_first():
     assert order.tolist() == [0, 1, 2, 3]
 
 
+def test_tipsdest_also_deletes_the_explorer_s_last_destination_tries_first():
+    from graphsparse_cli.agent.config import NODE_FEATURES
+    from graphsparse_cli.prune.tips import DEST_WEIGHT, tips_retention
+
+    f = np.zeros((1, 3, len(NODE_FEATURES)))
+    col = {name: i for i, name in enumerate(NODE_FEATURES)}
+    # equal depth; node 0 a little older, node 1 the explorer's last try, node 2 its first
+    f[0, :, col["age"]] = [0.5, 0.4, 0.4]
+    f[0, :, col["destination_order"]] = [0.0, 0.9, 0.05]
+    assert np.argsort(tips_retention(f)[0]).tolist()[0] == 0  # tips: the oldest goes first
+    assert np.argsort(tips_retention(f, DEST_WEIGHT)[0]).tolist() == [1, 0, 2]
+
+
 def test_tips_under_fair_deletes_exactly_the_budget_and_the_same_seed_gives_the_same_row():
     from graphsparse_cli.prune.tips import TipsPruner
 

@@ -217,6 +217,19 @@ def test_init_from_starts_a_run_from_another_run_s_weights_and_refuses_other_age
         train(other, tmp_path / "c", device="cpu", progress=False, processes=False)
 
 
+def test_keep_every_keeps_the_weights_of_every_nth_update(tmp_path):
+    cfg = resolve("tiny", sets=["run.timesteps=96", "run.keep_every=2"])
+    result = train(cfg, tmp_path / "run", device="cpu", progress=False, processes=False)
+    assert result.updates == 3
+    assert sorted(p.name for p in (tmp_path / "run").glob("update*.pt")) == ["update2.pt"]
+    kept = read_checkpoint(tmp_path / "run" / "update2.pt")
+    assert kept["kind"] == "model" and kept["meta"]["update"] == 2 and kept["meta"]["timesteps"] == 64
+    final = read_checkpoint(tmp_path / "run" / LATEST)["model"]
+    assert not all(torch.equal(kept["model"][k], final[k]) for k in final)  # update 2's, not the last
+    with pytest.raises(ValueError, match="run.keep_every must be >= 0"):
+        resolve("tiny", sets=["run.keep_every=-1"])
+
+
 @pytest.mark.parametrize("processes", [False, True])  # in process, and workers with the thread rules
 def test_killed_and_resumed_run_matches_an_uninterrupted_one(tmp_path, processes):
     cfg = resolve("tiny", sets=["run.timesteps=96"])

@@ -27,7 +27,7 @@ NODE_FEATURES = ("unknown_near", "reparent_blocked", "children", "depth", "age",
 EMPTY_SLOT = -1
 #: The node head's imitation teachers (``run.imitate_teacher``): the zero-training rules whose
 #: choice :func:`graphsparse_cli.agent.nodes.teacher_keys` hands to the environments.
-IMITATION_TEACHERS = ("frontier", "tips")
+IMITATION_TEACHERS = ("frontier", "tips", "tipsdest")
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,7 @@ from torch import nn
 from graphsparse_cli.agent.config import EMPTY_SLOT, IMITATION_TEACHERS, NODE_FEATURES
 from graphsparse_cli.prune.frontier import GUARD
 from graphsparse_cli.prune.node_table import UNKNOWN_BOX
-from graphsparse_cli.prune.tips import tips_retention
+from graphsparse_cli.prune.tips import DEST_WEIGHT, tips_retention
 
 NOT_DRAWN = -1
 
@@ -109,12 +109,13 @@ def teacher_keys(teacher: str, feats: torch.Tensor, valid: torch.Tensor) -> torc
     """The choice of the pruner ``teacher`` (one of
     :data:`~graphsparse_cli.agent.config.IMITATION_TEACHERS`) as node-head keys
     [..., T, M] (higher = deleted first), 0 on empty slots: :func:`frontier_keys`, or minus the
-    ``tips`` rule's retention (:func:`~graphsparse_cli.prune.tips.tips_retention`, in float64;
-    age makes every key distinct, so the keys delete exactly what the tips pruner deletes)."""
+    ``tips`` (or ``tipsdest``) rule's retention (:func:`~graphsparse_cli.prune.tips.tips_retention`,
+    in float64; age makes every key distinct, so the keys delete exactly what that pruner deletes)."""
     if teacher == "frontier":
         return frontier_keys(feats, valid)
-    if teacher == "tips":
-        return torch.where(valid, -tips_retention(feats.double()), torch.zeros_like(feats[..., 0].double()))
+    if teacher in ("tips", "tipsdest"):
+        retention = tips_retention(feats.double(), DEST_WEIGHT if teacher == "tipsdest" else 0.0)
+        return torch.where(valid, -retention, torch.zeros_like(feats[..., 0].double()))
     raise ValueError(f"the imitation teacher takes one of {', '.join(IMITATION_TEACHERS)}, got {teacher!r}")
 
 

@@ -32,17 +32,22 @@ from graphsparse_cli.prune.node_table import age_feature, children_and_depth, de
 
 #: The weight of depth (/ 100, capped at 1) against age (in [0, 1]).
 DEPTH_WEIGHT = 1.0
+#: The ``tipsdest`` variant's weight of the node's place in the explorer's destination order
+#: (``destination_order`` in [0, 1), 0 = tried first; 0 for ``tips``).
+DEST_WEIGHT = 0.5
 
 
-def tips_score(blocked, depth, age):  # noqa: ANN001, ANN201 - numpy or torch, the same arithmetic
-    """The tips rule's retention from its three features (float64, so that the guard's 1e4 does
-    not round the age away): higher = kept."""
-    return GUARD * blocked + DEPTH_WEIGHT * depth - age
+def tips_score(blocked, depth, age, later=0.0, later_weight=0.0):  # noqa: ANN001, ANN201 - numpy or torch
+    """The tips rule's retention from its features (float64, so that the guard's 1e4 does not
+    round the age away): higher = kept. ``later`` (the destination order) counts only with a
+    ``later_weight`` (the ``tipsdest`` variant)."""
+    return GUARD * blocked + DEPTH_WEIGHT * depth - age - later_weight * later
 
 
-def tips_retention(feats):  # noqa: ANN001, ANN201 - numpy or torch
+def tips_retention(feats, later_weight=0.0):  # noqa: ANN001, ANN201 - numpy or torch
     """:func:`tips_score` of node features ``[..., F]`` laid out as :data:`NODE_FEATURES`."""
-    return tips_score(*(feats[..., NODE_FEATURES.index(name)] for name in ("reparent_blocked", "depth", "age")))
+    names = ("reparent_blocked", "depth", "age", "destination_order")
+    return tips_score(*(feats[..., NODE_FEATURES.index(name)] for name in names), later_weight=later_weight)
 
 
 def _as_table(x: np.ndarray) -> np.ndarray:
@@ -52,10 +57,13 @@ def _as_table(x: np.ndarray) -> np.ndarray:
 
 class TipsPruner(Pruner):
     """Keep the guard's nodes, then the young and deep ones: module docstring. Computes only its
-    three features (the node table's own functions and float32 rounding, so the scores equal
-    :func:`tips_retention` of the table), not the whole table."""
+    features (the node table's own functions and float32 rounding, so the scores equal
+    :func:`tips_retention` of the table), not the whole table. ``later_weight`` > 0 is the
+    ``tipsdest`` variant: the nodes the explorer would try last as destinations go first too."""
 
-    name = "tips"
+    def __init__(self, later_weight: float = 0.0) -> None:
+        self.later_weight = later_weight
+        self.name = "tipsdest" if later_weight else "tips"
 
     def retention_scores(self, view: PruneView) -> np.ndarray:
         g = view.graph
@@ -66,5 +74,8 @@ class TipsPruner(Pruner):
             return np.empty(0)
         blocked = reparent_blocked(g.parent, g.first_child, g.next_sibling, g.xy, g.flags, g.mode, ids)
         _, depth = children_and_depth(g.parent, g.first_child, g.next_sibling, ids, np.full(g.parent.shape[0], -1, np.int64))
+        later = 0.0
+        if self.later_weight:
+            later = _as_table(view.destination(ids)) if view.destination is not None else np.zeros(len(ids))
         return tips_score(_as_table(blocked.astype(np.float64)), _as_table(depth_feature(depth)),
-                          _as_table(age_feature(ids, view.n_total)))  # fmt: skip
+                          _as_table(age_feature(ids, view.n_total)), later, self.later_weight)  # fmt: skip

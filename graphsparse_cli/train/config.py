@@ -122,12 +122,16 @@ class RunConfig:
     eval_every: int = 10
     eval_episodes: int = 32
     checkpoint_every: int = 1
+    #: Every ``keep_every`` updates also keep the model weights as ``update<N>.pt`` (0 = off;
+    #: our rule): the candidates to pick from on validation worlds
+    #: (``benchmarks/select_checkpoint.py``) once the run has moved on.
+    keep_every: int = 0
     #: The node head's warm start (issue 18, our rule; 0 = off): the first ``imitate_updates``
     #: updates let the teacher pruner (``imitate_teacher``) act and fit the head to its draws (behaviour
     #: cloning, :func:`graphsparse_cli.train.ppo.imitation_update`) and the critic to the
     #: returns of those rollouts; PPO takes over after them.
     imitate_updates: int = 0
-    #: Whose choice the warm start imitates: ``frontier`` or ``tips``
+    #: Whose choice the warm start imitates: ``frontier``, ``tips`` or ``tipsdest``
     #: (:data:`graphsparse_cli.agent.config.IMITATION_TEACHERS`; runs saved before the field read frontier).
     imitate_teacher: str = "frontier"
     #: A checkpoint whose model weights start the run instead of a fresh initialisation ("" =
@@ -138,6 +142,8 @@ class RunConfig:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "density", Density(self.density))
+        if self.keep_every < 0:
+            raise ValueError(f"run.keep_every must be >= 0 (0 = off), got {self.keep_every}")
         if self.imitate_updates < 0:
             raise ValueError(f"run.imitate_updates must be >= 0, got {self.imitate_updates}")
         if self.imitate_teacher not in IMITATION_TEACHERS:

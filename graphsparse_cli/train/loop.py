@@ -28,7 +28,7 @@ minibatch anyway, so the constant does not change the policy gradient's directio
 timesteps do not count toward ``run.timesteps``; the policy is not updated by them.
 
 The node head's imitation warm start (``run.imitate_updates``, 0 = off; issue 18, our rule):
-in the first updates the teacher pruner acts (``run.imitate_teacher``: ``frontier`` or ``tips``;
+in the first updates the teacher pruner acts (``run.imitate_teacher``: ``frontier``, ``tips`` or ``tipsdest``;
 its choice handed to the environments as keys, :func:`~graphsparse_cli.agent.nodes.teacher_keys`)
 and the update is behaviour cloning of its draws with the critic fitted to the rollout's returns
 (:func:`~graphsparse_cli.train.ppo.imitation_update`); PPO takes over from there. These updates
@@ -547,6 +547,10 @@ def train(
                          f"rules {cfg.sim.label()}, seed {run.seed}")  # fmt: skip
                 imitation_end = run.imitate_updates * ppo.update_timesteps
                 _write_atomic_bytes(learning_curve(df, title, imitation_end), run_dir / CURVE)
+            if run.keep_every and state.update % run.keep_every == 0:
+                meta = {"update": state.update, "timesteps": state.timesteps, "init_from": run.init_from,
+                        "version": __version__}  # fmt: skip
+                save_atomic(model_checkpoint(agent, cfg.to_json(), meta), run_dir / f"update{state.update}.pt")
         clock.close()
     finally:
         torch.set_num_threads(update_threads)
