@@ -22,7 +22,7 @@ from torch import nn
 from graphsparse_cli.agent.config import EMPTY_SLOT, IMITATION_TEACHERS, NODE_FEATURES
 from graphsparse_cli.prune.frontier import GUARD
 from graphsparse_cli.prune.node_table import UNKNOWN_BOX
-from graphsparse_cli.prune.tips import DEST_WEIGHT, tips_retention
+from graphsparse_cli.prune.tips import LATER_WEIGHTS, tips_retention
 
 NOT_DRAWN = -1
 
@@ -113,8 +113,8 @@ def teacher_keys(teacher: str, feats: torch.Tensor, valid: torch.Tensor) -> torc
     in float64; age makes every key distinct, so the keys delete exactly what that pruner deletes)."""
     if teacher == "frontier":
         return frontier_keys(feats, valid)
-    if teacher in ("tips", "tipsdest"):
-        retention = tips_retention(feats.double(), DEST_WEIGHT if teacher == "tipsdest" else 0.0)
+    if teacher in LATER_WEIGHTS:
+        retention = tips_retention(feats.double(), LATER_WEIGHTS[teacher])
         return torch.where(valid, -retention, torch.zeros_like(feats[..., 0].double()))
     raise ValueError(f"the imitation teacher takes one of {', '.join(IMITATION_TEACHERS)}, got {teacher!r}")
 

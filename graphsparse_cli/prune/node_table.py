@@ -32,7 +32,7 @@ EMPTY = EMPTY_SLOT
 @njit(cache=True)
 def children_and_depth(parent, first_child, next_sibling, ids, depth):
     """(children float64[n], depth float64[n]) of ``ids``; ``depth`` (int64[cap], scratch by node
-    id, -1 = unknown) memoises the walks up, so the work is bounded by the tree size."""
+    id, reset here to -1 = unknown, so any buffer will do) memoises the walks up, so the work is bounded by the tree size."""
     depth[:] = -1
     n = ids.shape[0]
     kids = np.zeros(n)
@@ -85,7 +85,7 @@ def node_table(
     ids = np.asarray(view.node_ids, dtype=np.int64)
     xy = np.asarray(view.node_xy, dtype=np.float64)
     patch = patch_of(xy, patch_size, per_row)
-    kids, depth = children_and_depth(g.parent, g.first_child, g.next_sibling, ids, np.full(g.parent.shape[0], -1, np.int64))
+    kids, depth = children_and_depth(g.parent, g.first_child, g.next_sibling, ids, np.empty(g.parent.shape[0], np.int64))
     feats = np.stack(
         [
             unknown_near(g.flags, g.xy, ids, FRONTIER_RADIUS) / UNKNOWN_BOX,

@@ -12,7 +12,7 @@ from typing import Callable
 
 from graphsparse_cli.prune.base import NonePruner, Pruner, RandomPruner, StickyPruner
 from graphsparse_cli.prune.frontier import FrontierPruner
-from graphsparse_cli.prune.tips import DEST_WEIGHT, TipsPruner
+from graphsparse_cli.prune.tips import TipsPruner
 
 #: A colour in figures, (B, G, R) as OpenCV draws.
 Color = tuple[int, int, int]
@@ -47,7 +47,7 @@ PRUNERS: dict[str, PrunerSpec] = {
     "sticky": PrunerSpec(lambda checkpoint=None: StickyPruner(), (189, 103, 148), ("none", "random")),
     "frontier": PrunerSpec(lambda checkpoint=None: FrontierPruner(), (44, 160, 44), ("none", "random")),
     "tips": PrunerSpec(lambda checkpoint=None: TipsPruner(), (40, 39, 214), ("none", "random", "sticky")),
-    "tipsdest": PrunerSpec(lambda checkpoint=None: TipsPruner(DEST_WEIGHT), (207, 190, 23), ("none", "random", "sticky", "tips")),
+    "tipsdest": PrunerSpec(lambda checkpoint=None: TipsPruner("tipsdest"), (207, 190, 23), ("none", "random", "sticky", "tips")),
     "learned": PrunerSpec(_learned, (180, 119, 31), ("none", "random", "sticky", "frontier", "tips", "tipsdest")),
 }
 

@@ -35,6 +35,8 @@ DEPTH_WEIGHT = 1.0
 #: The ``tipsdest`` variant's weight of the node's place in the explorer's destination order
 #: (``destination_order`` in [0, 1), 0 = tried first; 0 for ``tips``).
 DEST_WEIGHT = 0.5
+#: The tips rules by pruner (and imitation teacher) name: the weight of the destination order.
+LATER_WEIGHTS = {"tips": 0.0, "tipsdest": DEST_WEIGHT}
 
 
 def tips_score(blocked, depth, age, later=0.0, later_weight=0.0):  # noqa: ANN001, ANN201 - numpy or torch
@@ -58,12 +60,12 @@ def _as_table(x: np.ndarray) -> np.ndarray:
 class TipsPruner(Pruner):
     """Keep the guard's nodes, then the young and deep ones: module docstring. Computes only its
     features (the node table's own functions and float32 rounding, so the scores equal
-    :func:`tips_retention` of the table), not the whole table. ``later_weight`` > 0 is the
-    ``tipsdest`` variant: the nodes the explorer would try last as destinations go first too."""
+    :func:`tips_retention` of the table), not the whole table. ``name`` is one of
+    :data:`LATER_WEIGHTS`: ``tipsdest`` also deletes first the nodes the explorer would try last
+    as destinations."""
 
-    def __init__(self, later_weight: float = 0.0) -> None:
-        self.later_weight = later_weight
-        self.name = "tipsdest" if later_weight else "tips"
+    def __init__(self, name: str = "tips") -> None:
+        self.name, self.later_weight = name, LATER_WEIGHTS[name]
 
     def retention_scores(self, view: PruneView) -> np.ndarray:
         g = view.graph
@@ -73,9 +75,9 @@ class TipsPruner(Pruner):
         if len(ids) == 0:
             return np.empty(0)
         blocked = reparent_blocked(g.parent, g.first_child, g.next_sibling, g.xy, g.flags, g.mode, ids)
-        _, depth = children_and_depth(g.parent, g.first_child, g.next_sibling, ids, np.full(g.parent.shape[0], -1, np.int64))
+        _, depth = children_and_depth(g.parent, g.first_child, g.next_sibling, ids, np.empty(g.parent.shape[0], np.int64))
         later = 0.0
         if self.later_weight:
             later = _as_table(view.destination(ids)) if view.destination is not None else np.zeros(len(ids))
-        return tips_score(_as_table(blocked.astype(np.float64)), _as_table(depth_feature(depth)),
+        return tips_score(blocked.astype(np.float64), _as_table(depth_feature(depth)),
                           _as_table(age_feature(ids, view.n_total)), later, self.later_weight)  # fmt: skip
