@@ -13,15 +13,14 @@ the colon), so the id is registered when this module is imported; the ``module:i
 does that by itself.
 
 Keyword arguments: ``density`` (sparse, moderate, dense, open), ``moves`` (lambda, docs/rules.md §5),
-``rules`` (profile name, default ``paper``), ``sets`` (``["sim.FIELD=VALUE", ...]``), ``state``
-(``gray`` or ``rgb``), ``components`` (K), ``actor`` (``authors`` or ``v1``: the action's
-parameterisation, docs/rules.md §6), ``prune_frac`` and the reward's ``gain_coef``,
-``lambda_a``, ``lambda_b``, ``reward_constant``.
+``rules`` (profile name, default ``paper``), ``sets`` (``["sim.FIELD=VALUE", ...]``),
+``components`` (K), ``action`` (the head: ``gmm`` or ``nodes``), ``max_slots`` (the node head's),
+``prune_frac`` and the reward's ``gain_coef``, ``lambda_a``, ``lambda_b``, ``reward_constant``.
 
-The action space is a finite Box (:func:`graphsparse_cli.agent.gmm.action_bounds`): under the
-authors' actor an action holds squashed values (means and weights near [0, 1], log-stds in
-[-4, -0.5]) and the Box is those ranges widened by 1 on each side; an action outside it is
-clipped. Stable-Baselines3 takes it as it is (README, "Gymnasium")::
+The GMM head's action space is a finite Box (:func:`graphsparse_cli.agent.gmm.action_bounds`):
+an action holds squashed values (means and weights near [0, 1], log-stds in [-4, -0.5]) and
+the Box is those ranges widened by 1 on each side; an action outside it is clipped.
+Stable-Baselines3 takes it as it is (README, "Gymnasium")::
 
     from stable_baselines3 import PPO
     PPO("CnnPolicy", gymnasium.make("graphsparse/Prune-v0", moves=100)).learn(384)
@@ -29,10 +28,10 @@ clipped. Stable-Baselines3 takes it as it is (README, "Gymnasium")::
 The episode ends (``terminated``) by docs/rules.md §5; Gymnasium's ``max_episode_steps`` is not
 set, since the budget ends every episode.
 
-The node head (``action="nodes"``, issue 18): the same MDP with fixed shapes
+The node head (``action="nodes"``): the same MDP with fixed shapes
 (:class:`NodeHeadEnv`, our rule). The observation is a Dict: ``frame`` (the state image),
 ``nodes`` (float32[T, max_slots, F]: each patch's prunable nodes in ascending id with the
-features of :data:`~graphsparse_cli.agent.config.NODE_FEATURES`, zeros after them) and
+features of :data:`~graphsparse_cli.prune.node_table.NODE_FEATURES`, zeros after them) and
 ``occupied`` (int8[T, max_slots]: 1 where a slot holds a node); the action is a deletion key
 per slot (float32[T, max_slots] in [-KEY_BOUND, KEY_BOUND]): each patch deletes its share of
 largest keys. A patch holding more than ``max_slots`` (64) nodes shows its first 64; the rest
@@ -46,8 +45,9 @@ from dataclasses import replace
 import gymnasium
 import numpy as np
 
-from graphsparse_cli.agent.config import EMPTY_SLOT, NODE_FEATURES, AgentConfig
+from graphsparse_cli.agent.config import AgentConfig
 from graphsparse_cli.config import PROFILES, make_rules, make_sim_config, parse_sim_sets
+from graphsparse_cli.prune.node_table import EMPTY_SLOT, NODE_FEATURES
 from graphsparse_cli.train.env import PruneEnv
 from graphsparse_cli.train.reward import Reward
 
@@ -62,13 +62,13 @@ class NodeHeadEnv(gymnasium.Wrapper):
     docstring): the node table padded or cut to ``max_slots`` slots per patch."""
 
     def __init__(self, env: PruneEnv, max_slots: int = MAX_SLOTS) -> None:
-        if not env.nodes:
-            raise ValueError("NodeHeadEnv wraps a PruneEnv built with agent.action=nodes")
+        if env.head.action_box() is not None:
+            raise ValueError(f"NodeHeadEnv wraps a PruneEnv of the node head, not of the {env.head.name} head")
         if max_slots < 1:
             raise ValueError(f"max_slots must be a positive integer, got {max_slots}")
         super().__init__(env)
         size = env.sim.world.size
-        self.patches = (size // env.patch_size) ** 2
+        self.patches = (size // env.head.cfg.patch_size) ** 2
         self.max_slots = max_slots
         shape = (self.patches, max_slots)
         frame = gymnasium.spaces.Box(0, 255, env._frame.shape, np.uint8)
@@ -80,7 +80,7 @@ class NodeHeadEnv(gymnasium.Wrapper):
         self.action_space = gymnasium.spaces.Box(-KEY_BOUND, KEY_BOUND, shape, np.float32)
 
     def _observation(self, frame: np.ndarray) -> dict[str, np.ndarray]:
-        ids, feats = self.env.unwrapped.node_obs
+        ids, feats = self.env.unwrapped.extra
         m = min(ids.shape[1], self.max_slots)
         nodes = np.zeros((self.patches, self.max_slots, len(NODE_FEATURES)), dtype=np.float32)
         occupied = np.zeros((self.patches, self.max_slots), dtype=np.int8)
@@ -88,12 +88,20 @@ class NodeHeadEnv(gymnasium.Wrapper):
         occupied[:, :m] = ids[:, :m] != EMPTY_SLOT
         return {"frame": frame, "nodes": nodes, "occupied": occupied}
 
+    @staticmethod
+    def policy_inputs(observation: dict, batch: int) -> tuple[np.ndarray, np.ndarray]:
+        """The node head's network inputs (feats float32[B, T, S, F], occupied bool[B, T, S]) of
+        one or a batch of observations."""
+        feats = np.asarray(observation["nodes"], dtype=np.float32)
+        feats = feats.reshape(batch, *feats.shape[-3:])
+        return feats, np.asarray(observation["occupied"]).reshape(feats.shape[:3]) != 0
+
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         frame, info = self.env.reset(seed=seed, options=options)
         return self._observation(frame), info
 
     def step(self, action: np.ndarray):
-        ids = self.env.unwrapped.node_obs[0]
+        ids = self.env.unwrapped.extra[0]
         action = np.asarray(action, dtype=np.float64)
         if action.shape != self.action_space.shape:
             raise ValueError(f"the node head's action is a key per slot of shape {self.action_space.shape}, got {action.shape}")
@@ -109,9 +117,7 @@ def make_prune_env(
     moves: int = 100,
     rules: str = "paper",
     sets: list[str] | None = None,
-    state: str = "gray",
     components: int = 32,
-    actor: str = "authors",
     prune_frac: float = 0.96,
     gain_coef: float = Reward.gain_coef,
     lambda_a: float = Reward.lambda_a,
@@ -121,35 +127,33 @@ def make_prune_env(
     action: str = "gmm",
     max_slots: int = MAX_SLOTS,
 ) -> PruneEnv | NodeHeadEnv:
-    """The pruning environment for one config (``action="nodes"``: the node head's,
-    :class:`NodeHeadEnv`); bad values raise ValueError naming what is accepted."""
+    """The pruning environment for one config (a head without a fixed action shape, the node
+    head, gets :class:`NodeHeadEnv`); bad values raise ValueError naming what is accepted."""
     if render_mode is not None:
         raise ValueError(f"Prune-v0 renders nothing itself (the observation is the frame); got render_mode={render_mode!r}")
     sim_rules = make_rules(rules, parse_sim_sets(sets or []))
     sim = make_sim_config(density, moves, prune_frac=prune_frac, rules=sim_rules)
-    agent = replace(AgentConfig(), state=state, components=components, actor=actor, action=action)
+    agent = replace(AgentConfig(), components=components, action=action)
     env = PruneEnv(sim, agent, Reward(gain_coef, lambda_a, lambda_b, reward_constant))
-    return NodeHeadEnv(env, max_slots) if agent.action == "nodes" else env
+    return env if env.head.action_box() is not None else NodeHeadEnv(env, max_slots)
 
 
 class LearnedPolicy:
     """A trained checkpoint as a policy for other libraries' loops: ``predict(obs, state,
     episode_start, deterministic)`` as Stable-Baselines3 calls it (``evaluate_policy``), batched
     over environments, the GTrXL memory carried in ``state`` and emptied where ``episode_start``.
-    ``deterministic=True`` is the mean action, as ``gsparse eval`` takes it. Loads torch.
-    A node-head checkpoint reads :class:`NodeHeadEnv`'s Dict observations and gives its keys
-    (deterministic: the scores, the greedy draw; else Gumbel-perturbed scores, a
-    Plackett-Luce draw). ``rules``: without ``checkpoint``, the shipped default of that
-    profile."""
+    ``deterministic=True`` is the greedy decision, as ``gsparse eval`` takes it; otherwise a
+    draw from the policy. A node-head checkpoint reads :class:`NodeHeadEnv`'s Dict
+    observations and gives its keys. Loads torch. ``rules``: without ``checkpoint``, the
+    shipped default of that profile."""
 
     def __init__(self, checkpoint: str | None = None, rules: str = "paper") -> None:
         import torch  # here, not at module level: registering the env needs no torch
 
         from graphsparse_cli.agent.checkpoint import load_agent
-        from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
-        from graphsparse_cli.prune.shipped import checkpoint_path
+        from graphsparse_cli.agent.shipped import checkpoint_path
 
-        self._torch, self._empty_memory, self._roll_memory = torch, empty_memory, roll_memory
+        self._torch = torch
         if rules not in PROFILES:
             raise ValueError(f"rules takes a profile name: {', '.join(PROFILES)}; got {rules!r}")
         self.agent, _ = load_agent(checkpoint_path(checkpoint, PROFILES[rules]))
@@ -158,45 +162,34 @@ class LearnedPolicy:
     @property
     def env_kwargs(self) -> dict:
         """What ``make_prune_env`` needs to match this policy's state and action."""
-        return {"state": self.cfg.state, "components": self.cfg.components, "actor": self.cfg.actor, "action": self.cfg.action}
+        return {"components": self.cfg.components, "action": self.cfg.action}
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
+        from graphsparse_cli.agent.heads.base import GREEDY, SAMPLE
+
         torch = self._torch
-        nodes = self.cfg.action == "nodes"
-        frames = torch.from_numpy(np.ascontiguousarray(observation["frame"] if nodes else observation))
+        keyed = isinstance(observation, dict)  # NodeHeadEnv's observation
+        frames = torch.from_numpy(np.ascontiguousarray(observation["frame"] if keyed else observation))
         if frames.dim() == 3:
             frames = frames.unsqueeze(0)
         n = frames.shape[0]
-        memory, valid = state if state is not None else self._empty_memory(n, self.cfg)
+        memory, valid = state if state is not None else empty_memory(n, self.cfg)
         if episode_start is not None:
             fresh = torch.as_tensor(np.asarray(episode_start, dtype=bool).reshape(n))
             memory, valid = memory.clone(), valid.clone()
             memory[fresh], valid[fresh] = 0.0, False
+        inputs = None
+        if keyed:
+            feats, occupied = NodeHeadEnv.policy_inputs(observation, n)
+            inputs = (torch.from_numpy(feats), torch.from_numpy(occupied))
         with torch.inference_mode():
-            if nodes:
-                return self._node_keys(observation, frames, memory, valid, deterministic)
-            if deterministic:
-                action, entered = self.agent.act(frames, memory, valid)
-            else:
-                step = self.agent.get_action_and_value(frames, memory, valid)
-                action, entered = step.action, step.entered
-        memory, valid = self._roll_memory(memory, valid, entered)
+            decision = self.agent.head.decide(self.agent, frames, memory, valid, inputs, GREEDY if deterministic else SAMPLE)
+        action = decision.action
+        if keyed:
+            action = action.masked_fill(~inputs[1], 0.0).clamp(-KEY_BOUND, KEY_BOUND)
+        memory, valid = roll_memory(memory, valid, decision.entered)
         return action.numpy().astype(np.float32), (memory, valid)
-
-    def _node_keys(self, observation, frames, memory, valid, deterministic: bool):
-        """The node head's keys for one or a batch of :class:`NodeHeadEnv` observations."""
-        from graphsparse_cli.agent.nodes import gumbel_keys
-
-        torch = self._torch
-        n = frames.shape[0]
-        feats = np.asarray(observation["nodes"], dtype=np.float32)
-        feats = torch.from_numpy(feats.reshape(n, *feats.shape[-3:]))
-        occupied = torch.from_numpy(np.asarray(observation["occupied"]).reshape(feats.shape[:3]) != 0)
-        scores, _, entered = self.agent.node_scores(frames, memory, valid, feats, occupied)
-        keys = scores if deterministic else gumbel_keys(scores)
-        keys = keys.masked_fill(~occupied, 0.0).clamp(-KEY_BOUND, KEY_BOUND)
-        memory, valid = self._roll_memory(memory, valid, entered)
-        return keys.numpy().astype(np.float32), (memory, valid)
 
 
 def register() -> None:

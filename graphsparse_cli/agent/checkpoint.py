@@ -20,7 +20,7 @@ from pathlib import Path
 
 import torch
 
-from graphsparse_cli.agent.config import AgentConfig
+from graphsparse_cli.agent.config import AgentConfig, RetiredAgentError
 from graphsparse_cli.agent.policy import Agent
 from graphsparse_cli.config import PROFILES, Rules, rules_from_dict
 
@@ -69,6 +69,8 @@ def read_checkpoint(path: Path, map_location: str | torch.device = "cpu") -> dic
         ckpt["meta"] = json.loads(ckpt["meta"])
         AgentConfig.from_dict(ckpt["config"]["agent"])
         rules_of(ckpt)
+    except RetiredAgentError as err:
+        raise CheckpointError(f"checkpoint {path} holds {err}") from None
     except (KeyError, TypeError, ValueError) as err:
         raise CheckpointError(f"checkpoint {path} has a broken config ({err})") from None
     return ckpt

@@ -1,14 +1,14 @@
 """The action as a Gaussian mixture over the map (paper Methodology, "Action"; docs/rules.md §6).
 
-Two parameterisations (``AgentConfig.actor``); both lay an action out per component as
-``[mu_x, mu_y, s_x, s_y, w]`` (5 K values) over the normalised map ``[0, 1]^2``.
+An action lays out per component ``[mu_x, mu_y, s_x, s_y, w]`` (5 K values) over the normalised
+map ``[0, 1]^2``, in the parameterisation of the authors' later revision (pysparse/py/gmm.py and
+ppo.py of c7232a2). The actor's raw output ``r`` is squashed first, :func:`squash` (in
+:mod:`graphsparse_cli.agent.policy`): mean ``sigmoid(r_mu)``, log-std ``3.5 sigmoid(r_s) - 4``
+(std 0.018 .. 0.61 of the map), weight ``sigmoid(r_w + 2)``; the policy noise is added to these
+*squashed* values, and the action is the noisy squashed vector. A component with
+``w < lambda_w`` is off: its mixture logit is -1e10 (weight exactly 0 after the softmax) and its
+log-std 13; the mixture weights are ``softmax(w)`` over the components on.
 
-**authors** (the default; the authors' later revision, pysparse/py/gmm.py and ppo.py of c7232a2).
-The actor's raw output ``r`` is squashed first, :func:`squash`: mean ``sigmoid(r_mu)``, log-std
-``3.5 sigmoid(r_s) - 4`` (std 0.018 .. 0.61 of the map), weight ``sigmoid(r_w + 2)``; the policy
-noise is added to these *squashed* values, and the action is the noisy squashed vector. A
-component with ``w < lambda_w`` is off: its mixture logit is -1e10 (weight exactly 0 after the
-softmax) and its log-std 13; the mixture weights are ``softmax(w)`` over the components on.
 A node's score is ``exp(log_prob)`` of the mixture in float32 (:func:`authors_scores`): far from
 every active component it underflows to exactly 0.0, and with every component off all nodes
 score the same, so the patch rule's tie order decides (docs/rules.md §5): the untrained
@@ -19,27 +19,6 @@ with 10 % jitter, written through the inverse of the log-std squash (our reading
 the authors' code writes log(std) into the raw bias, which the squash maps to a std of 0.032),
 weights ``log(1/32)``, so ``w = sigmoid(log(1/32) + 2) = 0.19``: all off, and the noise (std
 e^-1 = 0.37) switches about 20 % of the components on in a sampled action.
-
-**v1** (this project's first actor; checkpoints saved before ``actor`` existed). The action is
-the raw vector; it becomes a GMM by
-
-- mean ``mu = sigmoid(a_mu)``;
-- std ``sigma = sigma_min + (sigma_max - sigma_min) * sigmoid(a_sigma)`` per axis (diagonal);
-- mixing weight ``w = sigmoid(a_w)``. Components with ``w < lambda_w`` are *deactivated*:
-  std ``DEACTIVATED_SIGMA`` (variance 10^10 map areas) and mixing coefficient
-  ``DEACTIVATED_PI``; the active ones share ``1 - K_off * DEACTIVATED_PI`` in proportion to
-  their ``w``.
-
-A node's retention score is the mixture density at its normalised coordinates ``(x, y) / size``,
-compared at float32 resolution (the network's precision), equal scores ordered uniformly at
-random (our rule; see :func:`retention_scores`). A deactivated component is flat to far below
-float32 resolution, so wherever no active component reaches (beyond roughly 10 of its stds) all
-nodes tie and are pruned uniformly at random: the policy chooses, region by region, between
-learned and random pruning -- the mechanism of the paper's Appendix B (GMM expressivity). With
-every component off the learned pruner *is* the random pruner. Ordering by a smooth density
-where nothing is active would instead prune one side of every patch, and that measured 41 % vs
-random's 54 % coverage on dense 100-move worlds (seeds 5000-5039), far below what a policy
-starts from if it starts from random.
 """
 
 from __future__ import annotations
@@ -48,14 +27,8 @@ import math
 
 import numpy as np
 
-DEACTIVATED_SIGMA = 1e5
-DEACTIVATED_PI = 1e-9
 #: Offset of a packed component: mean x, mean y, std x, std y, weight.
 MU, SIGMA, WEIGHT = slice(0, 2), slice(2, 4), 4
-
-
-def _sigmoid(x: np.ndarray) -> np.ndarray:
-    return 0.5 * (1.0 + np.tanh(0.5 * x))
 
 
 def require_finite(action: np.ndarray) -> np.ndarray:
@@ -66,78 +39,6 @@ def require_finite(action: np.ndarray) -> np.ndarray:
         raise ValueError("the actor produced non-finite GMM parameters (NaN or inf); the checkpoint or its inputs are broken")
     return a
 
-
-def decode(action: np.ndarray, threshold: float, sigma_min: float, sigma_max: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """float[5K] raw action -> (pi float64[K], mu float64[K, 2], sigma float64[K, 2]).
-
-    Raises ValueError on a non-finite action, so a broken policy stops instead of pruning at
-    random."""
-    a = require_finite(action)
-    if a.ndim != 1 or a.shape[0] % 5:
-        raise ValueError(f"a GMM action has 5 values per component, got shape {a.shape}")
-    p = a.reshape(-1, 5)
-    mu = _sigmoid(p[:, MU])
-    sigma = sigma_min + (sigma_max - sigma_min) * _sigmoid(p[:, SIGMA])
-    w = _sigmoid(p[:, WEIGHT])
-    active = w >= threshold
-    pi = np.full(len(w), DEACTIVATED_PI)
-    if active.any():
-        pi[active] = (1.0 - DEACTIVATED_PI * (~active).sum()) * w[active] / w[active].sum()
-    sigma[~active] = DEACTIVATED_SIGMA
-    return pi, mu, sigma
-
-
-def density(points: np.ndarray, pi: np.ndarray, mu: np.ndarray, sigma: np.ndarray) -> np.ndarray:
-    """float64[n]: mixture density at ``points`` float[n, 2] (normalised coordinates)."""
-    d = (points[:, None, :] - mu[None, :, :]) / sigma[None, :, :]  # [n, K, 2]
-    norm = pi / (2.0 * np.pi * sigma[:, 0] * sigma[:, 1])  # [K]
-    return np.exp(-0.5 * (d * d).sum(axis=2)) @ norm
-
-
-def retention_scores(
-    action: np.ndarray,
-    node_xy: np.ndarray,
-    map_size: float,
-    threshold: float,
-    sigma_min: float,
-    sigma_max: float,
-    rng: np.random.Generator,
-) -> np.ndarray:
-    """float64[n]: retention score of each node (px coordinates float[n, 2]) under the GMM of
-    ``action``.
-
-    The density is rounded to float32 and then moved up by less than half a float32 step, by a
-    uniform draw from ``rng``: nodes with different float32 densities keep their order, nodes
-    with equal ones are ordered at random (instead of by age, the patch rule's default)."""
-    pi, mu, sigma = decode(action, threshold, sigma_min, sigma_max)
-    d = density(np.asarray(node_xy, dtype=np.float64) / map_size, pi, mu, sigma).astype(np.float32)
-    step = np.spacing(d).astype(np.float64)  # float32 ulp at each score
-    return d.astype(np.float64) + 0.49 * step * rng.random(d.shape[0])
-
-
-def initial_action_bias(components: int, threshold: float) -> np.ndarray:
-    """float32[5K]: the raw action the untrained actor centres on (our rule).
-
-    Means on a lattice covering the map (cell centres of the smallest square grid with >= K
-    cells), stds 0.033 of the map, weights sigmoid(-1) = 0.27 < lambda_w: every component
-    starts *off*, so the untrained policy prunes like random, and the policy's noise (std
-    exp(-0.5) = 0.61 on the raw weight) switches a component on in ~5 % of decisions, exploring
-    where learned pruning beats random. The small std keeps such a trial local: an active
-    component orders nodes out to ~12 stds (where it falls below float32 resolution of the
-    deactivated floor); at std 0.1 that is the whole map, and five random components on cost
-    5.8 pp of coverage against random, at std 0.033 1.7 pp (dense 100, seeds 5000-5019)."""
-    side = int(np.ceil(np.sqrt(components)))
-    cells = (np.arange(side) + 0.5) / side
-    gx, gy = np.meshgrid(cells, cells)
-    mu = np.stack([gx.ravel(), gy.ravel()], axis=1)[:components]
-    bias = np.zeros((components, 5), dtype=np.float64)
-    bias[:, MU] = np.log(mu / (1.0 - mu))
-    bias[:, SIGMA] = -3.0  # sigmoid(-3) = 0.047 of the std range: std 0.033, about a third of a patch
-    bias[:, WEIGHT] = np.log(threshold / (1.0 - threshold)) - 1.0
-    return bias.ravel().astype(np.float32)
-
-
-# ------------------------------------------------------------------------- the authors' actor
 
 #: log-std = LOG_STD_LOW + LOG_STD_SPAN * sigmoid(r_s): [-4, -0.5].
 LOG_STD_LOW, LOG_STD_SPAN = -4.0, 3.5
@@ -150,8 +51,6 @@ STD_CELLS, STD_JITTER, MEAN_JITTER = 1.5, 0.1, 0.3
 #: The finite action space of the authors' actor (:func:`action_bounds`): the squashed ranges
 #: widened by this much on each side (3 noise stds at e^-1); a sampled value outside is clipped.
 BOUND_MARGIN = 1.0
-#: v1's raw actions are bounded to +- this (sigmoid(10) = 0.99995: the whole squashed range).
-V1_BOUND = 10.0
 
 
 def _grid(components: int) -> tuple[int, int]:
@@ -204,12 +103,10 @@ def authors_scores(action: np.ndarray, node_xy: np.ndarray, map_size: float, thr
     return np.exp(log_p.astype(np.float32)).astype(np.float64)
 
 
-def action_bounds(actor: str, components: int) -> tuple[np.ndarray, np.ndarray]:
-    """(low, high) float32[5K] of the finite action space: the authors' squashed ranges (means
-    and weights [0, 1], log-std [-4, -0.5]) widened by :data:`BOUND_MARGIN`; v1's raw values
-    within +- :data:`V1_BOUND`. Actions outside are clipped (the Gymnasium environment)."""
-    if actor == "v1":
-        return (np.full(5 * components, -V1_BOUND, np.float32), np.full(5 * components, V1_BOUND, np.float32))
+def action_bounds(components: int) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) float32[5K] of the finite action space: the squashed ranges (means and
+    weights [0, 1], log-std [-4, -0.5]) widened by :data:`BOUND_MARGIN`. Actions outside are
+    clipped (the Gymnasium environment)."""
     low = np.array([0.0, 0.0, LOG_STD_LOW, LOG_STD_LOW, 0.0]) - BOUND_MARGIN
     high = np.array([1.0, 1.0, LOG_STD_LOW + LOG_STD_SPAN, LOG_STD_LOW + LOG_STD_SPAN, 1.0]) + BOUND_MARGIN
     return np.tile(low, components).astype(np.float32), np.tile(high, components).astype(np.float32)

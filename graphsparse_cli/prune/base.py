@@ -14,7 +14,7 @@ decided here, identically for all pruners:
   arm) deletes ``floor(pf * n_p)`` with ``pf = lambda_f * g / n_alive`` in float32 (``n_alive``
   counts every alive node) and drops the remainders, so fewer than ``B`` go;
 - inside a patch the lowest-score nodes go; equal scores go in the order of a *tie key*
-  (lowest first: the rule ``tie_order``, :mod:`graphsparse_cli.experiments.episode` computes
+  (lowest first: the rule ``tie_order``, :mod:`graphsparse_cli.episode` computes
   it), then oldest (lowest id) first.
 """
 

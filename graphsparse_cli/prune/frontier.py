@@ -31,11 +31,16 @@ import numpy as np
 from numba import njit
 
 from graphsparse_cli.prune.base import Pruner, PruneView
-from graphsparse_cli.sim.knownmap import FREE_SEEN, OBSTACLE_KNOWN, corridor_blocked, pixel_of
+from graphsparse_cli.sim.collision import corridor_blocked
+from graphsparse_cli.sim.geometry import pixel_of
+from graphsparse_cli.sim.knownmap import FREE_SEEN, OBSTACLE_KNOWN
 
 #: Added to the score of a node whose deletion would re-parent a child across a known obstacle:
 #: above any frontier count ((2 r + 1)^2 <= 81 for r = 4).
 GUARD = 1.0e4
+#: The half-width r of the box whose unknown pixels a node's score counts (px). Not the
+#: explorer's frontier radius (docs/rules.md §4), which decides what a frontier node is.
+UNKNOWN_RADIUS = 4
 KNOWN = FREE_SEEN | OBSTACLE_KNOWN
 NO_PARENT = -1
 
@@ -105,7 +110,7 @@ class FrontierPruner(Pruner):
 
     name = "frontier"
 
-    def __init__(self, radius: int = 4, ancestors: bool = False, guard: bool = True) -> None:
+    def __init__(self, radius: int = UNKNOWN_RADIUS, ancestors: bool = False, guard: bool = True) -> None:
         if radius < 1:
             raise ValueError(f"frontier radius must be >= 1 px, got {radius}")
         self.radius = radius

@@ -1,5 +1,5 @@
 """The per-node head's view of a state (issue 18, branch): every prunable node grouped by patch,
-with the features of :data:`graphsparse_cli.agent.config.NODE_FEATURES`, as ``[T, M]`` blocks.
+with the features of :data:`NODE_FEATURES`, as ``[T, M]`` blocks.
 
 Features, each scaled to about [0, 1]: unknown pixels in the (2 r + 1)^2 box around the node
 (r = 4, the frontier pruner's count / 81); whether deleting it would re-parent a child across a
@@ -17,16 +17,17 @@ import math
 import numpy as np
 from numba import njit
 
-from graphsparse_cli.agent.config import EMPTY_SLOT, NODE_FEATURES
 from graphsparse_cli.prune.base import PruneView, patch_of
-from graphsparse_cli.prune.frontier import NO_PARENT, reparent_blocked, unknown_near
+from graphsparse_cli.prune.frontier import NO_PARENT, UNKNOWN_RADIUS, reparent_blocked, unknown_near
 
-FRONTIER_RADIUS = 4
+#: The features of a node, in the order of the table's feature axis.
+NODE_FEATURES = ("unknown_near", "reparent_blocked", "children", "depth", "age", "robot_distance", "destination_order")
+#: The id in an empty slot of the table.
+EMPTY_SLOT = -1
 #: The scale of the unknown-pixel feature: the pixels of the frontier pruner's box.
-UNKNOWN_BOX = (2 * FRONTIER_RADIUS + 1) ** 2
+UNKNOWN_BOX = (2 * UNKNOWN_RADIUS + 1) ** 2
 CHILDREN_SCALE = 8.0
 DEPTH_SCALE = 100.0
-EMPTY = EMPTY_SLOT
 
 
 @njit(cache=True)
@@ -75,7 +76,7 @@ def node_table(
     view: PruneView, robot_xy: tuple[float, float], patch_size: int, n_total: int
 ) -> tuple[np.ndarray, np.ndarray]:
     """(ids int64[T, M], feats float32[T, M, F]) of the view's prunable nodes: patch t's nodes
-    in ascending id in row t (:func:`~graphsparse_cli.prune.base.patch_of`), :data:`EMPTY` after
+    in ascending id in row t (:func:`~graphsparse_cli.prune.base.patch_of`), :data:`EMPTY_SLOT` after
     them; M is the largest patch's count (at least 1)."""
     g = view.graph
     if g is None:
@@ -88,7 +89,7 @@ def node_table(
     kids, depth = children_and_depth(g.parent, g.first_child, g.next_sibling, ids, np.empty(g.parent.shape[0], np.int64))
     feats = np.stack(
         [
-            unknown_near(g.flags, g.xy, ids, FRONTIER_RADIUS) / UNKNOWN_BOX,
+            unknown_near(g.flags, g.xy, ids, UNKNOWN_RADIUS) / UNKNOWN_BOX,
             reparent_blocked(g.parent, g.first_child, g.next_sibling, g.xy, g.flags, g.mode, ids).astype(np.float64),
             np.minimum(kids / CHILDREN_SCALE, 1.0),
             depth_feature(depth),
@@ -104,7 +105,7 @@ def node_table(
     order = np.lexsort((ids, patch))  # by patch, then id
     start = np.concatenate([[0], np.cumsum(counts)[:-1]])
     slot = np.arange(len(ids)) - start[patch[order]]
-    table = np.full((patches, m), EMPTY, dtype=np.int64)
+    table = np.full((patches, m), EMPTY_SLOT, dtype=np.int64)
     out = np.zeros((patches, m, len(NODE_FEATURES)), dtype=np.float32)
     table[patch[order], slot] = ids[order]
     out[patch[order], slot] = feats[order]
@@ -114,7 +115,7 @@ def node_table(
 def by_node(node_ids: np.ndarray, table: np.ndarray, values: np.ndarray) -> np.ndarray:
     """float64[n]: the value of each node of ``node_ids`` (ascending, as a view's) from
     ``values`` [T, M], laid out as the node table ``table`` [T, M]."""
-    where = table != EMPTY
+    where = table != EMPTY_SLOT
     out = np.empty(len(node_ids))
     out[np.searchsorted(node_ids, table[where])] = values[where]
     return out

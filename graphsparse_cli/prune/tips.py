@@ -18,17 +18,16 @@ it is still growing toward the frontier stay. Without the guard the rule is far 
 
 Age is unique per node, so there are no ties and the ``tie_order`` rule does not act. The same
 formula, on the same features (float32, as the node table holds them, then float64), is the node head's imitation teacher ``tips``
-(:func:`graphsparse_cli.agent.nodes.teacher_keys`), so its clone can reproduce it exactly.
+(:func:`graphsparse_cli.train.imitation.teacher_keys`), so its clone can reproduce it exactly.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from graphsparse_cli.agent.config import NODE_FEATURES
 from graphsparse_cli.prune.base import Pruner, PruneView
 from graphsparse_cli.prune.frontier import GUARD, reparent_blocked
-from graphsparse_cli.prune.node_table import age_feature, children_and_depth, depth_feature
+from graphsparse_cli.prune.node_table import NODE_FEATURES, age_feature, children_and_depth, depth_feature
 
 #: The weight of depth (/ 100, capped at 1) against age (in [0, 1]).
 DEPTH_WEIGHT = 1.0

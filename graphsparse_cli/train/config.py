@@ -28,9 +28,13 @@ import tomllib
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
-from graphsparse_cli.agent.config import IMITATION_TEACHERS, AgentConfig, require_positive_fields
+from graphsparse_cli.agent.config import AgentConfig, require_positive_fields
 from graphsparse_cli.config import PROFILES, Density, Rules, rules_from_dict
 from graphsparse_cli.train.reward import Reward
+
+#: The node head's imitation teachers (``run.imitate_teacher``): the zero-training rules whose
+#: choice :func:`graphsparse_cli.train.imitation.teacher_keys` hands to the environments.
+IMITATION_TEACHERS = ("frontier", "tips", "tipsdest")
 
 #: ppo.reward_norm: the authors' online normalisation, or none (the rewards as they are).
 REWARD_NORMS = ("welford", "none")
@@ -132,7 +136,7 @@ class RunConfig:
     #: returns of those rollouts; PPO takes over after them.
     imitate_updates: int = 0
     #: Whose choice the warm start imitates: ``frontier``, ``tips`` or ``tipsdest``
-    #: (:data:`graphsparse_cli.agent.config.IMITATION_TEACHERS`; runs saved before the field read frontier).
+    #: (:data:`IMITATION_TEACHERS`; runs saved before the field read frontier).
     imitate_teacher: str = "frontier"
     #: A checkpoint whose model weights start the run instead of a fresh initialisation ("" =
     #: fresh; our rule): e.g. a clone to imitate for longer, or a run to continue under another

@@ -2,9 +2,10 @@
 
 ``reset(seed=s) -> (frame, info)`` starts an episode on world ``s`` (the world ``gsparse eval``
 runs as episode ``s - seed``; without a seed, a training world is drawn from the env's own
-generator); ``step(action) -> (frame, reward, terminated, truncated, info)`` clips the GMM action
-(float[5K], in the actor's parameterisation) into the action space, prunes with the patch-wise
-rule, runs the explorer to the next timestep and returns the reward (docs/rules.md §6)::
+generator); ``step(action) -> (frame, reward, terminated, truncated, info)`` hands the action to
+the agent's action head (:mod:`graphsparse_cli.agent.heads`: the GMM head clips its float[5K]
+into the action space, the node head takes a key per node-table slot), prunes with the
+patch-wise rule, runs the explorer to the next timestep and returns the reward (docs/rules.md §6)::
 
     R_t = gain_coef * gain - lambda_A * N_a + c         (+ lambda_B * (e^C - 1) at the end)
 
@@ -17,10 +18,10 @@ the task; only the opt-in wall-clock limit (``time_limit_s``) ends an episode as
 ``growth_attempts`` (episode total), ``end_reason``, ``world``.
 
 With the optional ``[gym]`` extra installed, :class:`PruneEnv` *is* a ``gymnasium.Env`` (its
-base class), with ``observation_space`` a uint8 Box of the state image (H, W, channels of the
-agent's ``state``) and ``action_space`` a finite float32 Box of the GMM parameter vector
-(:func:`graphsparse_cli.agent.gmm.action_bounds`: the authors' squashed ranges widened by 1,
-so Stable-Baselines3 and its ``check_env`` accept it; an action outside is clipped);
+base class); under a head with a fixed action shape (the GMM head) ``observation_space`` is a
+uint8 Box of the state image (H, W, 1) and ``action_space`` the head's finite float32 Box
+(:func:`graphsparse_cli.agent.gmm.action_bounds`: the squashed ranges widened by 1, so
+Stable-Baselines3 and its ``check_env`` accept it; an action outside is clipped);
 ``gymnasium.make("graphsparse/Prune-v0", ...)`` builds it (:mod:`graphsparse_cli.gym`). Without
 the extra it is the same class on ``object``; ``gsparse train`` steps it either way.
 
@@ -39,12 +40,9 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from graphsparse_cli.agent.config import AgentConfig
-from graphsparse_cli.agent.gmm import action_bounds, require_finite
+from graphsparse_cli.agent.heads import make_head
 from graphsparse_cli.config import SimConfig
-from graphsparse_cli.experiments.episode import END_TIME, Episode
-from graphsparse_cli.prune.base import Pruner, PruneView
-from graphsparse_cli.prune.gmm import GMMScores
-from graphsparse_cli.prune.node_table import EMPTY, by_node, node_table
+from graphsparse_cli.episode import END_TIME, Episode
 from graphsparse_cli.train.config import TRAIN_SEED_BASE, TRAIN_SEED_END
 from graphsparse_cli.train.reward import Reward
 from graphsparse_cli.workers import single_threaded_children
@@ -56,7 +54,7 @@ except ImportError:  # pragma: no cover - exercised by installs without the extr
     gymnasium = None
     spaces = None
 
-__all__ = ["GMMScores", "PruneEnv", "StepInfo", "VecEnv"]
+__all__ = ["PruneEnv", "StepInfo", "VecEnv"]
 
 #: Worlds of unseeded resets: the training range (``train.config.TRAIN_SEED_BASE`` and up).
 UNSEEDED_WORLDS = (TRAIN_SEED_BASE, TRAIN_SEED_END)
@@ -78,24 +76,9 @@ class StepInfo:
     coverage: float  # fraction, after the step
     done: bool
     end_reason: str | None
-    #: The node head's (slots this step's prune deleted, node table of the next decision), so
-    #: that the trainer needs no second round trip per step; None under the GMM head.
-    nodes: tuple | None = None
-
-
-class KeyScores(Pruner):
-    """The node head's action as a pruner: ``keys`` [T, M] over the node table ``ids`` [T, M];
-    a node's retention score is minus its key, so the patch rule deletes each patch's largest
-    keys within its share: for Gumbel-perturbed scores, a Plackett-Luce draw."""
-
-    name = "learned"
-
-    def __init__(self) -> None:
-        self.ids = np.full((1, 1), EMPTY, dtype=np.int64)
-        self.keys = np.zeros((1, 1))
-
-    def retention_scores(self, view: PruneView) -> np.ndarray:
-        return by_node(view.node_ids, self.ids, -self.keys)
+    #: The head's (feedback on this step's action, extra observation of the next decision), so
+    #: that the trainer needs no second round trip per step (:mod:`graphsparse_cli.agent.heads`).
+    head: tuple | None = None
 
 
 class PruneEnv(gymnasium.Env if gymnasium is not None else object):
@@ -108,24 +91,21 @@ class PruneEnv(gymnasium.Env if gymnasium is not None else object):
             raise ValueError(f"agent.image_size {agent.image_size} must equal the world size {sim.world.size}")
         self.sim = sim
         self.reward = reward
-        self.nodes = agent.action == "nodes"
-        self.patch_size = agent.patch_size
-        self.scorer = KeyScores() if self.nodes else GMMScores(agent)
-        #: With the node head: the node table of the next decision, (ids int64[T, M], feats
-        #: float32[T, M, F]) (:func:`~graphsparse_cli.prune.node_table.node_table`); the action
-        #: is then a key per slot, float[T, M].
-        self.node_obs: tuple[np.ndarray, np.ndarray] | None = None
+        self.head = make_head(agent)
+        self.scorer = self.head.scorer()
+        #: The head's extra observation of the next decision (the node head's node table, None
+        #: under the GMM head: :meth:`~graphsparse_cli.agent.heads.base.ActionHead.observe`).
+        self.extra = None
+        #: The head's feedback on the last step's action (:meth:`~graphsparse_cli.agent.heads.base.ActionHead.feedback`).
+        self.feedback = None
         self.episode: Episode | None = None
-        self.state = agent.state
         self._frame = np.zeros((sim.world.size, sim.world.size, agent.channels), dtype=np.uint8)
         self._worlds = np.random.default_rng()
         self.times = EnvTimes()
-        #: The finite action space (low, high): an action is clipped into it (docs/rules.md §6).
-        self.bounds = action_bounds(agent.actor, agent.components)
-        self.drawn = np.zeros((1, 1), dtype=bool)
-        if spaces is not None and not self.nodes:  # the node head's action has no fixed shape
+        box = self.head.action_box()
+        if spaces is not None and box is not None:  # a head whose action shape varies has no Box (gym.NodeHeadEnv)
             self.observation_space = spaces.Box(0, 255, self._frame.shape, np.uint8)
-            self.action_space = spaces.Box(*self.bounds, (agent.action_dim,), np.float32)
+            self.action_space = spaces.Box(*box, box[0].shape, np.float32)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         """Start an episode on world ``seed`` (None: a training world from the env's generator,
@@ -143,12 +123,12 @@ class PruneEnv(gymnasium.Env if gymnasium is not None else object):
         return self._observe(t0), self._info(0)
 
     def _observe(self, t0: float) -> np.ndarray:
-        """The state image of the episode now; the time since ``t0`` was simulation."""
-        if self.nodes and not self.episode.done:
-            view = self.episode.decision_view()
-            self.node_obs = node_table(view, view.robot_xy, self.patch_size, view.n_total)
+        """The state image of the episode now (and the head's extra observation); the time
+        since ``t0`` was simulation."""
+        if self.head.observes and not self.episode.done:
+            self.extra = self.head.observe(self.episode.decision_view())
         t1 = time.perf_counter()
-        frame = self.episode.frame(self._frame, self.state).copy()
+        frame = self.episode.frame(self._frame, "gray").copy()
         self.times.sim += t1 - t0
         self.times.render += time.perf_counter() - t1
         return frame
@@ -158,17 +138,10 @@ class PruneEnv(gymnasium.Env if gymnasium is not None else object):
         if ep is None or ep.done:
             raise RuntimeError("reset() before step(): the episode has ended")
         t0 = time.perf_counter()
-        if self.nodes:
-            ids = self.node_obs[0]
-            keys = np.asarray(action, dtype=np.float64)
-            if keys.shape != ids.shape:
-                raise ValueError(f"the node head's action is a key per slot of shape {ids.shape}, got {keys.shape}")
-            self.scorer.ids, self.scorer.keys = ids, require_finite(np.where(ids != EMPTY, keys, 0.0))
-        else:
-            self.scorer.action = np.clip(require_finite(np.asarray(action, dtype=np.float64)), *self.bounds)
+        extra = self.extra
+        self.scorer.set_action(action, extra)
         _, pruned = ep.prune(self.scorer)
-        if self.nodes:  # the slots whose node this prune deleted (invalidation comes after)
-            self.drawn = (ids != EMPTY) & (ep.tree.alive[np.maximum(ids, 0)] == 0)
+        self.feedback = self.head.feedback(ep.tree.alive, extra)
         info = ep.advance()
         reward = self.reward(info.gain, info.mean_attempts, ep.done, ep.coverage)
         # A wall-clock limit (opt-in, time_limit_s) cuts the task short: truncated; every other end is the task's.
@@ -184,13 +157,12 @@ class PruneEnv(gymnasium.Env if gymnasium is not None else object):
         }  # fmt: skip
 
     def get_state(self) -> bytes:
-        return pickle.dumps((self.episode, getattr(self.scorer, "rng", None)), protocol=pickle.HIGHEST_PROTOCOL)
+        return pickle.dumps(self.episode, protocol=pickle.HIGHEST_PROTOCOL)
 
-    def set_state(self, state: bytes) -> np.ndarray:
-        self.episode, rng = pickle.loads(state)
-        if not self.nodes:
-            self.scorer.rng = rng
-        return self._observe(time.perf_counter())
+    def set_state(self, state: bytes) -> tuple[np.ndarray, object]:
+        """Restore an episode of :meth:`get_state`: (frame, the head's extra observation)."""
+        self.episode = pickle.loads(state)
+        return self._observe(time.perf_counter()), self.extra
 
 
 def step_info(info: dict, done: bool) -> StepInfo:
@@ -198,15 +170,15 @@ def step_info(info: dict, done: bool) -> StepInfo:
     return StepInfo(info["coverage"], done, info["end_reason"])
 
 
-def _reset(env: PruneEnv, seed: int) -> np.ndarray:
-    return env.reset(seed=seed)[0]
+def _reset(env: PruneEnv, seed: int) -> tuple[np.ndarray, object]:
+    """(frame, the head's extra observation) of a new episode on world ``seed``."""
+    return env.reset(seed=seed)[0], env.extra
 
 
 def _step(env: PruneEnv, action: np.ndarray) -> tuple[np.ndarray, float, StepInfo]:
     frame, reward, terminated, truncated, info = env.step(action)
     out = step_info(info, terminated or truncated)
-    if env.nodes:
-        out.nodes = _node_info(env)
+    out.head = (env.feedback, env.extra)
     return frame, reward, out
 
 
@@ -214,15 +186,9 @@ def _times(env: PruneEnv) -> dict[str, float]:
     return asdict(env.times)
 
 
-def _node_info(env: PruneEnv) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray] | None]:
-    """The node head's (slots the last step's prune deleted, node table of the next decision)."""
-    return env.drawn, env.node_obs
-
-
 #: What the trainer asks of an environment, by name (the same in a worker and in process).
 _COMMANDS = {
     "reset": _reset, "step": _step, "get_state": PruneEnv.get_state, "set_state": PruneEnv.set_state, "times": _times,
-    "node_info": _node_info,
 }  # fmt: skip
 
 
@@ -290,11 +256,6 @@ class VecEnv:
 
     def step(self, actions: np.ndarray) -> list[tuple[np.ndarray, float, StepInfo]]:
         return self._call("step", [(a,) for a in actions])
-
-    def node_info(self) -> list[tuple[np.ndarray, tuple[np.ndarray, np.ndarray] | None]]:
-        """Every environment's :func:`_node_info` (the node head; after a step, each
-        :attr:`StepInfo.nodes` holds it already)."""
-        return self._call("node_info", [()] * self.n)
 
     def get_states(self) -> list[bytes]:
         return self._call("get_state", [()] * self.n)

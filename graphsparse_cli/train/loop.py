@@ -29,7 +29,7 @@ timesteps do not count toward ``run.timesteps``; the policy is not updated by th
 
 The node head's imitation warm start (``run.imitate_updates``, 0 = off; issue 18, our rule):
 in the first updates the teacher pruner acts (``run.imitate_teacher``: ``frontier``, ``tips`` or ``tipsdest``;
-its choice handed to the environments as keys, :func:`~graphsparse_cli.agent.nodes.teacher_keys`)
+its choice handed to the environments as keys, :func:`~graphsparse_cli.train.imitation.teacher_keys`)
 and the update is behaviour cloning of its draws with the critic fitted to the rollout's returns
 (:func:`~graphsparse_cli.train.ppo.imitation_update`); PPO takes over from there. These updates
 count toward ``run.timesteps`` and toward ``ppo.critic_only_updates`` (the critic learns during
@@ -54,6 +54,7 @@ import signal
 import time
 from collections import deque
 from dataclasses import asdict, dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Callable
 
@@ -71,16 +72,16 @@ from graphsparse_cli.agent.checkpoint import (
     read_checkpoint,
     save_atomic,
 )
-from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
-from graphsparse_cli.agent.nodes import gumbel_keys, node_batch, plackett_luce_log_prob, ranks_from_keys, teacher_keys
-from graphsparse_cli.agent.policy import Agent, check_finite
+from graphsparse_cli.agent.gtrxl import empty_memory
+from graphsparse_cli.agent.policy import Agent
 from graphsparse_cli.config import SimConfig, make_sim_config
-from graphsparse_cli.train.buffer import NodeRollout, RolloutBuffer
-from graphsparse_cli.train.config import TRAIN_SEED_BASE, TRAIN_SEED_END, VALIDATION_SEED_BASE, TrainConfig
-from graphsparse_cli.train.env import PruneEnv, VecEnv
-from graphsparse_cli.train.gae import compute_gae
-from graphsparse_cli.train.ppo import fit_value, imitation_update, ppo_update
+from graphsparse_cli.train.buffer import RolloutBuffer
+from graphsparse_cli.train.config import VALIDATION_SEED_BASE, TrainConfig
+from graphsparse_cli.train.env import VecEnv
+from graphsparse_cli.train.imitation import teacher_keys
+from graphsparse_cli.train.ppo import imitation_update, ppo_update
 from graphsparse_cli.train.reward import Reward
+from graphsparse_cli.train.rollout import Actors, WorldSeeds, collect, play_episodes, warm_up_critic
 from graphsparse_cli.train.tensorboard import ScalarLog
 from graphsparse_cli.train.welford import Welford
 
@@ -144,102 +145,17 @@ class TrainResult:
     log: pl.DataFrame
 
 
-class WorldSeeds:
-    """Training world seeds: uniform in [TRAIN_SEED_BASE, TRAIN_SEED_END), from the run seed."""
-
-    def __init__(self, seed: int) -> None:
-        self.rng = np.random.default_rng([seed, 0x7E57])
-
-    def next(self) -> int:
-        return int(TRAIN_SEED_BASE + self.rng.integers(0, TRAIN_SEED_END - TRAIN_SEED_BASE))
-
-
 def validation_seeds(n: int) -> list[int]:
     return [VALIDATION_SEED_BASE + i for i in range(n)]
 
 
-@torch.no_grad()
-def play_episodes(
-    agent: Agent, sim: SimConfig, reward: Reward, seeds: list[int], device: torch.device, deterministic: bool = True
-) -> tuple[list[float], list[float]]:
-    """Play one episode per seed in lockstep in this process, batching the forward passes;
-    returns (coverage fractions, returns)."""
-    cfg = agent.cfg
-    envs = [PruneEnv(sim, cfg, reward) for _ in seeds]
-    frames = [env.reset(seed=s)[0] for env, s in zip(envs, seeds)]
-    memory, valid = empty_memory(len(seeds), cfg, device)
-    returns = [0.0] * len(seeds)
-    coverage = [0.0] * len(seeds)
-    active = list(range(len(seeds)))
-    while active:
-        idx = torch.tensor(active, device=device)
-        fr = torch.from_numpy(np.stack([frames[i] for i in active])).to(device)
-        if cfg.action == "nodes":  # the greedy draw: each patch's best scores (keys = scores)
-            feats, node_valid = node_batch([envs[i].node_obs for i in active], device)
-            scores, _, entered = agent.node_scores(fr, memory[idx], valid[idx], feats, node_valid)
-            keys = scores.masked_fill(~node_valid, 0.0).double().cpu().numpy()
-            actions = [keys[row, :, : envs[i].node_obs[0].shape[1]] for row, i in enumerate(active)]
-        else:
-            step = agent.get_action_and_value(fr, memory[idx], valid[idx], deterministic=deterministic)
-            entered = step.entered
-            actions = check_finite(step.action)
-        m, v = roll_memory(memory[idx], valid[idx], entered)
-        memory[idx], valid[idx] = m, v
-        still = []
-        for row, i in enumerate(active):
-            frames[i], r, terminated, truncated, info = envs[i].step(actions[row])
-            returns[i] += r
-            if terminated or truncated:
-                coverage[i] = info["coverage"]
-            else:
-                still.append(i)
-        active = still
-    return coverage, returns
-
-
-def warm_up_critic(agent, optimizer, envs: VecEnv, seeds: WorldSeeds, cfg: TrainConfig, device, bar) -> float:
-    """Play ``warmup_episodes`` episodes with the initial policy, set the reward scale to the
-    std of their discounted returns, start the critic's output at their mean and fit it to them;
-    unfinished episodes are dropped. Returns the reward scale."""
-    ppo, acfg = cfg.ppo, cfg.agent
-    n = envs.n
-    frames = [envs.call_one(i, "reset", seeds.next()) for i in range(n)]
-    memory, valid = empty_memory(n, acfg, device)
-    open_eps: list[list] = [[] for _ in range(n)]
-    done_eps: list[list] = []
-    while len(done_eps) < ppo.warmup_episodes:
-        fr = torch.from_numpy(np.stack(frames)).to(device)
-        with torch.no_grad():
-            step = agent.get_action_and_value(fr, memory, valid)
-        results = envs.step(check_finite(step.action))
-        seen, seen_valid = memory, valid  # what each action was taken with
-        memory, valid = roll_memory(memory, valid, step.entered)
-        for i, (f, r, info) in enumerate(results):
-            open_eps[i].append((fr[i].cpu(), seen[i].cpu(), seen_valid[i].cpu(), r))
-            if info.done:
-                done_eps.append(open_eps[i])
-                open_eps[i] = []
-                f = envs.call_one(i, "reset", seeds.next())
-                memory[i] = 0
-                valid[i] = False
-            frames[i] = f
-        bar.set_postfix_str(f"warm-up {len(done_eps)}/{ppo.warmup_episodes} episodes")
-    rows = [t for ep in done_eps[: ppo.warmup_episodes] for t in ep]
-    # Discounted returns = GAE with lambda 1 against a zero critic, episode ends marked done.
-    rewards = torch.tensor([[t[3]] for t in rows], dtype=torch.float32)
-    ends = torch.zeros_like(rewards)
-    ends[np.cumsum([len(ep) for ep in done_eps[: ppo.warmup_episodes]]) - 1] = 1.0
-    _, returns = compute_gae(rewards, torch.zeros_like(rewards), ends, torch.zeros(1), ppo.gamma, 1.0)
-    returns = returns[:, 0].to(device)
-    std = float(returns.std()) if len(rows) > 1 else 0.0
-    scale = std if std > 1e-6 else max(float(returns.abs().mean()), 1.0)
-    returns = returns / scale
-    with torch.no_grad():
-        agent.critic[-1].bias.fill_(float(returns.mean()))
-    frames_t, memory_t, valid_t = (torch.stack([r[k] for r in rows]).to(device) for k in range(3))
-    mb = max(ppo.update_timesteps // ppo.minibatches, 1)
-    fit_value(agent, optimizer, frames_t, memory_t, valid_t, returns, ppo.warmup_value_epochs, mb, ppo.max_grad_norm)
-    return scale
+def _unzip(pairs) -> tuple[list, list]:  # noqa: ANN001 - an iterable of (frame, extra)
+    """(frames, extras) of an iterable of (frame, extra) pairs."""
+    frames, extras = [], []
+    for frame, extra in pairs:
+        frames.append(frame)
+        extras.append(extra)
+    return frames, extras
 
 
 def _raise_interrupt(signum: int, frame: object) -> None:
@@ -299,10 +215,9 @@ def _check_resumable(saved: dict, cfg: TrainConfig, path: Path) -> None:
     new = cfg.to_dict()
     if old_cfg["agent"] != new["agent"]:
         diff = _differing(old_cfg["agent"], new["agent"])
-        hint = " (--set agent.state=rgb for a run saved before the grayscale state)" if "state" in diff else ""
         raise CheckpointError(
             f"checkpoint {path} was trained with preset {old.get('preset')!r}, whose agent differs in {', '.join(diff)}; "
-            f"resume with --preset {old.get('preset')} and the same agent settings{hint}"
+            f"resume with --preset {old.get('preset')} and the same agent settings"
         )
     for section in ("ppo", "run"):
         a = dict(old_cfg[section])
@@ -399,6 +314,7 @@ def train(
     try:
         memory, valid = empty_memory(n, acfg, dev)
         frames: list[np.ndarray] = []
+        extras: list = []
         if saved is not None:
             load_weights(agent, saved, latest)
             optimizer.load_state_dict(saved["optimizer"])
@@ -410,14 +326,14 @@ def train(
             if dev.type == "cuda" and "cuda_rng" in saved:
                 torch.cuda.set_rng_state(saved["cuda_rng"])
             if state.warmed:
-                frames = [envs.call_one(i, "set_state", s.numpy().tobytes()) for i, s in enumerate(saved["envs"])]
+                frames, extras = _unzip(envs.call_one(i, "set_state", s.numpy().tobytes()) for i, s in enumerate(saved["envs"]))
                 memory, valid = saved["memory"].to(dev), saved["valid"].to(dev)
             bar.update(state.timesteps)
         if not state.warmed:
             if ppo.warmup_episodes > 0:
                 state.reward_scale = warm_up_critic(agent, optimizer, envs, seeds, cfg, dev, bar)
             state.env_seeds = [seeds.next() for _ in range(n)]
-            frames = [envs.call_one(i, "reset", s) for i, s in enumerate(state.env_seeds)]
+            frames, extras = _unzip(envs.call_one(i, "reset", s) for i, s in enumerate(state.env_seeds))
             memory, valid = empty_memory(n, acfg, dev)
             state.ep_return = [0.0] * n
             state.warmed = True
@@ -427,12 +343,31 @@ def train(
             _save_latest(agent, optimizer, cfg, state, seeds, envs, memory, valid, dev, latest)
 
         welford = Welford(**state.welford)
-        nodes = acfg.action == "nodes"
-        tables = None  # the node head: each environment's node table of its next decision
+        head = agent.head
+        actors = Actors(frames, extras, memory, valid)
         buffer = RolloutBuffer(steps, n, acfg, dev)
         recent: deque = deque(state.recent, maxlen=RECENT)
         clock = _Clock(timings, envs)
         scalars = ScalarLog(run_dir, state.timesteps)
+        teacher = partial(teacher_keys, run.imitate_teacher)
+        finished = 0
+
+        def on_result(i: int, r: float, done: bool, coverage: float) -> tuple[float, int]:
+            nonlocal finished
+            state.ep_return[i] += r
+            if done:
+                recent.append((100.0 * coverage, state.ep_return[i]))
+                finished += 1
+                state.ep_return[i] = 0.0
+                state.env_seeds[i] = seeds.next()
+            return (welford.normalise(r) if ppo.reward_norm == "welford" else r / state.reward_scale), state.env_seeds[i]
+
+        def on_step() -> None:
+            state.timesteps += n
+            bar.update(n)
+            if interrupt_at is not None and state.timesteps >= interrupt_at:
+                raise KeyboardInterrupt
+
         while state.update < n_updates:
             t_start = time.perf_counter()
             if use_processes:  # the rollout on one thread: see ROLLOUT_THREADS
@@ -440,62 +375,10 @@ def train(
             if ppo.anneal_lr:
                 optimizer.param_groups[0]["lr"] = ppo.learning_rate * (1.0 - (1.0 - ppo.lr_end_frac) * state.update / n_updates)
             finished = 0
-            node_store = NodeRollout(steps * n) if nodes else None
+            store = head.new_store(steps * n, dev)
             imitating = state.update < run.imitate_updates  # the teacher pruner acts (RunConfig)
-            for t in range(steps):
-                clock.lap("other")
-                fr = torch.from_numpy(np.stack(frames)).to(dev)
-                if nodes:
-                    if tables is None:  # the first decision of the run (or of a resumed run)
-                        tables = [table for _, table in envs.node_info()]
-                    feats, node_valid = node_batch(tables, dev)
-                    with torch.no_grad():
-                        scores, value, entered = agent.node_scores(fr, memory, valid, feats, node_valid)
-                        if imitating:
-                            keys = teacher_keys(run.imitate_teacher, feats, node_valid)
-                        else:
-                            keys = gumbel_keys(scores).masked_fill(~node_valid, 0.0)  # Gumbel-top-k
-                    buffer.add(t, fr, memory, valid, torch.zeros_like(buffer.actions[t]), torch.zeros_like(value), value)
-                    memory, valid = roll_memory(memory, valid, entered)
-                    clock.lap("policy")
-                    results = envs.step([keys[i, :, : tb[0].shape[1]].double().cpu().numpy() for i, tb in enumerate(tables)])
-                    for i, (_, _, info) in enumerate(results):  # the draws, scored as PPO will score them
-                        drawn, next_table = info.nodes
-                        m_i = tables[i][0].shape[1]
-                        rank = ranks_from_keys(keys[i, :, :m_i], torch.from_numpy(drawn).to(dev))
-                        with torch.no_grad():
-                            patch_lp = plackett_luce_log_prob(scores[i, :, :m_i], rank, per_patch=True)
-                        buffer.log_probs[t, i] = patch_lp.sum()
-                        node_store.add(t * n + i, feats[i, :, :m_i].cpu(), node_valid[i, :, :m_i].cpu(), rank.cpu(),
-                                       patch_lp.cpu())  # fmt: skip
-                        tables[i] = next_table
-                else:
-                    with torch.no_grad():
-                        step = agent.get_action_and_value(fr, memory, valid)
-                    buffer.add(t, fr, memory, valid, step.action, step.log_prob, step.value)
-                    memory, valid = roll_memory(memory, valid, step.entered)
-                    clock.lap("policy")
-                    results = envs.step(check_finite(step.action))
-                for i, (f, r, info) in enumerate(results):
-                    buffer.rewards[t, i] = welford.normalise(r) if ppo.reward_norm == "welford" else r / state.reward_scale
-                    buffer.dones[t, i] = float(info.done)
-                    state.ep_return[i] += r
-                    if info.done:
-                        recent.append((100.0 * info.coverage, state.ep_return[i]))
-                        finished += 1
-                        state.ep_return[i] = 0.0
-                        state.env_seeds[i] = seeds.next()
-                        f = envs.call_one(i, "reset", state.env_seeds[i])
-                        memory[i] = 0.0  # a new episode starts with an empty memory
-                        valid[i] = False
-                        if nodes:
-                            tables[i] = envs.call_one(i, "node_info")[1]
-                    frames[i] = f
-                clock.lap("env_wait")
-                state.timesteps += n
-                bar.update(n)
-                if interrupt_at is not None and state.timesteps >= interrupt_at:
-                    raise KeyboardInterrupt
+            collect(agent, envs, actors, buffer, store, on_result, dev, teacher if imitating else None, clock.lap, on_step)
+            frames, memory, valid = actors.frames, actors.memory, actors.valid
             with torch.no_grad():
                 fr = torch.from_numpy(np.stack(frames)).to(dev)
                 last_value = agent.get_value(fr, memory, valid)
@@ -503,10 +386,10 @@ def train(
             torch.set_num_threads(update_threads)
             buffer.compute_returns_and_advantage(last_value, ppo.gamma, ppo.gae_lambda)
             if imitating:
-                stats = imitation_update(agent, optimizer, buffer.flat(), ppo, node_store)
+                stats = imitation_update(agent, optimizer, buffer.flat(), store, ppo)
             else:
-                stats = ppo_update(agent, optimizer, buffer.flat(), ppo, critic_only=state.update < ppo.critic_only_updates,
-                                   nodes=node_store)  # fmt: skip
+                critic_only = state.update < ppo.critic_only_updates
+                stats = ppo_update(agent, optimizer, buffer.flat(), store, ppo, critic_only=critic_only)
             clock.lap("update")
             state.update += 1
             state.welford = asdict(welford)
@@ -563,12 +446,9 @@ def train(
 
 
 #: Torch threads of the trainer during a rollout whose environments run in worker processes (our
-#: rule, measured with ``benchmarks/bench_train.py``, cpu preset, 2 cores, 3 x 1024 timesteps):
-#: torch's idle threads spin after every operation and take the cores the environments step
-#: on, while the rollout's small batched forwards gain nothing from a second thread (the same
-#: numbers). 57.1 -> 60.6 timesteps/s on its own, 65.5 -> 70.6 with the environments' BLAS on
-#: one thread (:mod:`graphsparse_cli.workers`). The PPO update keeps the process's threads
-#: (on one thread it took 34 s instead of 23 s).
+#: rule): torch's idle threads spin after every operation and take the cores the environments
+#: step on, while the rollout's small batched forwards gain nothing from a second thread. The PPO
+#: update keeps the process's threads (its large batches do gain from them).
 ROLLOUT_THREADS = 1
 
 

@@ -9,9 +9,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from graphsparse_cli.agent.nodes import NOT_DRAWN, plackett_luce_log_prob
+from graphsparse_cli.agent.heads.base import RolloutStore
 from graphsparse_cli.agent.policy import Agent
-from graphsparse_cli.train.buffer import Batch, NodeRollout
+from graphsparse_cli.train.buffer import Batch
 from graphsparse_cli.train.config import PPOConfig
 
 
@@ -32,28 +32,16 @@ def explained_variance(pred: torch.Tensor, target: torch.Tensor) -> float:
 
 
 def surrogate_loss(
-    agent: Agent, mb: Batch, cfg: PPOConfig, critic_only: bool = False, nodes: tuple | None = None
+    agent: Agent, mb: Batch, stored: object, cfg: PPOConfig, critic_only: bool = False
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """(total loss, policy loss, value loss, entropy, approx KL, clip fraction) on a minibatch;
-    ``critic_only``: the total loss is the value term alone (the authors' warm-up). ``nodes``:
-    the node head's (feats, valid, rank, per-patch log-probability) of the minibatch: the
-    log-probability is the draw's Plackett-Luce one, the entropy term is 0 (it has no closed
-    form; our rule), and with ``cfg.node_ratio = patch`` every patch that deleted has its own
-    ratio, clipped on its own with the state's advantage (the losses, KL and clip fraction are
-    means over those patches)."""
-    counts = None  # per-sample weights of the ratio terms: None = one term per sample
-    if nodes is None:
-        step = agent.get_action_and_value(mb.frames, mb.memory, mb.valid, mb.actions)
-        new_log_prob, old_log_prob, value, entropy_all = step.log_prob, mb.log_probs, step.value, step.entropy
-    else:
-        feats, node_valid, rank, patch_lp = nodes
-        scores, value, _ = agent.node_scores(mb.frames, mb.memory, mb.valid, feats, node_valid)
-        entropy_all = torch.zeros_like(value)
-        if cfg.node_ratio == "patch":
-            new_log_prob, old_log_prob = plackett_luce_log_prob(scores, rank, per_patch=True), patch_lp
-            counts = (rank != NOT_DRAWN).any(dim=-1).float()  # [B, T]: the patches that deleted
-        else:
-            new_log_prob, old_log_prob = plackett_luce_log_prob(scores, rank), mb.log_probs
+    """(total loss, policy loss, value loss, entropy, approx KL, clip fraction) on a minibatch
+    whose stored actions are ``stored`` (the head's :meth:`~graphsparse_cli.agent.heads.base.RolloutStore.batch`);
+    ``critic_only``: the total loss is the value term alone (the authors' warm-up). A head with
+    parts (the node head under ``cfg.node_ratio = patch``) has one ratio per part that acted,
+    each clipped on its own with the state's advantage; the losses, KL and clip fraction are
+    then means over those parts."""
+    ev = agent.head.evaluate(agent, mb.frames, mb.memory, mb.valid, stored, per_part=cfg.node_ratio == "patch")
+    new_log_prob, old_log_prob, value, entropy_all, counts = ev.new_log_prob, ev.old_log_prob, ev.value, ev.entropy, ev.weights
     log_ratio = new_log_prob - old_log_prob
     ratio = log_ratio.exp()
     adv = mb.advantages
@@ -95,17 +83,12 @@ def descend(agent: Agent, optimizer: torch.optim.Optimizer, loss: torch.Tensor, 
 
 
 def ppo_update(
-    agent: Agent,
-    optimizer: torch.optim.Optimizer,
-    batch: Batch,
-    cfg: PPOConfig,
-    critic_only: bool = False,
-    nodes: NodeRollout | None = None,
+    agent: Agent, optimizer: torch.optim.Optimizer, batch: Batch, store: RolloutStore, cfg: PPOConfig, critic_only: bool = False
 ) -> UpdateStats:
     """``cfg.epochs`` passes over ``batch`` in ``cfg.minibatches`` shuffled minibatches; stops
     after an epoch whose approximate KL exceeds ``cfg.target_kl``. ``critic_only``: only the
     value loss is minimised (the policy's weights get no gradient)."""
-    size = batch.actions.shape[0]
+    size = batch.values.shape[0]
     mb_size = max(size // cfg.minibatches, 1)
     sums = np.zeros(6)
     count = 0
@@ -113,10 +96,9 @@ def ppo_update(
     for _ in range(cfg.epochs):
         epochs += 1
         kls = []
-        for idx in minibatches(size, mb_size, batch.actions.device):
+        for idx in minibatches(size, mb_size, batch.values.device):
             mb = Batch(*(x[idx] for x in batch))
-            node_mb = None if nodes is None else nodes.batch(idx)
-            loss, pg, vl, ent, kl, cf = surrogate_loss(agent, mb, cfg, critic_only, node_mb)
+            loss, pg, vl, ent, kl, cf = surrogate_loss(agent, mb, store.batch(mb.index), cfg, critic_only)
             descend(agent, optimizer, loss, cfg.max_grad_norm)
             sums += [float(x.detach()) for x in (pg, vl, ent, kl, cf)] + [0.0]
             kls.append(float(kl))
@@ -128,23 +110,21 @@ def ppo_update(
 
 
 def imitation_update(
-    agent: Agent, optimizer: torch.optim.Optimizer, batch: Batch, cfg: PPOConfig, nodes: NodeRollout
+    agent: Agent, optimizer: torch.optim.Optimizer, batch: Batch, store: RolloutStore, cfg: PPOConfig
 ) -> UpdateStats:
-    """Behaviour cloning of the node head (``run.imitate_updates``): ``cfg.epochs`` passes in
+    """Behaviour cloning (``run.imitate_updates``, the node head): ``cfg.epochs`` passes in
     ``cfg.minibatches`` shuffled minibatches minimising minus the Plackett-Luce log-probability
     of the expert's draws (reported as the policy loss) plus ``cfg.vf_coef`` x the value loss
     on the rollout's returns. No clipping, no KL stop: the draws are the expert's, not the
     policy's."""
-    size = batch.actions.shape[0]
+    size = batch.values.shape[0]
     mb_size = max(size // cfg.minibatches, 1)
     sums = np.zeros(2)
     count = 0
     for _ in range(cfg.epochs):
-        for idx in minibatches(size, mb_size, batch.actions.device):
+        for idx in minibatches(size, mb_size, batch.values.device):
             mb = Batch(*(x[idx] for x in batch))
-            feats, node_valid, rank, _ = nodes.batch(idx)
-            scores, value, _ = agent.node_scores(mb.frames, mb.memory, mb.valid, feats, node_valid)
-            nll = -plackett_luce_log_prob(scores, rank).mean()
+            nll, value = agent.head.imitation_loss(agent, mb.frames, mb.memory, mb.valid, store.batch(mb.index))
             v_loss = 0.5 * ((value - mb.returns) ** 2).mean()
             descend(agent, optimizer, nll + cfg.vf_coef * v_loss, cfg.max_grad_norm)
             sums += [float(nll.detach()), float(v_loss.detach())]

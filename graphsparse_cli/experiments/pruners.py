@@ -35,7 +35,7 @@ class PrunerSpec:
 
 def _learned(checkpoint: str | None) -> Pruner:
     # Imported on first use: torch is only loaded by runs that need the learned pruner.
-    from graphsparse_cli.prune.learned import LearnedPruner
+    from graphsparse_cli.agent.pruner import LearnedPruner
 
     return LearnedPruner(checkpoint)
 

@@ -1,6 +1,6 @@
-"""The per-node action head's core (issue 18, an extension beyond the paper; the GMM head stays
-the default): scores for the prunable nodes, deletions drawn without replacement inside each
-patch's share (Gumbel-top-k), and the Plackett-Luce log-probability of a draw for PPO.
+"""The node head's distribution (:mod:`graphsparse_cli.agent.heads.nodes`): deletions drawn
+without replacement inside each patch's share (Gumbel-top-k) from scores of the prunable nodes,
+and the Plackett-Luce log-probability of a draw for PPO.
 
 Layout: the nodes of one state are grouped by patch into a ``[T, M]`` block (T patches, up to M
 nodes each; ``valid`` marks the slots that hold a node), a batch adds a leading B. A *draw*
@@ -17,38 +17,10 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from torch import nn
 
-from graphsparse_cli.agent.config import EMPTY_SLOT, IMITATION_TEACHERS, NODE_FEATURES
-from graphsparse_cli.prune.frontier import GUARD
-from graphsparse_cli.prune.node_table import UNKNOWN_BOX
-from graphsparse_cli.prune.tips import LATER_WEIGHTS, tips_retention
+from graphsparse_cli.prune.node_table import EMPTY_SLOT
 
 NOT_DRAWN = -1
-
-
-class NodeScorer(nn.Module):
-    """A small MLP scoring each node from its patch's token and its own features."""
-
-    def __init__(self, d_model: int, features: int = len(NODE_FEATURES), hidden: int = 64) -> None:
-        super().__init__()
-        self.net = nn.Sequential(nn.Linear(d_model + features, hidden), nn.Tanh(), nn.Linear(hidden, 1))
-
-    def forward(self, tokens: torch.Tensor, feats: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
-        """tokens [B, T, d], feats [B, T, M, F], valid bool[B, T, M] -> scores [B, T, M]
-        (-inf on empty slots).
-
-        The MLP of ``[token, features]``, computed as its first layer split in two: the token's
-        part once per patch, the features' part once per occupied slot (empty slots, most of a
-        padded block, cost nothing). The same function as ``self.net`` on the concatenation
-        (up to rounding); 3.5x faster forward and backward than it was (``bench_node_head``)."""
-        first, act, last = self.net
-        d = tokens.shape[-1]
-        per_patch = nn.functional.linear(tokens, first.weight[:, :d], first.bias)  # [B, T, H]
-        b, t, m = valid.nonzero(as_tuple=True)
-        hidden = act(per_patch[b, t] + nn.functional.linear(feats[b, t, m], first.weight[:, d:]))
-        out = torch.full(valid.shape, float("-inf"), dtype=tokens.dtype, device=tokens.device)
-        return out.index_put((b, t, m), last(hidden).squeeze(-1))
 
 
 def gumbel_keys(scores: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
@@ -89,34 +61,6 @@ def plackett_luce_log_prob(scores: torch.Tensor, rank: torch.Tensor, per_patch: 
     drawn = torch.gather(rank, -1, order) != NOT_DRAWN
     terms = torch.where(drawn, sorted_scores - denominators, torch.zeros_like(sorted_scores))
     return terms.sum(dim=-1) if per_patch else terms.sum(dim=(-1, -2))
-
-
-def frontier_keys(feats: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
-    """The ``frontier`` pruner's choice as node-head keys [..., T, M] from the node features
-    [..., T, M, F] (the imitation warm start, ``run.imitate_updates``): minus its retention
-    score (unknown pixels + :data:`GUARD` x the guard test; integers) plus half the node's
-    place in the explorer's destination order (< 0.5: it only orders equal scores, the
-    explorer's last try first, which is the ``persistent`` tie order), 0 on empty slots. Handed
-    to the environment they delete what the frontier pruner deletes (under ``fresh`` ties its
-    ties are random draws instead), in the order the teacher's draw is scored."""
-    unknown = feats[..., NODE_FEATURES.index("unknown_near")] * UNKNOWN_BOX
-    guard = feats[..., NODE_FEATURES.index("reparent_blocked")]
-    later = feats[..., NODE_FEATURES.index("destination_order")]
-    return torch.where(valid, -(unknown.round() + GUARD * guard) + 0.5 * later, torch.zeros_like(unknown))
-
-
-def teacher_keys(teacher: str, feats: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
-    """The choice of the pruner ``teacher`` (one of
-    :data:`~graphsparse_cli.agent.config.IMITATION_TEACHERS`) as node-head keys
-    [..., T, M] (higher = deleted first), 0 on empty slots: :func:`frontier_keys`, or minus the
-    ``tips`` (or ``tipsdest``) rule's retention (:func:`~graphsparse_cli.prune.tips.tips_retention`,
-    in float64; age makes every key distinct, so the keys delete exactly what that pruner deletes)."""
-    if teacher == "frontier":
-        return frontier_keys(feats, valid)
-    if teacher in LATER_WEIGHTS:
-        retention = tips_retention(feats.double(), LATER_WEIGHTS[teacher])
-        return torch.where(valid, -retention, torch.zeros_like(feats[..., 0].double()))
-    raise ValueError(f"the imitation teacher takes one of {', '.join(IMITATION_TEACHERS)}, got {teacher!r}")
 
 
 def ranks_from_keys(keys: torch.Tensor, drawn: torch.Tensor) -> torch.Tensor:

@@ -34,8 +34,13 @@ from numba import njit
 
 from graphsparse_cli import __version__
 from graphsparse_cli.config import SimConfig
-from graphsparse_cli.explore import rrt
-from graphsparse_cli.explore.explorer import R_HEADING, R_X, R_Y, Explorer
+from graphsparse_cli.explore.deletion import delete_node
+from graphsparse_cli.explore.explorer import Explorer
+from graphsparse_cli.explore.frontiers import hash_priorities, nearest_frontier
+from graphsparse_cli.explore.paths import tree_path
+from graphsparse_cli.explore.spatial_index import alive_nodes
+from graphsparse_cli.explore.travel import R_HEADING, R_X, R_Y
+from graphsparse_cli.explore.tree import M_GROWN, M_GROWTH_FAILURES, M_INVALIDATED, M_PRUNED, ROOT, Tree
 from graphsparse_cli.prune.base import MapGraph, Pruner, PruneView, prune_budget, select_global, select_prune
 from graphsparse_cli.sim.knownmap import C_FREE_TOTAL, C_OBSERVED_FREE, KNOWN_BITS
 from graphsparse_cli.sim.render import render_frame
@@ -52,8 +57,8 @@ END_TIMEOUT_MODEL = "timeout_model"
 @njit(cache=True)
 def _delete_many(tree, ids):
     for k in range(ids.shape[0]):
-        rrt.delete_node(tree, ids[k])
-    tree.meta[rrt.M_PRUNED] += ids.shape[0]
+        delete_node(tree, ids[k])
+    tree.meta[M_PRUNED] += ids.shape[0]
 
 
 @dataclass
@@ -110,7 +115,7 @@ class Episode:
         return self.end_reason is not None
 
     @property
-    def tree(self) -> rrt.Tree:
+    def tree(self) -> Tree:
         return self.explorer.tree
 
     @property
@@ -124,7 +129,7 @@ class Episode:
         tree = self.tree
         if self._ids.shape[0] < tree.capacity:
             self._ids = np.empty(tree.capacity, dtype=np.int32)
-        n = rrt.alive_nodes(tree, self._ids)
+        n = alive_nodes(tree, self._ids)
         return render_frame(self.explorer.km, tree.xy, tree.parent, self._ids[:n], (r[R_X], r[R_Y]), r[R_HEADING], out, state)
 
     def prunable_nodes(self) -> tuple[np.ndarray, np.ndarray]:
@@ -133,9 +138,9 @@ class Episode:
         tree = self.tree
         if self._ids.shape[0] < tree.capacity:
             self._ids = np.empty(tree.capacity, dtype=np.int32)
-        n = rrt.alive_nodes(tree, self._ids)
+        n = alive_nodes(tree, self._ids)
         ids = np.sort(self._ids[:n]).astype(np.int64)
-        keep = (ids != rrt.ROOT) & (ids != self.explorer.robot_node())
+        keep = (ids != ROOT) & (ids != self.explorer.robot_node())
         ids = ids[keep]
         return ids, tree.xy[ids]
 
@@ -165,7 +170,7 @@ class Episode:
         destinations (``candidate_order``, docs/rules.md §4; 0 = tried first): its hash priority
         / 2^64, or under ``newest`` its age. The ``persistent`` tie key is this order reversed."""
         if self.config.rules.candidate_order == "hash":
-            return rrt.hash_priorities(np.asarray(ids, dtype=np.int64), self.explorer.salt) / 2.0**64
+            return hash_priorities(np.asarray(ids, dtype=np.int64), self.explorer.salt) / 2.0**64
         return (self.tree.n_total - 1 - np.asarray(ids)) / max(self.tree.n_total - 1, 1)
 
     def prune(self, pruner: Pruner) -> tuple[int, int]:
@@ -195,7 +200,7 @@ class Episode:
     def tie_key(self, ids: np.ndarray) -> np.ndarray:
         """The ``tie_order`` key of each node of ``ids`` (lowest pruned first among equal scores)."""
         if self.config.rules.tie_order == "persistent":
-            return ~rrt.hash_priorities(ids, self.explorer.salt)  # the explorer's last try first
+            return ~hash_priorities(ids, self.explorer.salt)  # the explorer's last try first
         return self._ties.random(len(ids))
 
     def _select_patchwise(self, ids: np.ndarray, xy: np.ndarray, scores: np.ndarray, budget: int) -> np.ndarray:
@@ -323,11 +328,11 @@ def run_episode(
         "nodes_end": ex.tree.n_alive,
         "nodes_peak": ep.peak_nodes,
         "nodes_mean": node_sum / max(ep.timesteps, 1),
-        "nodes_grown": int(meta[rrt.M_GROWN]),
-        "nodes_pruned": int(meta[rrt.M_PRUNED]),
+        "nodes_grown": int(meta[M_GROWN]),
+        "nodes_pruned": int(meta[M_PRUNED]),
         "budget_sum": ep.budget_sum,
-        "nodes_invalidated": int(meta[rrt.M_INVALIDATED]),
-        "growth_failures": int(meta[rrt.M_GROWTH_FAILURES]),
+        "nodes_invalidated": int(meta[M_INVALIDATED]),
+        "growth_failures": int(meta[M_GROWTH_FAILURES]),
         "collisions": ex.collisions,
         "distance_px": ex.distance,
         "wall_s": wall,
@@ -345,7 +350,7 @@ def warm_up() -> None:
     a short pruned episode with frames, then the tree-path fallback and a collision, which a
     short episode may not reach."""
     from graphsparse_cli.config import make_sim_config
-    from graphsparse_cli.explore.explorer import follow_path, travel
+    from graphsparse_cli.explore.travel import follow_path, travel
     from graphsparse_cli.prune.base import RandomPruner
 
     config = make_sim_config("dense", moves=3)
@@ -358,8 +363,8 @@ def warm_up() -> None:
         ep.frame()
     ex = ep.explorer
     tree = ex.tree
-    target = rrt.nearest_frontier(tree, ex.km.flags, ex.robot[R_X], ex.robot[R_Y])
-    n = rrt.tree_path(tree, ex.robot_node(), max(target, rrt.ROOT), tree.path)
+    target = nearest_frontier(tree, ex.km.flags, ex.robot[R_X], ex.robot[R_Y])
+    n = tree_path(tree, ex.robot_node(), max(target, ROOT), tree.path)
     follow_path(ex.km, tree, tree.path, n, ex.robot.copy(), 2.0)
     ys, xs = np.nonzero(ep.world.obstacles)
     travel(ex.km, ex.robot.copy(), float(xs[0]), float(ys[0]), 2.0)

@@ -1,7 +1,7 @@
 """Where the learned pruner's checkpoint comes from, without importing torch.
 
-The default checkpoint follows the run's rules (issue 18): each rule profile has the checkpoint
-trained under it (:data:`SHIPPED_BY_PROFILE`), and rules that are no profile take the one of the
+The default checkpoint follows the run's rules: ``paper`` and ``fair`` have the checkpoint
+trained under them (:data:`SHIPPED_BY_PROFILE`), and rules that are no profile take the one of the
 profile they are nearest to (:meth:`graphsparse_cli.config.Rules.profile`: fewest fields
 changed, ``paper`` on ties). Every checkpoint records its rules (``config.sim``), so a row of a
 checkpoint run under other rules is still flagged (``rules_mismatch``).
@@ -19,17 +19,14 @@ if TYPE_CHECKING:
     from graphsparse_cli.config import Rules
 
 CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints"
-#: ``paper``'s default: the authors' actor trained under ``paper`` (README, "The shipped checkpoints").
+#: ``paper``'s default: the GMM head trained under ``paper`` (docs: "The shipped checkpoints").
 SHIPPED_CHECKPOINT = CHECKPOINT_DIR / "learned-dense-paper-authors-cpu.pt"
-#: ``fair``'s default: trained under ``fair`` (README, "The shipped checkpoints", says which head).
+#: ``fair``'s default: the node head trained under ``fair`` (docs: "The shipped checkpoints").
 FAIR_CHECKPOINT = CHECKPOINT_DIR / "learned-fair-cpu.pt"
-#: The previous default (v1 actor, trained under ``paper`` before the patch count and tie
-#: order existed), kept so its rows stay rerunnable.
-PAPER_V1_ACTOR_CHECKPOINT = CHECKPOINT_DIR / "learned-dense-paper-cpu.pt"
-#: The v1 checkpoint (``clean`` rules, RGB state): ``clean``'s default, the one trained under it.
-V1_CHECKPOINT = CHECKPOINT_DIR / "learned-dense-cpu.pt"
-#: The default checkpoint of each rule profile.
-SHIPPED_BY_PROFILE: dict[str, Path] = {"paper": SHIPPED_CHECKPOINT, "clean": V1_CHECKPOINT, "fair": FAIR_CHECKPOINT}
+#: The default checkpoint of each rule profile. ``clean`` has none of its own (the one trained
+#: under it read the retired v1 actor): it takes ``paper``'s, and its rows are flagged
+#: ``rules_mismatch`` with a warning, as for any checkpoint run under other rules.
+SHIPPED_BY_PROFILE: dict[str, Path] = {"paper": SHIPPED_CHECKPOINT, "clean": SHIPPED_CHECKPOINT, "fair": FAIR_CHECKPOINT}
 SHIPPED_PREFIX = "shipped:"
 SHIPPED_LABEL = SHIPPED_PREFIX + SHIPPED_CHECKPOINT.name
 
