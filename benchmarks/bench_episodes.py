@@ -1,25 +1,27 @@
 """Episode wall time per configuration, one core, kernels warm (JIT load excluded).
 
+Checks: README "Performance", the episode wall-time table (none and random per config, the
+target of a mean <= 15 s for an unpruned dense 2000 episode).
+
 Configs: sparse / moderate / dense at 100 moves, dense at 1000 and 2000 moves, each with the
 none and random pruners, under the ``--rules`` profile (default paper: lambda is the one budget
 counter; clean: lambda_M = lambda_R = moves), on world seeds 0..n-1 (paired).
 
-Run:  python benchmarks/bench_episodes.py [--episodes-100 10] [--episodes-long 3] [--rules paper]
+Run with the package installed (``pip install -e .``; from any folder, no ``sys.path`` edit):
+      python benchmarks/bench_episodes.py [--episodes-100 10] [--episodes-long 3] [--rules paper]
+Smallest run: ``python benchmarks/bench_episodes.py --episodes-100 2 --episodes-long 1`` (still one
+unpruned dense 2000 episode per pruner: some 20 s).
 Last line: ``dense_2000_unpruned_wall_s: <mean seconds>`` (target <= 15 s on one core).
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
-import sys
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # repo root
-
-from graphsparse_cli.config import make_sim_config  # noqa: E402
-from graphsparse_cli.experiments.episode import run_episode, warm_up  # noqa: E402
-from graphsparse_cli.prune.registry import make_pruner  # noqa: E402
+from graphsparse_cli.config import make_sim_config
+from graphsparse_cli.episode import run_episode, warm_up
+from graphsparse_cli.experiments.pruners import make_pruner
 
 
 def main() -> None:

@@ -1,18 +1,22 @@
 """Episodes/s of ``gsparse sweep`` with the local process pool and with Ray, on this machine.
 
+Checks: README "Performance", "Executors" (episodes/s of the local pool against Ray, and that
+both write the same rows).
+
 Runs the same command once per executor, each into a fresh temporary folder (one run each way,
 in turn, so they never share the cores), then checks that both wrote the same rows (timings
 aside). The Ray run starts (and stops) its own local runtime, as ``--executor ray`` without an
 address does; its time includes that start-up. Needs the ``[ray]`` extra.
 
-Run:  python benchmarks/bench_executor.py [--grid table1] [--episodes-scale 0.1] [--workers 0]
+Run with the package installed (``pip install -e .``; from any folder, no ``sys.path`` edit):
+      python benchmarks/bench_executor.py [--grid table1] [--episodes-scale 0.1] [--workers 0]
+Smallest run: ``python benchmarks/bench_executor.py --episodes-scale 0.01`` (Ray's start-up dominates).
 Last line: ``episodes_per_s: local=<> ray=<>``.
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 import re
 import subprocess
 import sys
@@ -20,11 +24,9 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # repo root
+import polars as pl
 
-import polars as pl  # noqa: E402
-
-from graphsparse_cli.experiments.results import TIMING_COLUMNS  # noqa: E402
+from graphsparse_cli.experiments.results import TIMING_COLUMNS
 
 KEYS = ["config_hash", "pruner", "checkpoint", "seed"]
 

@@ -1,6 +1,9 @@
 """Steps/s of the pruning MDP: through ``gymnasium.make`` vs the class directly, and vectorised by
 ``gymnasium.vector.AsyncVectorEnv`` vs our ``VecEnv`` (worker processes, the trainer's).
 
+Checks: README "Performance", "The Gymnasium environment" (steps/s through ``gymnasium.make``
+and directly; AsyncVectorEnv against ``VecEnv``). Needs the ``[gym]`` extra.
+
 Every variant steps the same fixed random GMM action on ``--density`` / ``--moves`` episodes of
 training-range worlds for ``--steps`` steps after a warm-up; the vector variants run ``--envs``
 environments, one process each, in ``--repeats`` interleaved rounds (the median is printed). Two AsyncVectorEnv protocols:
@@ -10,27 +13,25 @@ environments, one process each, in ``--repeats`` interleaved rounds (the median 
 - ``gym_same_step``: gymnasium's SAME_STEP autoreset, the reset inside the step's round trip
   (overlapping the other environments' steps), on worlds drawn by the environments' own RNG.
 
-Run:  python benchmarks/bench_gym.py [--density dense] [--moves 100] [--steps 600] [--envs 2] [--repeats 5]
+Run with the package installed (``pip install -e .``; from any folder, no ``sys.path`` edit):
+      python benchmarks/bench_gym.py [--density dense] [--moves 100] [--steps 600] [--envs 2] [--repeats 5]
+Smallest run: ``python benchmarks/bench_gym.py --steps 60 --repeats 1``.
 Last line: ``steps_per_s: make=<> direct=<> gym_async=<> gym_same_step=<> vecenv=<>``.
 """
 
 from __future__ import annotations
 
 import argparse
-import os
-import sys
 import time
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # repo root
+import gymnasium
+import numpy as np
 
-import gymnasium  # noqa: E402
-import numpy as np  # noqa: E402
-
-from graphsparse_cli.agent.config import AgentConfig  # noqa: E402
-from graphsparse_cli.config import make_sim_config  # noqa: E402
-from graphsparse_cli.gym import ENV_ID, make_prune_env  # noqa: E402
-from graphsparse_cli.train.env import VecEnv  # noqa: E402
-from graphsparse_cli.train.reward import Reward  # noqa: E402
+from graphsparse_cli.agent.config import AgentConfig
+from graphsparse_cli.config import make_sim_config
+from graphsparse_cli.gym import ENV_ID, make_prune_env
+from graphsparse_cli.train.env import VecEnv
+from graphsparse_cli.train.reward import Reward
 
 WORLD0 = 1 << 40
 

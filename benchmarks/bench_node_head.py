@@ -2,38 +2,47 @@
 states: the GMM head (forward with the mean action, then the mixture density at every node) and
 the node head (the node table, then the forward with the node scores).
 
+Checks: README "The node head" and "The fair protocol": a node-head decision costs what a GMM
+one does (moderate 100 under ``fair``, cpu preset, one torch thread).
+
 States: the decision points of a few episodes of ``--density`` / ``--moves`` under ``--rules``
 (the pruner that plays them is random; its deletions do not matter here). Each head is timed on
 every state, heads interleaved state by state; untrained weights (the cost does not depend on
 them).
 
-Run:  python benchmarks/bench_node_head.py [--density moderate] [--moves 100] [--episodes 3] [--rules fair]
+Run with the package installed (``pip install -e .``; from any folder, no ``sys.path`` edit):
+      python benchmarks/bench_node_head.py [--density moderate] [--moves 100] [--episodes 3] [--rules fair]
+Smallest run: ``python benchmarks/bench_node_head.py --moves 20 --episodes 1``.
 Last line: ``node_over_gmm_decision: <node / gmm> (gmm <A> ms, node <B> ms per decision, medians)``.
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
-import sys
 import time
 from dataclasses import replace
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # repo root
+import numpy as np
+import torch
 
-import numpy as np  # noqa: E402
-import torch  # noqa: E402
+from graphsparse_cli.agent.gtrxl import empty_memory
+from graphsparse_cli.agent.heads.base import GREEDY
+from graphsparse_cli.agent.policy import Agent
+from graphsparse_cli.config import PROFILES, make_sim_config
+from graphsparse_cli.episode import Episode
+from graphsparse_cli.experiments.pruners import make_pruner
+from graphsparse_cli.train.config import PRESETS
 
-from graphsparse_cli.agent.gtrxl import empty_memory  # noqa: E402
-from graphsparse_cli.agent.nodes import node_batch  # noqa: E402
-from graphsparse_cli.agent.policy import Agent  # noqa: E402
-from graphsparse_cli.config import PROFILES, make_sim_config  # noqa: E402
-from graphsparse_cli.experiments.episode import Episode  # noqa: E402
-from graphsparse_cli.prune.gmm import GMMScores  # noqa: E402
-from graphsparse_cli.prune.node_table import node_table  # noqa: E402
-from graphsparse_cli.prune.registry import make_pruner  # noqa: E402
-from graphsparse_cli.train.config import PRESETS  # noqa: E402
+
+def decide_and_score(agent: Agent, scorer, view, memory, valid) -> np.ndarray:
+    """One decision of ``agent``'s head on ``view``, as the learned pruner takes it, and its scores."""
+    head = agent.head
+    extra = head.observe(view)
+    frame = torch.from_numpy(np.ascontiguousarray(view.frame(state="gray"))).unsqueeze(0)
+    decision = head.decide(agent, frame, memory, valid, head.batch([extra], "cpu"), GREEDY)
+    scorer.set_action(head.env_actions(decision, [extra])[0], extra)
+    return scorer.retention_scores(view)
 
 
 def main() -> None:
@@ -47,29 +56,23 @@ def main() -> None:
     torch.manual_seed(0)
     gmm_cfg = PRESETS["cpu"].agent
     node_cfg = replace(gmm_cfg, action="nodes")
-    gmm_agent, node_agent = Agent(gmm_cfg).eval(), Agent(node_cfg).eval()
-    scorer = GMMScores(gmm_cfg)
+    agents = {"gmm": Agent(gmm_cfg).eval(), "node": Agent(node_cfg).eval()}
+    scorers = {name: agent.head.scorer() for name, agent in agents.items()}
     memory, valid = empty_memory(1, gmm_cfg)
     sim = make_sim_config(args.density, args.moves, rules=PROFILES[args.rules])
     player = make_pruner("random")
-    times: dict[str, list[float]] = {"gmm": [], "node": []}
+    times: dict[str, list[float]] = {name: [] for name in agents}
     nodes_seen = []
     for seed in range(args.episodes):
         ep = Episode(sim, seed)
         player.reset(seed)
         while not ep.done:
             view = ep.decision_view()
-            frame = torch.from_numpy(np.ascontiguousarray(view.frame(state=gmm_cfg.state))).unsqueeze(0)
             with torch.inference_mode():
-                t0 = time.perf_counter()
-                scorer.action = gmm_agent.act(frame, memory, valid)[0][0].double().numpy()
-                scorer.retention_scores(view)
-                t1 = time.perf_counter()
-                ids, feats = node_table(view, view.robot_xy, node_cfg.patch_size, view.n_total)
-                node_agent.node_scores(frame, memory, valid, *node_batch([(ids, feats)]))
-                t2 = time.perf_counter()
-            times["gmm"].append(t1 - t0)
-            times["node"].append(t2 - t1)
+                for name, agent in agents.items():  # interleaved, state by state
+                    t0 = time.perf_counter()
+                    decide_and_score(agent, scorers[name], view, memory, valid)
+                    times[name].append(time.perf_counter() - t0)
             nodes_seen.append(len(view.node_ids))
             ep.prune(player)
             ep.advance()

@@ -1,5 +1,9 @@
 """Learned-pruner figures: parameter counts, policy time per pruning decision, training SPS.
 
+Checks: README "Performance", "The learned pruner's decision" (ms per decision at batch 1 and
+batch 8, per preset, on one thread and on the default threads), the parameter counts, and the
+speed paragraph of "The v1 checkpoint".
+
 - parameters of each preset's agent (``paper`` should be ~117 M, the Table II architecture);
 - policy time per decision: one forward pass (tokenizer, GTrXL with a full memory, heads,
   mean action) at batch 1 (what ``gsparse eval`` pays per timestep) and batch N (one batched
@@ -8,44 +12,40 @@
   ``gsparse train``; for ``cpu`` and ``paper`` read the ``sps`` column of a run's
   ``train_log.parquet`` (``--log``), since one of their updates takes tens of seconds.
 
-Run:  python benchmarks/bench_policy.py [--presets tiny,cpu,paper] [--batch 8] [--log RUN/train_log.parquet]
+Run with the package installed (``pip install -e .``; from any folder, no ``sys.path`` edit):
+      python benchmarks/bench_policy.py [--presets tiny,cpu,paper] [--batch 8] [--log RUN/train_log.parquet]
+Smallest run: ``python benchmarks/bench_policy.py --presets tiny --repeats 2 --tiny-timesteps 64``.
 """
 
 from __future__ import annotations
 
 import argparse
-import os
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # repo root
+import torch
 
-import torch  # noqa: E402
-
-from graphsparse_cli.agent.policy import Agent, parameter_count  # noqa: E402
-from graphsparse_cli.config import make_sim_config  # noqa: E402
-from graphsparse_cli.experiments.episode import Episode  # noqa: E402
-from graphsparse_cli.train.config import PRESETS, resolve  # noqa: E402
-from graphsparse_cli.train.loop import train  # noqa: E402
+from graphsparse_cli.agent.heads.base import GREEDY
+from graphsparse_cli.agent.policy import Agent, parameter_count
+from graphsparse_cli.config import make_sim_config
+from graphsparse_cli.episode import Episode
+from graphsparse_cli.train.config import PRESETS, resolve
+from graphsparse_cli.train.loop import train
 
 
 def decision_ms(
     agent: Agent, frame: torch.Tensor, batch: int, device: torch.device, repeats: int, mode: str = "inference"
 ) -> float:
-    """ms per forward at ``batch``; ``mode``: ``no_grad`` (actor, critic and log-prob under
-    torch.no_grad), ``inference`` (the same under torch.inference_mode) or ``act`` (inference
-    mode, the actor only: what the learned pruner runs)."""
+    """ms per GMM-head decision at ``batch``; ``mode``: ``no_grad`` (actor, critic and log-prob
+    under torch.no_grad), ``inference`` (the same under torch.inference_mode) or ``act``
+    (inference mode, no critic: what the learned pruner runs)."""
     cfg = agent.cfg
     x = frame.expand(batch, -1, -1, -1).contiguous().to(device)
     memory = torch.randn(batch, cfg.layers, cfg.mem_len, cfg.d_model, device=device)
     valid = torch.ones(batch, cfg.mem_len, dtype=torch.bool, device=device)
     def forward():
-        if mode == "act":
-            agent.act(x, memory, valid)
-        else:
-            agent.get_action_and_value(x, memory, valid, deterministic=True)
+        agent.head.decide(agent, x, memory, valid, None, GREEDY, with_value=mode != "act")
 
     with torch.no_grad() if mode == "no_grad" else torch.inference_mode():
         for _ in range(2):
@@ -73,16 +73,15 @@ def main() -> None:
     ep = Episode(make_sim_config("dense", 100), seed=3)
     for _ in range(20):
         ep.advance()
-    frames = {s: torch.from_numpy(ep.frame(state=s)).unsqueeze(0) for s in ("rgb", "gray")}
+    frame = torch.from_numpy(ep.frame(state="gray")).unsqueeze(0)
     threads = torch.get_num_threads()
     print(f"device {device}, torch threads {threads}; ms per decision (b = batch; act = actor only, what the learned "
           "pruner runs; 1t = one torch thread, as in a pool worker)")
-    print(f"{'preset':<7} {'state':<5} {'parameters':>12} {'b=1 no_grad':>12} {'b=1 infer':>10} {'b=1 act':>8} "
+    print(f"{'preset':<7} {'parameters':>12} {'b=1 no_grad':>12} {'b=1 infer':>10} {'b=1 act':>8} "
           f"{'b=1 act 1t':>11} {f'b={args.batch} infer':>11} {'per env':>8}")  # fmt: skip
     for name in args.presets.split(","):
         torch.manual_seed(0)
         agent = Agent(PRESETS[name].agent).to(device).eval()
-        frame = frames[agent.cfg.state]
         reps = max(2, args.repeats // (10 if name == "paper" and device.type == "cpu" else 1))
         plain = decision_ms(agent, frame, 1, device, reps, "no_grad")
         one = decision_ms(agent, frame, 1, device, reps)
@@ -91,7 +90,7 @@ def main() -> None:
         single = decision_ms(agent, frame, 1, device, reps, "act")
         torch.set_num_threads(threads)
         many = decision_ms(agent, frame, args.batch, device, reps)
-        print(f"{name:<7} {agent.cfg.state:<5} {parameter_count(agent):>12,} {plain:>12.2f} {one:>10.2f} {act:>8.2f} "
+        print(f"{name:<7} {parameter_count(agent):>12,} {plain:>12.2f} {one:>10.2f} {act:>8.2f} "
               f"{single:>11.2f} {many:>11.2f} {many / args.batch:>8.2f}")  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
         cfg = resolve("tiny", sets=[f"run.timesteps={args.tiny_timesteps}"])

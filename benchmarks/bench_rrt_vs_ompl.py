@@ -1,5 +1,8 @@
 """RRT growth speed, ours (numba) vs OMPL's RRT (pip ``ompl`` Python bindings), in one run.
 
+Checks: README "Performance", the RRT growth rate against OMPL's RRT (nodes/s at 1k / 2k / 5k /
+60k nodes, and the >= 12x goal at 5k).
+
 Both grow a tree from ``world.start`` on the same fully known 250 x 250 world (``--density``,
 default dense: the spicy walls of docs/rules.md §1, start (132, 36)) with the same rule: a node is valid
 iff its pixel ``floor(v + 0.5)`` is inside the map and has no obstacle within ``--clearance`` px
@@ -12,9 +15,11 @@ compare at equal sizes only); the printed ratio is the median of the per-round r
 also reports its tries per node (samples until a valid node: the failed tries are what makes
 small trees slow, since a compact tree near walls steps into their clearance more often).
 
-Run from the repository root, with the ``[bench]`` extra installed (``pip install -e '.[bench]'``):
+Run with the package and its ``[bench]`` extra installed (``pip install -e '.[bench]'``; from any folder,
+no ``sys.path`` edit):
       python benchmarks/bench_rrt_vs_ompl.py [--seed 0] [--nodes 1000,2000,5000,60000] [--repeats 5]
       [--density dense] [--clearance 2]
+Smallest run: ``python benchmarks/bench_rrt_vs_ompl.py --nodes 1000 --repeats 1``.
 One line per size ``rrt_growth_speedup_vs_ompl@<nodes>: <ours / ompl>x``; the last line
 ``rrt_growth_speedup_vs_ompl: <ours / ompl>x`` is the first size's.
 """
@@ -32,20 +37,13 @@ from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # repo root
-
 from graphsparse_cli.config import PROFILES, TreeConfig, WorldConfig
-from graphsparse_cli.explore import rrt
-from graphsparse_cli.sim.knownmap import (
-    NEAR_EXPLORED,
-    NEAR_OBSTACLE,
-    OBSTACLE,
-    disk_offsets,
-    mark_free,
-    mark_obstacle,
-    new_known_map,
-)  # fmt: skip
+from graphsparse_cli.explore.growth import grow, new_tree
+from graphsparse_cli.explore.tree import M_TRIES, reserve
+from graphsparse_cli.sim.geometry import disk_offsets
+from graphsparse_cli.sim.knownmap import NEAR_EXPLORED, NEAR_OBSTACLE, OBSTACLE, new_known_map
 from graphsparse_cli.sim.rng import make_state
+from graphsparse_cli.sim.sensing import mark_free, mark_obstacle
 from graphsparse_cli.sim.world import STREAM_TREE, episode_streams, make_world
 
 
@@ -81,19 +79,19 @@ def bench_ours(world, n_nodes: int, tcfg: TreeConfig, clearance: int) -> tuple[i
     ok = ((flags & NEAR_OBSTACLE) == 0) & ((flags & NEAR_EXPLORED) != 0)
     assert np.array_equal(ok, valid_mask(world.obstacles, clearance))
     h, w = flags.shape
-    warm = rrt.new_tree(world.start, w, h, tcfg.cell_size)  # JIT warm-up, untimed
-    rrt.grow(rrt.reserve(warm, 100), flags, make_state(np.random.SeedSequence(1)), 100, 1.0, 1000)
-    tree = rrt.new_tree(world.start, w, h, tcfg.cell_size, capacity=n_nodes + 16)
+    warm = new_tree(world.start, w, h, tcfg.cell_size)  # JIT warm-up, untimed
+    grow(reserve(warm, 100), flags, make_state(np.random.SeedSequence(1)), 100, 1.0, 1000)
+    tree = new_tree(world.start, w, h, tcfg.cell_size, capacity=n_nodes + 16)
     rng = make_state(episode_streams(world.seed)[STREAM_TREE])
     elapsed = 0.0
     while tree.n_total - 1 < n_nodes:
         k = min(50, n_nodes - (tree.n_total - 1))  # 50 per call, as the explorer grows
-        tree = rrt.reserve(tree, k)
+        tree = reserve(tree, k)
         t0 = time.perf_counter()
-        fails = rrt.grow(tree, flags, rng, k, 1.0, 1000)
+        fails = grow(tree, flags, rng, k, 1.0, 1000)
         elapsed += time.perf_counter() - t0
         assert fails == 0, fails
-    return tree.n_total - 1, elapsed, float(tree.meta[rrt.M_TRIES]) / (tree.n_total - 1)
+    return tree.n_total - 1, elapsed, float(tree.meta[M_TRIES]) / (tree.n_total - 1)
 
 
 def bench_ompl(world, n_nodes: int, clearance: float) -> tuple[int, float]:
@@ -171,7 +169,7 @@ def main() -> None:
                   f"ours {t_u:.3f} s = {n_u / t_u:,.0f} nodes/s ({per:.2f} tries per node)")
         ratio = float(np.median(np.array(rate_u) / np.array(rate_o)))
         ratios.append(ratio)
-        print(f"~{size} nodes: ompl RRT (Python checker) {np.median(rate_o):,.0f} nodes/s, ours rrt.grow (numba) "
+        print(f"~{size} nodes: ompl RRT (Python checker) {np.median(rate_o):,.0f} nodes/s, ours grow (numba) "
               f"{np.median(rate_u):,.0f} nodes/s, {np.median(tries):.2f} tries per node (medians)")
         print(f"rrt_growth_speedup_vs_ompl@{size}: {ratio:.1f}x", flush=True)
     print(f"rrt_growth_speedup_vs_ompl: {ratios[0]:.1f}x")

@@ -1,5 +1,8 @@
 """Wall-clock speedup of pruning over none, interleaved on one core (the paper's Fig. 4 headline).
 
+Checks: README "Performance", "Speedup of pruning over none" (dense 1000 / 2000 under ``paper``),
+and the controlled fair figure of "The fair protocol" (``--rules fair``, dense 2000).
+
 For each config (default dense 1000 and dense 2000 under the ``paper`` rules) the episodes of
 every pruner run on world seeds ``seed-base .. seed-base + n - 1``, pruner after pruner for each
 seed (interleaved, so a slow phase of the machine hits them alike), in this one process with
@@ -9,25 +12,23 @@ unmeasured episode) and the checkpoint are loaded before the clock starts.
 Columns: mean wall s per episode, speedup = mean wall of none / mean wall of the pruner, and the
 time of a timestep split into simulation, decision (state rendering + policy) and prune, in ms.
 
-Run:  python benchmarks/bench_speedup.py [--configs dense:1000,dense:2000] [--episodes 5]
+Run with the package installed (``pip install -e .``; from any folder, no ``sys.path`` edit):
+      python benchmarks/bench_speedup.py [--configs dense:1000,dense:2000] [--episodes 5]
       [--pruners none,random,learned] [--checkpoint PATH] [--rules paper] [--seed-base 0]
+Smallest run: ``python benchmarks/bench_speedup.py --configs dense:20 --episodes 1 --pruners none,random``.
 Last line: ``speedup_over_none: <config>:<pruner>=<x> ...``.
 """
 
 from __future__ import annotations
 
 import argparse
-import os
-import sys
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # repo root
+import torch
 
-import torch  # noqa: E402
-
-from graphsparse_cli.config import PROFILES, make_sim_config  # noqa: E402
-from graphsparse_cli.experiments.episode import run_episode, warm_up  # noqa: E402
-from graphsparse_cli.prune.registry import make_pruner  # noqa: E402
-from graphsparse_cli.prune.shipped import checkpoint_label  # noqa: E402
+from graphsparse_cli.agent.shipped import checkpoint_label
+from graphsparse_cli.config import PROFILES, make_sim_config
+from graphsparse_cli.episode import run_episode, warm_up
+from graphsparse_cli.experiments.pruners import make_pruner
 
 
 def _configs(text: str) -> list[tuple[str, int]]:

@@ -1,6 +1,9 @@
 """Training speed: ``gsparse train``'s loop for ``--timesteps`` with ``--preset``, and the same
 environments stepped bare, in one run.
 
+Checks: README "Performance", "Training speed, split" (timesteps/s of the cpu preset, where the
+time goes, ``train_over_env``).
+
 1. Train (a fresh run in a temporary folder, the preset's warm-up left out of the figures) with
    the loop's ``timings``: the wall time of the updates split into the trainer's policy
    forwards during the rollout, its wait for the environments (steps and resets), the PPO
@@ -8,11 +11,13 @@ environments stepped bare, in one run.
    simulation, state rendering and idle time (waiting for the trainer), averaged over the
    environments.
 2. The bare environment rate: the same ``VecEnv`` (same processes, worlds drawn the same way)
-   stepped with one fixed action (the untrained policy's mean action on a first state) and no
-   learner, for the same number of timesteps.
+   stepped with no learner for the same number of timesteps (the untrained policy's greedy
+   decisions, their forward left out of the time).
 
-Run:  python benchmarks/bench_train.py [--preset cpu] [--timesteps 2048] [--density dense] [--moves 100]
+Run with the package installed (``pip install -e .``; from any folder, no ``sys.path`` edit):
+      python benchmarks/bench_train.py [--preset cpu] [--timesteps 2048] [--density dense] [--moves 100]
       [--rules paper] [--set agent.action=nodes]
+Smallest run: ``python benchmarks/bench_train.py --preset tiny --timesteps 256``.
 Last line: ``train_over_env: <train/env> (train <X> timesteps/s, env <Y> timesteps/s)``.
 """
 
@@ -20,53 +25,50 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # repo root
+import numpy as np
+import torch
 
-import numpy as np  # noqa: E402
-import torch  # noqa: E402
-
-from graphsparse_cli.agent.gtrxl import empty_memory  # noqa: E402
-from graphsparse_cli.agent.policy import Agent  # noqa: E402
-from graphsparse_cli.train.config import resolve  # noqa: E402
-from graphsparse_cli.train.env import VecEnv  # noqa: E402
-from graphsparse_cli.train.loop import WorldSeeds, reward_of, sim_config_of, train  # noqa: E402
+from graphsparse_cli.agent.gtrxl import empty_memory
+from graphsparse_cli.agent.heads.base import GREEDY
+from graphsparse_cli.agent.policy import Agent
+from graphsparse_cli.train.config import resolve
+from graphsparse_cli.train.env import VecEnv
+from graphsparse_cli.train.loop import reward_of, sim_config_of, train
+from graphsparse_cli.train.rollout import WorldSeeds
 
 
 def bare_env_rate(cfg, timesteps: int) -> tuple[float, dict[str, float]]:
-    """(timesteps/s, per-environment mean times) of the training environments under one fixed action."""
+    """(timesteps/s, per-environment mean times) of the training environments with no learner:
+    each step takes the untrained policy's greedy decision (one batched forward, with an empty
+    memory), and only the environments' steps and resets are timed."""
     n = cfg.run.envs
     envs = VecEnv(n, sim_config_of(cfg), cfg.agent, reward_of(cfg), n > 1)
     try:
         seeds = WorldSeeds(cfg.run.seed)
-        frames = [envs.call_one(i, "reset", seeds.next()) for i in range(n)]
+        frames, extras = map(list, zip(*(envs.call_one(i, "reset", seeds.next()) for i in range(n))))
         torch.manual_seed(cfg.run.seed)
         agent = Agent(cfg.agent)
-        memory, valid = empty_memory(1, cfg.agent)
-        with torch.inference_mode():
-            action, _ = agent.act(torch.from_numpy(frames[0]).unsqueeze(0), memory, valid)
-        actions = np.repeat(action.numpy().astype(np.float64), n, axis=0)
-        nodes = cfg.agent.action == "nodes"  # the node head's fixed action: equal keys (the patch rule's tie order)
-        tables = [table for _, table in envs.node_info()] if nodes else None
+        head = agent.head
+        memory, valid = empty_memory(n, cfg.agent)
         before = envs.times()
-        t0 = time.perf_counter()
+        wall = 0.0
         done = 0
         while done < timesteps:
-            if nodes:
-                actions = [np.zeros(ids.shape) for ids, _ in tables]
-            for i, (_, _, info) in enumerate(envs.step(actions)):
-                if nodes:
-                    tables[i] = info.nodes[1]
+            with torch.inference_mode():
+                fr = torch.from_numpy(np.stack(frames))
+                decision = head.decide(agent, fr, memory, valid, head.batch(extras, "cpu"), GREEDY)
+            actions = head.env_actions(decision, extras)
+            t0 = time.perf_counter()
+            for i, (frame, _, info) in enumerate(envs.step(actions)):
+                frames[i], extras[i] = frame, info.head[1]
                 if info.done:
-                    envs.call_one(i, "reset", seeds.next())
-                    if nodes:
-                        tables[i] = envs.call_one(i, "node_info")[1]
+                    frames[i], extras[i] = envs.call_one(i, "reset", seeds.next())
+            wall += time.perf_counter() - t0
             done += n
-        wall = time.perf_counter() - t0
         after = envs.times()
     finally:
         envs.close()
@@ -108,7 +110,7 @@ def main() -> None:
     ))  # fmt: skip
     env_rate, env_times = bare_env_rate(cfg, result.timesteps)
     env_wall = result.timesteps / env_rate
-    print(f"env alone: {result.timesteps} timesteps, fixed action, no learner: {env_rate:.1f} timesteps/s; per env (mean): "
+    print(f"env alone: {result.timesteps} timesteps, no learner: {env_rate:.1f} timesteps/s; per env (mean): "
           f"simulation {env_times['sim']:.1f} s, rendering {env_times['render']:.1f} s, idle {env_times['idle']:.1f} s "
           f"of {env_wall:.1f} s")  # fmt: skip
     print(f"train_over_env: {rate / env_rate:.2f} (train {rate:.1f} timesteps/s, env {env_rate:.1f} timesteps/s)")

@@ -232,15 +232,24 @@ PROFILES["clean"] = Rules(
 PROFILES["fair"] = replace(PROFILES["paper"], patch_count="largest_remainder")
 
 
-#: What every rule field added since the first profiles was before it existed: rows, runs and
-#: checkpoints saved without a field ran this (the patch rule had one count and fresh ties).
-BEFORE_FIELDS: dict[str, object] = {"patch_count": "largest_remainder", "tie_order": "fresh"}
+#: The last release that reads the retired formats: rules saved without every field of
+#: :class:`Rules` (training configs and checkpoints written before the patch count and the tie
+#: order existed), agents of the v1 actor or the RGB state (:mod:`graphsparse_cli.agent.config`).
+RETIRED_IN = "0.1.0"
+
+
+class RetiredError(ValueError):
+    """Saved data of a format this release no longer reads (the message says which release does)."""
 
 
 def rules_from_dict(d: dict) -> Rules:
-    """Rules saved as a dict (a run's config, a checkpoint, a row's rule columns); a field
-    missing from it takes its value from before the field existed (:data:`BEFORE_FIELDS`)."""
-    return Rules(**{**BEFORE_FIELDS, **d})
+    """Rules saved as a dict (a training run's config, a checkpoint's); ValueError when a field
+    is missing (such files were written before the field existed: graphsparse
+    :data:`RETIRED_IN` is the last release that reads them)."""
+    missing = [name for name in rule_types() if name not in d]
+    if missing:
+        raise RetiredError(f"rules without {', '.join(missing)}, which graphsparse {RETIRED_IN} is the last release to read")
+    return Rules(**d)
 
 
 def field_changes(profile: str, to: str) -> list[tuple[str, object]]:

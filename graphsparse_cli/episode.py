@@ -38,12 +38,12 @@ from graphsparse_cli.explore.deletion import delete_node
 from graphsparse_cli.explore.explorer import Explorer
 from graphsparse_cli.explore.frontiers import hash_priorities, nearest_frontier
 from graphsparse_cli.explore.paths import tree_path
+from graphsparse_cli.explore.render import render_frame
 from graphsparse_cli.explore.spatial_index import alive_nodes
 from graphsparse_cli.explore.travel import R_HEADING, R_X, R_Y
 from graphsparse_cli.explore.tree import M_GROWN, M_GROWTH_FAILURES, M_INVALIDATED, M_PRUNED, ROOT, Tree
 from graphsparse_cli.prune.base import MapGraph, Pruner, PruneView, prune_budget, select_global, select_prune
 from graphsparse_cli.sim.knownmap import C_FREE_TOTAL, C_OBSERVED_FREE, KNOWN_BITS
-from graphsparse_cli.sim.render import render_frame
 from graphsparse_cli.sim.world import STREAM_TIES, episode_streams, make_world
 
 END_MOVES = "moves"
@@ -124,7 +124,7 @@ class Episode:
 
     def frame(self, out: np.ndarray | None = None, state: str = "rgb") -> np.ndarray:
         """The rendered state: known map, graph, field of view, robot (uint8[H, W, 3] for
-        ``rgb``, uint8[H, W, 1] for ``gray``: :func:`~graphsparse_cli.sim.render.render_frame`)."""
+        ``rgb``, uint8[H, W, 1] for ``gray``: :func:`~graphsparse_cli.explore.render.render_frame`)."""
         r = self.explorer.robot
         tree = self.tree
         if self._ids.shape[0] < tree.capacity:

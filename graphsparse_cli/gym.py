@@ -47,7 +47,8 @@ import numpy as np
 
 from graphsparse_cli.agent.config import AgentConfig
 from graphsparse_cli.config import PROFILES, make_rules, make_sim_config, parse_sim_sets
-from graphsparse_cli.prune.node_table import EMPTY_SLOT, NODE_FEATURES
+from graphsparse_cli.explore.tree import NONE
+from graphsparse_cli.prune.node_table import NODE_FEATURES
 from graphsparse_cli.train.env import PruneEnv
 from graphsparse_cli.train.reward import Reward
 
@@ -85,7 +86,7 @@ class NodeHeadEnv(gymnasium.Wrapper):
         nodes = np.zeros((self.patches, self.max_slots, len(NODE_FEATURES)), dtype=np.float32)
         occupied = np.zeros((self.patches, self.max_slots), dtype=np.int8)
         nodes[:, :m] = feats[:, :m]
-        occupied[:, :m] = ids[:, :m] != EMPTY_SLOT
+        occupied[:, :m] = ids[:, :m] != NONE
         return {"frame": frame, "nodes": nodes, "occupied": occupied}
 
     @staticmethod

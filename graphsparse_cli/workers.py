@@ -2,12 +2,11 @@
 
 A worker process (an environment of ``gsparse train``) runs one stream of work on one core.
 Left to their defaults, numpy's OpenBLAS and OpenMP start one thread per core in every worker,
-and those threads spin after each call, taking the cores the other workers need:
-``benchmarks/bench_train.py`` measured the cpu preset's training at 60.6 timesteps/s with them
-and 70.6 with one BLAS thread per worker, the same updates (an eval's episode workers measured
-no difference, so they keep the defaults). The libraries read their thread count when they
-load, in the child, so the variables are set around the start of a child (``spawn``: it
-inherits the environment) and restored after.
+and those threads spin after each call, taking the cores the other workers need, which slows
+training (README "Performance"; an eval's episode workers gain nothing from it, so they keep the
+defaults). The libraries read their thread count when they load, in the child, so the
+variables are set around the start of a child (``spawn``: it inherits the environment) and
+restored after.
 """
 
 from __future__ import annotations

@@ -4,9 +4,11 @@ import numpy as np
 import pytest
 
 from graphsparse_cli.config import PROFILES, SimConfig, make_sim_config
-from graphsparse_cli.explore import rrt
-from graphsparse_cli.sim.knownmap import C_NEW_OBSTACLES, mark_free, mark_obstacle, new_known_map, sense
+from graphsparse_cli.explore.growth import grow, new_tree
+from graphsparse_cli.explore.tree import Tree, reserve
+from graphsparse_cli.sim.knownmap import C_NEW_OBSTACLES, new_known_map
 from graphsparse_cli.sim.rng import make_state
+from graphsparse_cli.sim.sensing import mark_free, mark_obstacle, sense
 from graphsparse_cli.sim.world import make_world
 
 CLEAN = PROFILES["clean"]
@@ -44,15 +46,15 @@ def sensed_world(seed: int, density: str = "moderate", rules=CLEAN):
     return world, km
 
 
-def grown_tree(km, start, n: int, seed: int = 0, cell_size: int = 5, rules=CLEAN) -> rrt.Tree:
+def grown_tree(km, start, n: int, seed: int = 0, cell_size: int = 5, rules=CLEAN) -> Tree:
     h, w = km.flags.shape
-    tree = rrt.new_tree(start, w, h, cell_size, 64, authors_bounds=rules.bounds == "authors")
+    tree = new_tree(start, w, h, cell_size, 64, authors_bounds=rules.bounds == "authors")
     rng = make_state(np.random.SeedSequence(seed))
     # in chunks of 50, as the explorer grows: reserve(k) gives every grid cell room for k more
     # nodes, so one reserve(6000) on 1 px cells would allocate 62,500 x 8,192 slots (10 GB)
     for k in [50] * (n // 50) + [n % 50]:
-        tree = rrt.reserve(tree, k)
-        rrt.grow(tree, km.flags, rng, k, 1.0, 1000)
+        tree = reserve(tree, k)
+        grow(tree, km.flags, rng, k, 1.0, 1000)
     return tree
 
 

@@ -6,8 +6,9 @@ import math
 
 import numpy as np
 
-from graphsparse_cli.explore import rrt
-from graphsparse_cli.sim.knownmap import segment_blocked
+from graphsparse_cli.explore.frontiers import is_frontier
+from graphsparse_cli.explore.tree import NONE, ROOT, Tree
+from graphsparse_cli.sim.collision import segment_blocked
 
 
 def line_cells(x0: int, y0: int, x1: int, y1: int) -> list[tuple[int, int]]:
@@ -34,7 +35,7 @@ def pix(v: float) -> int:
     return int(math.floor(v + 0.5))
 
 
-def brute_nearest_d2(tree: rrt.Tree, qx: float, qy: float) -> float:
+def brute_nearest_d2(tree: Tree, qx: float, qy: float) -> float:
     ids = tree.alive_ids()
     d = tree.xy[ids] - np.array([qx, qy])
     return float((d * d).sum(axis=1).min())
@@ -56,23 +57,23 @@ def dilate(mask: np.ndarray, radius: float, lopsided: bool = False) -> np.ndarra
     return out
 
 
-def check_tree(tree: rrt.Tree) -> None:
+def check_tree(tree: Tree) -> None:
     """Assert the tree's structural invariants: alive root, valid parents, consistent child and
     cell lists, and every node reaches the root (no cycle, no orphan)."""
     n = tree.n_total
     alive = tree.alive[:n].astype(bool)
     ids = np.flatnonzero(alive)
-    assert alive[rrt.ROOT], "root deleted"
+    assert alive[ROOT], "root deleted"
     assert tree.n_alive == len(ids), "alive count out of sync"
-    assert tree.parent[rrt.ROOT] == rrt.NONE
+    assert tree.parent[ROOT] == NONE
     children_seen = 0
     for i in ids:
-        if i != rrt.ROOT:
+        if i != ROOT:
             p = tree.parent[i]
             assert 0 <= p < n and alive[p], f"node {i} has dead or invalid parent {p}"
         c = tree.first_child[i]
-        prev = rrt.NONE
-        while c != rrt.NONE:
+        prev = NONE
+        while c != NONE:
             assert alive[c], f"dead child {c} listed under {i}"
             assert tree.parent[c] == i, f"child {c} listed under {i} has parent {tree.parent[c]}"
             assert tree.prev_sibling[c] == prev
@@ -82,7 +83,7 @@ def check_tree(tree: rrt.Tree) -> None:
     assert children_seen == len(ids) - 1, "child lists do not cover every non-root node once"
     for i in ids:  # every node reaches the root: no cycle, no orphan
         u, steps = i, 0
-        while u != rrt.ROOT:
+        while u != ROOT:
             u = tree.parent[u]
             steps += 1
             assert steps <= n, f"cycle above node {i}"
@@ -96,9 +97,9 @@ def check_tree(tree: rrt.Tree) -> None:
     assert sorted(in_cells) == list(ids), "cell buckets differ from the alive set"
 
 
-def visible_frontier(tree: rrt.Tree, flags: np.ndarray, rx: float, ry: float) -> tuple[list[int], list[int]]:
+def visible_frontier(tree: Tree, flags: np.ndarray, rx: float, ry: float) -> tuple[list[int], list[int]]:
     """(frontier ids, those with a clear corridor from the robot, not on its pixel), by scan."""
-    frontier = [int(i) for i in tree.alive_ids() if rrt.is_frontier(tree, flags, i)]
+    frontier = [int(i) for i in tree.alive_ids() if is_frontier(tree, flags, i)]
     visible = [
         i for i in frontier
         if not segment_blocked(flags, rx, ry, tree.xy[i, 0], tree.xy[i, 1])

@@ -1,7 +1,9 @@
-"""The agent: shapes, memory, GMM scoring, the Gaussian policy, checkpoints, the learned pruner."""
+"""The agent: shapes, memory, GMM scoring, the Gaussian policy, the action-head interface,
+checkpoints (and the retired variants), the learned pruner."""
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import replace
 
@@ -11,14 +13,18 @@ import torch
 
 from graphsparse_cli.agent import gmm
 from graphsparse_cli.agent.checkpoint import CheckpointError, load_agent, model_checkpoint, read_checkpoint, save_atomic
+from graphsparse_cli.agent.config import ACTIONS, AgentConfig
 from graphsparse_cli.agent.gtrxl import biased_attention, empty_memory, roll_memory
-from graphsparse_cli.agent.policy import Agent, gaussian_entropy, gaussian_log_prob, parameter_count, squash
+from graphsparse_cli.agent.heads import HEADS, make_head
+from graphsparse_cli.agent.heads.base import GREEDY, SAMPLE
+from graphsparse_cli.agent.heads.gmm import GMMScores, check_finite, gaussian_entropy, gaussian_log_prob
+from graphsparse_cli.agent.policy import Agent, parameter_count, squash
+from graphsparse_cli.agent.pruner import LearnedPruner
+from graphsparse_cli.agent.shipped import SHIPPED_LABEL
 from graphsparse_cli.agent.tokenizer import patchify
-from graphsparse_cli.config import PATCH_SIZE, make_rules, make_sim_config
-from graphsparse_cli.experiments.episode import run_episode
+from graphsparse_cli.config import PATCH_SIZE, PROFILES, RETIRED_IN, RetiredError, make_rules, make_sim_config
+from graphsparse_cli.episode import run_episode
 from graphsparse_cli.prune.base import Pruner, PruneView, patch_of
-from graphsparse_cli.prune.learned import LearnedPruner
-from graphsparse_cli.prune.registry import make_pruner
 from graphsparse_cli.train.config import PRESETS
 
 TINY = PRESETS["tiny"].agent
@@ -27,6 +33,27 @@ TINY = PRESETS["tiny"].agent
 def frames(batch: int, seed: int = 0, channels: int = TINY.channels) -> torch.Tensor:
     g = torch.Generator().manual_seed(seed)
     return torch.randint(0, 256, (batch, 250, 250, channels), dtype=torch.uint8, generator=g)
+
+
+def decide(agent: Agent, x, memory, valid, how: str = SAMPLE, with_value: bool = True):
+    """A decision of the GMM head (no extra observation)."""
+    return agent.head.decide(agent, x, memory, valid, None, how, with_value=with_value)
+
+
+def rescore(agent: Agent, x, memory, valid, decision):
+    """The GMM head's re-scoring of ``decision``'s actions under the current weights (PPO's)."""
+    return agent.head.evaluate(agent, x, memory, valid, (decision.action, decision.log_prob), per_part=False)
+
+
+def test_the_actions_of_the_config_are_the_heads():
+    """``AgentConfig.action`` validates against ACTIONS; ``Agent`` builds from HEADS: one list."""
+    assert list(ACTIONS) == list(HEADS)
+    for name, cls in HEADS.items():
+        assert cls.name == name
+        head = make_head(replace(TINY, action=name))
+        assert isinstance(head, cls) and isinstance(Agent(replace(TINY, action=name)).head, cls)
+    with pytest.raises(ValueError, match="agent.action takes one of gmm, nodes"):
+        AgentConfig(action="pixels")
 
 
 def test_shapes_through_every_stage_tiny():
@@ -42,11 +69,14 @@ def test_shapes_through_every_stage_tiny():
     assert memory.shape == (b, c.layers, c.mem_len, c.d_model) and valid.shape == (b, c.mem_len) and not valid.any()
     h, entered = agent.encoder(tokens, memory, valid)
     assert h.shape == (b, 100, c.d_model) and entered.shape == (b, c.layers, 100, c.d_model)
-    features, _ = agent.encode(x, memory, valid)
-    assert features.shape == (b, 100 * c.d_comp)
-    step = agent.get_action_and_value(x, memory, valid)
+    encoded, entered = agent.encode(x, memory, valid)
+    assert encoded.shape == (b, 100, c.d_model) and entered.shape == (b, c.layers, 100, c.d_model)
+    assert agent.features(encoded).shape == (b, 100 * c.d_comp)
+    step = decide(agent, x, memory, valid)
     assert step.action.shape == (b, 5 * c.components)
-    assert step.log_prob.shape == step.entropy.shape == step.value.shape == (b,)
+    assert step.log_prob.shape == step.value.shape == (b,)
+    ev = rescore(agent, x, memory, valid, step)
+    assert ev.new_log_prob.shape == ev.entropy.shape == ev.value.shape == (b,) and ev.weights is None
     memory2, valid2 = roll_memory(memory, valid, step.entered)
     assert memory2.shape == memory.shape and valid2.all()
 
@@ -79,7 +109,7 @@ def test_memory_carries_no_gradient_and_changes_the_output():
     x = frames(2)
     memory = torch.randn(2, TINY.layers, TINY.mem_len, TINY.d_model, requires_grad=True)
     valid = torch.ones(2, TINY.mem_len, dtype=torch.bool)
-    step = agent.get_action_and_value(x, memory, valid)
+    step = decide(agent, x, memory, valid)
     (step.value.sum() + step.action.sum()).backward()
     assert memory.grad is None
     assert not step.entered.requires_grad
@@ -138,10 +168,12 @@ def test_the_training_forward_and_the_rollout_forward_agree():
     memory.normal_()
     valid[1] = True
     with torch.no_grad():
-        rollout = agent.get_action_and_value(frames, memory, valid, deterministic=True)
-    train = agent.get_action_and_value(frames, memory, valid, rollout.action)
+        rollout = decide(agent, frames, memory, valid, GREEDY)
+    train = rescore(agent, frames, memory, valid, rollout)
+    assert train.value.requires_grad  # the gradient path
     torch.testing.assert_close(train.value.detach(), rollout.value, rtol=1e-5, atol=1e-5)
-    torch.testing.assert_close(train.log_prob.detach(), rollout.log_prob, rtol=1e-5, atol=1e-4)
+    torch.testing.assert_close(train.new_log_prob.detach(), rollout.log_prob, rtol=1e-5, atol=1e-4)
+    assert torch.equal(train.old_log_prob, rollout.log_prob)
 
 
 def test_roll_memory_keeps_the_last_mem_len_states():
@@ -152,47 +184,22 @@ def test_roll_memory_keeps_the_last_mem_len_states():
     assert valid.all() and torch.all(mem == 2.0)  # mem_len 100 = exactly the previous timestep
 
 
-def _density(raw: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    return gmm.density(xy / 250, *gmm.decode(raw.ravel(), 0.5, 0.01, 0.5))
-
-
-def test_deactivated_components_contribute_almost_nothing():
+def test_deactivated_components_contribute_nothing():
+    """A component with w < lambda_w is off (mixture logit -1e10): added right on top of active
+    mass it leaves every score as it was; switched on, it changes them."""
     rng = np.random.default_rng(3)
-    active = rng.normal(size=(3, 5))
-    active[:, gmm.WEIGHT] = 2.0  # weight sigmoid(2) = 0.88 > 0.5
-    off = rng.normal(size=(2, 5))
-    off[:, gmm.WEIGHT] = -2.0  # 0.12 < 0.5: deactivated
-    off[:, gmm.MU] = active[:2, gmm.MU] + 0.01  # right on top of active mass
+    active = np.column_stack([rng.uniform(0.2, 0.8, (3, 2)), np.full((3, 2), -2.0), np.full(3, 0.9)])
+    off = active[:2].copy()
+    off[:, gmm.MU] += 0.01
+    off[:, gmm.WEIGHT] = 0.3  # < 0.5: deactivated
     xy = rng.uniform(0, 250, size=(500, 2))
-    with_off = _density(np.concatenate([active, off]), xy)
-    without = _density(active, xy)
-    assert np.max(np.abs(with_off - without) / without) < 1e-6
-    # An *active* component there does change the scores.
+    without = gmm.authors_scores(active.ravel(), xy, 250, 0.5)
+    with_off = gmm.authors_scores(np.concatenate([active, off]).ravel(), xy, 250, 0.5)
+    assert (without > 0).all()
+    np.testing.assert_allclose(with_off, without, rtol=1e-6, atol=0)
     on = off.copy()
-    on[:, gmm.WEIGHT] = 2.0
-    assert np.max(np.abs(_density(np.concatenate([active, on]), xy) - without) / without) > 0.1
-
-
-def test_scores_keep_the_float32_order_and_break_ties_at_random():
-    rng = np.random.default_rng(8)
-    raw = rng.normal(size=(4, 5))
-    raw[0, gmm.WEIGHT] = 3.0
-    raw[0, gmm.MU] = 0.0  # an active component at the map centre, std 0.01 + ...
-    raw[0, gmm.SIGMA] = -4.0
-    raw[1:, gmm.WEIGHT] = -3.0
-    xy = rng.uniform(0, 250, size=(400, 2))
-    scores = gmm.retention_scores(raw.ravel(), xy, 250, 0.5, 0.01, 0.5, np.random.default_rng(0))
-    d32 = _density(raw, xy).astype(np.float32)
-    # Different float32 densities: same order; equal ones (far from the active component): ties broken.
-    i, j = np.triu_indices(len(xy), 1)
-    differ = d32[i] != d32[j]
-    assert np.all((scores[i] < scores[j])[differ] == (d32[i] < d32[j])[differ])
-    far = d32 == d32.min()
-    assert far.sum() > 100 and len(np.unique(scores[far])) == far.sum()
-    # Every component off: exactly the random pruner's order (same stream, same draws).
-    raw[0, gmm.WEIGHT] = -3.0
-    off = gmm.retention_scores(raw.ravel(), xy, 250, 0.5, 0.01, 0.5, np.random.default_rng(5))
-    assert np.array_equal(np.argsort(off), np.argsort(np.random.default_rng(5).random(len(xy))))
+    on[:, gmm.WEIGHT] = 0.9
+    assert np.max(np.abs(gmm.authors_scores(np.concatenate([active, on]).ravel(), xy, 250, 0.5) - without) / without) > 0.1
 
 
 class EqualScores(Pruner):
@@ -218,20 +225,6 @@ def test_the_untrained_authors_policy_prunes_by_the_tie_order(tmp_path, profile)
     assert learned["nodes_pruned"] > 0
     keys = ("coverage_pct", "nodes_end", "nodes_pruned", "budget_sum")
     assert [learned[k] for k in keys] == [equal[k] for k in keys]
-
-
-def test_the_untrained_v1_policy_prunes_like_random(tmp_path):
-    """A v1 actor breaks ties from the pruner stream as before: patch-wise random."""
-    torch.manual_seed(7)
-    cfg = replace(PRESETS["tiny"], agent=replace(TINY, actor="v1"))
-    save_atomic(model_checkpoint(Agent(cfg.agent), cfg.to_json(), {"update": 0}), tmp_path / "v1.pt")
-    sim = make_sim_config("dense", moves=12, rules=make_rules("clean"))
-    learned = run_episode(sim, LearnedPruner(str(tmp_path / "v1.pt")), 31).row
-    random = run_episode(sim, make_pruner("random"), 31).row
-    assert learned["nodes_pruned"] > 0
-    assert [learned[k] for k in ("coverage_pct", "nodes_end", "nodes_pruned")] == [
-        random[k] for k in ("coverage_pct", "nodes_end", "nodes_pruned")
-    ]
 
 
 def test_the_authors_gmm_with_every_component_off_scores_all_nodes_equal():
@@ -269,7 +262,7 @@ def test_the_authors_initial_action_is_all_off_on_a_4_by_8_grid():
     assert torch.count_nonzero(agent.actor[-1].weight) == 0
     memory, valid = empty_memory(2, agent.cfg)
     with torch.no_grad():
-        mean, _ = agent.act(frames(2, channels=1), memory, valid)
+        mean = decide(agent, frames(2, channels=1), memory, valid, GREEDY, with_value=False).action
     p = mean[0].double().numpy().reshape(-1, 5)
     assert torch.equal(mean[0], mean[1])  # zero output weights: the same action for every state
     np.testing.assert_allclose(p[:, gmm.WEIGHT], 1 / (1 + math.exp(-(math.log(1 / 32) + 2))), rtol=1e-6)
@@ -279,25 +272,20 @@ def test_the_authors_initial_action_is_all_off_on_a_4_by_8_grid():
     assert math.isclose(float(agent.log_std[0]), -1.0)
 
 
-def test_gmm_density_against_a_direct_sum():
-    rng = np.random.default_rng(4)
-    raw = rng.normal(size=4 * 5)
-    pi, mu, sigma = gmm.decode(raw, 0.5, 0.01, 0.5)
-    assert math.isclose(pi.sum(), 1.0, rel_tol=1e-9)
-    p = rng.uniform(size=(7, 2))
-    want = [
-        sum(pi[k] * math.exp(-0.5 * (((x - mu[k, 0]) / sigma[k, 0]) ** 2 + ((y - mu[k, 1]) / sigma[k, 1]) ** 2))
-            / (2 * math.pi * sigma[k, 0] * sigma[k, 1]) for k in range(4))
-        for x, y in p
-    ]  # fmt: skip
-    np.testing.assert_allclose(gmm.density(p, pi, mu, sigma), want, rtol=1e-12)
-
-
-def test_non_finite_action_is_an_error():
-    raw = np.zeros(10)
-    raw[3] = np.nan
+def test_non_finite_action_is_an_error_and_the_scorer_clips_into_the_action_space():
+    action = np.zeros(10)
+    action[3] = np.nan
     with pytest.raises(ValueError, match="non-finite"):
-        gmm.decode(raw, 0.5, 0.01, 0.5)
+        gmm.authors_scores(action, np.zeros((1, 2)), 250, 0.5)
+    with pytest.raises(ValueError, match="non-finite"):
+        GMMScores(2, 0.5).set_action(action, None)
+    with pytest.raises(ValueError, match="non-finite"):
+        check_finite(torch.from_numpy(action))
+    big = np.random.default_rng(0).normal(size=10) * 10.0
+    scorer = GMMScores(2, 0.5)
+    scorer.set_action(big, None)
+    low, high = gmm.action_bounds(2)
+    assert low.shape == (10,) and np.array_equal(scorer.action, np.clip(big, low, high)) and not np.array_equal(big, scorer.action)
 
 
 def test_log_prob_and_entropy_match_torch_normal():
@@ -316,22 +304,28 @@ def test_sampled_and_rescored_log_probs_agree():
     x = frames(4)
     memory, valid = empty_memory(4, TINY)
     with torch.no_grad():
-        s = agent.get_action_and_value(x, memory, valid)
-        r = agent.get_action_and_value(x, memory, valid, action=s.action)
-        d = agent.get_action_and_value(x, memory, valid, deterministic=True)
-    torch.testing.assert_close(s.log_prob, r.log_prob)
+        s = decide(agent, x, memory, valid, SAMPLE)
+        r = rescore(agent, x, memory, valid, s)
+        d = decide(agent, x, memory, valid, GREEDY)
+    torch.testing.assert_close(s.log_prob, r.new_log_prob)
+    torch.testing.assert_close(r.entropy, gaussian_entropy(agent.log_std, 4))
     assert torch.all(d.log_prob > s.log_prob)  # the mean is the mode
 
 
-def test_act_is_the_deterministic_action_and_memory():
+def test_the_evaluation_decision_is_the_greedy_one_without_the_critic():
+    """The learned pruner's decision (greedy, no critic, inference mode) is the rollout's greedy
+    decision: the same action and memory entries."""
     torch.manual_seed(8)
     agent = Agent(TINY)
     x = frames(2)
     memory, valid = empty_memory(2, TINY)
     with torch.inference_mode():
-        action, entered = agent.act(x, memory, valid)
-        d = agent.get_action_and_value(x, memory, valid, deterministic=True)
-    assert torch.equal(action, d.action) and torch.equal(entered, d.entered)
+        plain = decide(agent, x, memory, valid, GREEDY, with_value=False)
+    with torch.no_grad():
+        d = decide(agent, x, memory, valid, GREEDY, with_value=True)
+    assert plain.value is None and d.value.shape == (2,)
+    assert torch.equal(plain.action, d.action) and torch.equal(plain.entered, d.entered)
+    assert torch.equal(d.action, agent.mean_action(agent.features(agent.encode(x, memory, valid)[0])))
 
 
 def _save_tiny(path, seed=7):
@@ -348,8 +342,8 @@ def test_checkpoint_round_trip_gives_identical_actions(tmp_path):
     memory, valid = empty_memory(2, TINY)
     agent.eval()
     with torch.no_grad():
-        a = agent.get_action_and_value(x, memory, valid, deterministic=True)
-        b = loaded.get_action_and_value(x, memory, valid, deterministic=True)
+        a = decide(agent, x, memory, valid, GREEDY)
+        b = decide(loaded, x, memory, valid, GREEDY)
     assert torch.equal(a.action, b.action) and torch.equal(a.value, b.value)
 
 
@@ -367,6 +361,104 @@ def test_bad_checkpoints_are_reported(tmp_path):
     save_atomic(model_checkpoint(agent, PRESETS["cpu"].to_json(), {}), tmp_path / "mismatch.pt")
     with pytest.raises(CheckpointError, match="does not match the agent architecture"):
         load_agent(tmp_path / "mismatch.pt")
+
+
+@pytest.mark.parametrize(
+    "retired, names",
+    [
+        ({"actor": "v1"}, "the v1 actor"),
+        ({"state": "rgb"}, "the RGB state"),
+        ({"actor": "v1", "state": "rgb", "sigma_min": 0.01, "sigma_max": 0.5}, "the v1 actor and the RGB state"),
+        ({"actor": None, "state": None}, "the v1 actor and the RGB state"),  # saved before the fields existed: both
+    ],
+)
+def test_a_checkpoint_of_a_retired_variant_is_one_line_naming_the_last_release_to_read_it(tmp_path, retired, names):
+    config = PRESETS["tiny"].to_dict()
+    assert (config["agent"]["actor"], config["agent"]["state"]) == ("authors", "gray")  # what this release writes
+    assert AgentConfig.from_dict(config["agent"]) == TINY
+    for key, value in retired.items():
+        if value is None:
+            del config["agent"][key]
+        else:
+            config["agent"][key] = value
+    with pytest.raises(RetiredError, match=names):
+        AgentConfig.from_dict(config["agent"])
+    path = tmp_path / "old.pt"
+    save_atomic(model_checkpoint(Agent(TINY), json.dumps(config), {"update": 0}), path)
+    assert RETIRED_IN == "0.1.0"
+    for load in (read_checkpoint, load_agent, LearnedPruner):
+        with pytest.raises(CheckpointError) as err:
+            load(path)
+        assert str(err.value) == f"checkpoint {path} holds {names}, which graphsparse 0.1.0 is the last release to read"
+
+
+def test_the_clean_rules_default_to_the_paper_checkpoint_and_flag_its_rows():
+    """``clean`` has no shipped checkpoint of its own: it loads ``paper``'s, whose rows under
+    ``clean`` are flagged as run under other rules."""
+    from graphsparse_cli.agent.shipped import SHIPPED_CHECKPOINT
+
+    pruner = LearnedPruner(rules=PROFILES["clean"])
+    assert pruner.checkpoint == SHIPPED_LABEL == "shipped:learned-dense-paper-authors-cpu.pt"
+    assert pruner.trained_rules == PROFILES["paper"]
+    paper, _ = load_agent(SHIPPED_CHECKPOINT)
+    assert all(torch.equal(v, paper.state_dict()[k]) for k, v in pruner.agent.state_dict().items())
+    row = run_episode(make_sim_config("dense", 12, rules=PROFILES["clean"]), pruner, 3).row
+    assert (row["checkpoint"], row["checkpoint_rules"], row["rules_mismatch"]) == (SHIPPED_LABEL, "paper", True)
+    own = run_episode(make_sim_config("dense", 12, rules=PROFILES["paper"]), LearnedPruner(rules=PROFILES["paper"]), 3).row
+    assert (own["checkpoint"], own["checkpoint_rules"], own["rules_mismatch"]) == (SHIPPED_LABEL, "paper", False)
+
+
+@pytest.mark.parametrize("how", [GREEDY, SAMPLE])
+@pytest.mark.parametrize("action", list(HEADS))
+def test_a_recorded_decision_rescores_to_the_log_prob_record_returned(action, how):
+    """The whole head interface on real states: decide, env_actions, the environment prunes and
+    reports its feedback, record; evaluate then re-scores the stored actions of the same
+    states under the same weights and gives what record returned (PPO's first ratio is 1),
+    for the joint ratio and, where the head has parts, per part."""
+    from graphsparse_cli.train.env import PruneEnv
+
+    cfg = replace(TINY, action=action)
+    torch.manual_seed(11)
+    agent = Agent(cfg)
+    if action == "nodes":
+        with torch.no_grad():
+            agent.node_scorer.net[-1].weight.normal_(0, 1.0)  # scores that differ between nodes
+    head = agent.head
+    env = PruneEnv(make_sim_config("dense", 30, rules=PROFILES["fair"]), cfg)
+    frame, _ = env.reset(seed=4)
+    memory, valid = empty_memory(1, cfg)
+    steps = 6
+    store = head.new_store(steps, "cpu")
+    seen, recorded, pruned = [], [], 0
+    for k in range(steps):
+        fr = torch.from_numpy(frame[None])
+        extras = [env.extra]
+        inputs = head.batch(extras, "cpu")
+        with torch.no_grad():
+            decision = head.decide(agent, fr, memory, valid, inputs, how, with_value=True)
+        seen.append((fr, memory, valid))
+        frame, _, terminated, truncated, info = env.step(head.env_actions(decision, extras)[0])
+        recorded.append(head.record(store, k, decision, 0, inputs, env.feedback))
+        memory, valid = roll_memory(memory, valid, decision.entered)
+        pruned += info["pruned"]
+        assert not (terminated or truncated)
+    assert pruned > 0
+    fr, mem, val = (torch.cat(x) for x in zip(*seen))
+    want = torch.stack(recorded)
+    with torch.no_grad():
+        joint = head.evaluate(agent, fr, mem, val, store.batch(torch.arange(steps)), per_part=False)
+        parts = head.evaluate(agent, fr, mem, val, store.batch(torch.arange(steps)), per_part=True)
+    assert joint.weights is None and joint.new_log_prob.shape == (steps,)
+    torch.testing.assert_close(joint.old_log_prob, want, rtol=1e-6, atol=1e-6)
+    torch.testing.assert_close(joint.new_log_prob, want, rtol=1e-5, atol=1e-4)
+    if action == "nodes":
+        assert parts.weights.shape == parts.new_log_prob.shape == (steps, cfg.tokens) and parts.weights.sum() > 0
+        torch.testing.assert_close(parts.new_log_prob, parts.old_log_prob, rtol=1e-5, atol=1e-4)
+        torch.testing.assert_close(parts.old_log_prob.sum(-1), want, rtol=1e-6, atol=1e-5)
+        assert (parts.new_log_prob[parts.weights == 0] == 0).all()  # a patch that deleted nothing has no ratio
+    else:
+        assert parts.weights is None  # the GMM action has no parts
+        torch.testing.assert_close(parts.new_log_prob, joint.new_log_prob)
 
 
 SIM = make_sim_config("dense", moves=12)

@@ -235,8 +235,8 @@ def test_the_default_checkpoint_follows_the_run_s_rules(tmp_path, capsys, rules,
 def test_every_profile_has_a_shipped_checkpoint_trained_under_it():
     from graphsparse_cli.agent.checkpoint import read_checkpoint, rules_of
     from graphsparse_cli.config import PROFILES
-    from graphsparse_cli.prune.learned import LearnedPruner
-    from graphsparse_cli.prune.shipped import SHIPPED_CHECKPOINT, shipped_checkpoint
+    from graphsparse_cli.agent.pruner import LearnedPruner
+    from graphsparse_cli.agent.shipped import SHIPPED_CHECKPOINT, shipped_checkpoint
 
     assert shipped_checkpoint(None) == SHIPPED_CHECKPOINT == shipped_checkpoint(PROFILES["paper"])
     for name, rules in PROFILES.items():

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from graphsparse_cli.config import make_rules, make_sim_config
-from graphsparse_cli.experiments.episode import END_TIMEOUT_MODEL, run_episode
+from graphsparse_cli.episode import END_TIMEOUT_MODEL, run_episode
 from graphsparse_cli.explore import cost
 from graphsparse_cli.prune.base import NonePruner
 

@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 
 from graphsparse_cli.config import make_sim_config
-from graphsparse_cli.experiments.episode import END_COVERAGE, END_GROWTH, END_MOVES, END_TIME, run_episode
+from graphsparse_cli.episode import END_COVERAGE, END_GROWTH, END_MOVES, END_TIME, run_episode
 from graphsparse_cli.experiments.evaluate import plan_units
 from graphsparse_cli.experiments.results import TIMING_COLUMNS
 from graphsparse_cli.prune.base import NonePruner, RandomPruner
-from graphsparse_cli.prune.registry import make_pruner
+from graphsparse_cli.experiments.pruners import make_pruner
 
 TIMINGS = set(TIMING_COLUMNS)
 

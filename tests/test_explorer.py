@@ -5,20 +5,12 @@ import math
 import numpy as np
 
 from graphsparse_cli.config import make_sim_config
-from graphsparse_cli.explore import rrt
-from graphsparse_cli.explore.explorer import (
-    ARRIVED,
-    BLOCKED,
-    COLLIDED,
-    R_COLLISIONS,
-    R_DISTANCE,
-    R_X,
-    R_Y,
-    Explorer,
-    follow_path,
-    travel,
-)
-from graphsparse_cli.sim.knownmap import FREE_SEEN, mark_obstacle, new_known_map
+from graphsparse_cli.explore.explorer import Explorer
+from graphsparse_cli.explore.growth import add_node, new_tree
+from graphsparse_cli.explore.travel import ARRIVED, BLOCKED, COLLIDED, R_COLLISIONS, R_DISTANCE, R_X, R_Y, follow_path, travel
+from graphsparse_cli.explore.tree import ROOT, reserve
+from graphsparse_cli.sim.knownmap import FREE_SEEN, new_known_map
+from graphsparse_cli.sim.sensing import mark_obstacle
 from graphsparse_cli.sim.world import make_world
 
 
@@ -63,13 +55,13 @@ def test_follow_path_cuts_corners_around_a_known_wall():
     km = new_known_map(grid)
     for y in range(100, 161):  # a known wall at x = 100 from y = 100 to 160
         mark_obstacle(km, 100, y)
-    tree = rrt.new_tree((80.0, 150.0), 250, 250)
-    tree = rrt.reserve(tree, 8)
+    tree = new_tree((80.0, 150.0), 250, 250)
+    tree = reserve(tree, 8)
     chain = [(80.0, 120.0), (80.0, 90.0), (100.0, 90.0), (120.0, 90.0), (120.0, 120.0), (120.0, 150.0)]
-    parent = rrt.ROOT
-    ids = [rrt.ROOT]
+    parent = ROOT
+    ids = [ROOT]
     for x, y in chain:
-        parent = rrt.add_node(tree, km.flags, x, y, parent)
+        parent = add_node(tree, km.flags, x, y, parent)
         ids.append(parent)
     path = np.array(ids, dtype=np.int32)
     robot = _robot(80.0, 150.0)

@@ -8,12 +8,12 @@ import pytest
 
 from graphsparse_cli.cli.app import main
 from graphsparse_cli.config import make_sim_config
-from graphsparse_cli.experiments.episode import Episode, run_episode
+from graphsparse_cli.episode import Episode, run_episode
 from graphsparse_cli.prune.base import MapGraph, PruneView
 from graphsparse_cli.prune.frontier import GUARD, FrontierPruner
-from graphsparse_cli.prune.registry import make_pruner
+from graphsparse_cli.experiments.pruners import make_pruner
 from graphsparse_cli.sim.knownmap import CORRIDOR_AUTHORS, FREE_SEEN, MODE_CORRIDOR, N_MODES, OBSTACLE_KNOWN
-from graphsparse_cli.sim.render import GRAY_LEVELS, P_EDGE, P_NODE, P_ROBOT, PALETTES
+from graphsparse_cli.explore.render import GRAY_LEVELS, P_EDGE, P_NODE, P_ROBOT, PALETTES
 
 NONE = -1
 

@@ -13,10 +13,10 @@ from gymnasium.utils.env_checker import check_env  # noqa: E402
 
 from graphsparse_cli.agent.config import AgentConfig  # noqa: E402
 from graphsparse_cli.config import make_sim_config  # noqa: E402
-from graphsparse_cli.experiments.episode import run_episode  # noqa: E402
+from graphsparse_cli.episode import run_episode  # noqa: E402
 from graphsparse_cli.gym import ENV_ID, make_prune_env  # noqa: E402
 from graphsparse_cli.prune.base import PruneView  # noqa: E402
-from graphsparse_cli.prune.gmm import GMMScores  # noqa: E402
+from graphsparse_cli.agent.gmm_scores import GMMScores  # noqa: E402
 from graphsparse_cli.train.env import UNSEEDED_WORLDS, PruneEnv  # noqa: E402
 
 
@@ -98,7 +98,7 @@ def test_bad_arguments_say_what_is_accepted():
 
 def test_learned_policy_acts_as_the_learned_pruner_with_memory_across_steps():
     from graphsparse_cli.gym import LearnedPolicy
-    from graphsparse_cli.prune.learned import LearnedPruner
+    from graphsparse_cli.agent.pruner import LearnedPruner
 
     policy = LearnedPolicy()
     pruner = LearnedPruner()
@@ -136,7 +136,7 @@ def _node_checkpoint(path):
 def test_the_node_head_through_gymnasium_passes_check_env_and_gives_the_eval_row(tmp_path):
     from graphsparse_cli.config import PROFILES
     from graphsparse_cli.gym import LearnedPolicy, NodeHeadEnv
-    from graphsparse_cli.prune.learned import LearnedPruner
+    from graphsparse_cli.agent.pruner import LearnedPruner
 
     ckpt = _node_checkpoint(tmp_path / "nodes.pt")
     policy = LearnedPolicy(str(ckpt))

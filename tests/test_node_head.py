@@ -110,8 +110,8 @@ def test_node_scorer_masks_empty_slots():
 
 def test_the_node_table_groups_by_patch_with_features_computed_by_hand():
     from graphsparse_cli.config import PATCH_SIZE, make_sim_config
-    from graphsparse_cli.experiments.episode import Episode
-    from graphsparse_cli.explore.rrt import hash_priorities
+    from graphsparse_cli.episode import Episode
+    from graphsparse_cli.explore.frontiers import hash_priorities
     from graphsparse_cli.prune.base import Pruner, patch_of
     from graphsparse_cli.prune.node_table import EMPTY, node_table
 
@@ -191,8 +191,8 @@ def test_the_learned_pruner_with_a_node_head_deletes_the_budget_deterministicall
     from graphsparse_cli.agent.checkpoint import model_checkpoint, save_atomic
     from graphsparse_cli.agent.policy import Agent
     from graphsparse_cli.config import PROFILES, make_sim_config
-    from graphsparse_cli.experiments.episode import run_episode
-    from graphsparse_cli.prune.learned import LearnedPruner
+    from graphsparse_cli.episode import run_episode
+    from graphsparse_cli.agent.pruner import LearnedPruner
     from graphsparse_cli.train.config import PRESETS
 
     cfg = replace(PRESETS["tiny"], agent=replace(PRESETS["tiny"].agent, action="nodes"))
@@ -278,8 +278,8 @@ def test_teacher_keys_make_the_env_delete_what_the_teacher_pruner_deletes(teache
 
     from graphsparse_cli.agent.nodes import teacher_keys
     from graphsparse_cli.config import PROFILES, make_sim_config
-    from graphsparse_cli.experiments.episode import run_episode
-    from graphsparse_cli.prune.registry import make_pruner
+    from graphsparse_cli.episode import run_episode
+    from graphsparse_cli.experiments.pruners import make_pruner
     from graphsparse_cli.train.config import PRESETS
     from graphsparse_cli.train.env import PruneEnv
 

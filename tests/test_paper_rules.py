@@ -15,37 +15,22 @@ import pytest
 
 import graphsparse_cli.explore.explorer as explorer_mod
 from graphsparse_cli.config import PROFILES, Rules, WorldConfig, make_sim_config
-from graphsparse_cli.experiments.episode import END_COUNTER, END_COVERAGE, END_GROWTH, Episode, run_episode
+from graphsparse_cli.episode import END_COUNTER, END_COVERAGE, END_GROWTH, Episode, run_episode
 from graphsparse_cli.experiments.results import TIMING_COLUMNS
-from graphsparse_cli.explore import rrt
-from graphsparse_cli.explore.explorer import (
-    BLOCKED,
-    R_COLLISIONS,
-    R_DISTANCE,
-    R_HEADING,
-    R_X,
-    R_Y,
-    WEDGED,
-    Explorer,
-    travel_authors,
-)
+from graphsparse_cli.explore.deletion import delete_subtree, invalidate
+from graphsparse_cli.explore.explorer import Explorer
+from graphsparse_cli.explore.frontiers import hash_priority, hashed_visible_frontier, newest_visible_frontier
+from graphsparse_cli.explore.growth import add_node, grow, new_tree
+from graphsparse_cli.explore.paths import tree_path
+from graphsparse_cli.explore.spatial_index import alive_nodes, nearest
+from graphsparse_cli.explore.travel import BLOCKED, R_COLLISIONS, R_DISTANCE, R_HEADING, R_X, R_Y, WEDGED, travel_authors
+from graphsparse_cli.explore.tree import NONE, ROOT, reserve
+from graphsparse_cli.sim.collision import corridor_blocked
+from graphsparse_cli.sim.geometry import authors_line, authors_line_blocked, disk_offsets, pixel_of
+from graphsparse_cli.sim.knownmap import NEAR_FREE, NEAR_OBSTACLE, OBSTACLE, OBSTACLE_KNOWN, new_known_map
+from graphsparse_cli.sim.sensing import mark_free, mark_obstacle, sense
 from graphsparse_cli.prune.base import NonePruner, RandomPruner, select_global
-from graphsparse_cli.prune.registry import make_pruner
-from graphsparse_cli.sim.knownmap import (
-    NEAR_FREE,
-    NEAR_OBSTACLE,
-    OBSTACLE,
-    OBSTACLE_KNOWN,
-    authors_line,
-    authors_line_blocked,
-    corridor_blocked,
-    disk_offsets,
-    mark_free,
-    mark_obstacle,
-    new_known_map,
-    pixel_of,
-    sense,
-)
+from graphsparse_cli.experiments.pruners import make_pruner
 from graphsparse_cli.sim.rng import make_state
 from graphsparse_cli.sim.world import STREAM_WORLD, episode_streams, make_world, spicy_walls, wall_length
 
@@ -494,12 +479,12 @@ def test_authors_travel_a_pocket_that_allows_2_px_counts_as_moving():
 def _random_tree(n: int, seed: int):
     rng = np.random.default_rng(seed)
     flags = np.zeros((SIZE, SIZE), dtype=np.uint8)
-    tree = rrt.new_tree((125.0, 125.0), SIZE, SIZE, 5, 16)
-    tree = rrt.reserve(tree, n)
+    tree = new_tree((125.0, 125.0), SIZE, SIZE, 5, 16)
+    tree = reserve(tree, n)
     for i in range(1, n):
         p = int(rng.integers(0, i))
         x, y = rng.uniform(5, 245, size=2)
-        assert rrt.add_node(tree, flags, x, y, p) == i
+        assert add_node(tree, flags, x, y, p) == i
     return tree
 
 
@@ -513,7 +498,7 @@ def test_delete_subtree_removes_exactly_the_subtree(seed):
     node = inner[len(inner) // 2]
     gone = descendants(parent, n, node)
     assert 1 < len(gone) < n - 1
-    deleted = rrt.delete_subtree(tree, node)
+    deleted = delete_subtree(tree, node)
     assert deleted == len(gone)
     assert set(tree.alive_ids().tolist()) == set(range(n)) - gone
     assert tree.n_alive == n - len(gone) == int(tree.alive[:n].sum()) == int(tree.cell_count.sum())
@@ -521,17 +506,17 @@ def test_delete_subtree_removes_exactly_the_subtree(seed):
     for i in set(range(n)) - gone:
         assert tree.parent[i] == parent[i]
     out = np.empty(tree.capacity, dtype=np.int32)
-    k = rrt.alive_nodes(tree, out)
+    k = alive_nodes(tree, out)
     assert sorted(out[:k].tolist()) == sorted(set(range(n)) - gone)
     # the node's old parent lost it from its child list
     kids = []
     c = tree.first_child[parent[node]]
-    while c != rrt.NONE:
+    while c != NONE:
         kids.append(int(c))
         c = tree.next_sibling[c]
     assert node not in kids and sorted(kids) == sorted(int(i) for i in np.flatnonzero(parent == parent[node]) if i != node)
     for q in rng_points(seed):
-        assert rrt.nearest(tree, *q) not in gone
+        assert nearest(tree, *q) not in gone
 
 
 def rng_points(seed: int):
@@ -541,19 +526,19 @@ def rng_points(seed: int):
 def _branch_tree(km):
     """root (50, 50) -> east branch every 2 px along y = 50, x = 52 .. 70; the node at (60, 50) has
     a child 10 px south (60, 60) with two children further south; a south branch from the root."""
-    tree = rrt.new_tree((50.0, 50.0), SIZE, SIZE, 5, 64)
-    tree = rrt.reserve(tree, 40)
+    tree = new_tree((50.0, 50.0), SIZE, SIZE, 5, 64)
+    tree = reserve(tree, 40)
     flags = km.flags
     ids = {}
-    p = rrt.ROOT
+    p = ROOT
     for x in range(52, 72, 2):
-        p = ids[(x, 50)] = int(rrt.add_node(tree, flags, float(x), 50.0, p))
-    side = ids[(60, 60)] = int(rrt.add_node(tree, flags, 60.0, 60.0, ids[(60, 50)]))
-    ids[(60, 62)] = int(rrt.add_node(tree, flags, 60.0, 62.0, side))
-    ids[(62, 62)] = int(rrt.add_node(tree, flags, 62.0, 62.0, side))
-    p = rrt.ROOT
+        p = ids[(x, 50)] = int(add_node(tree, flags, float(x), 50.0, p))
+    side = ids[(60, 60)] = int(add_node(tree, flags, 60.0, 60.0, ids[(60, 50)]))
+    ids[(60, 62)] = int(add_node(tree, flags, 60.0, 62.0, side))
+    ids[(62, 62)] = int(add_node(tree, flags, 62.0, 62.0, side))
+    p = ROOT
     for y in range(52, 70, 2):
-        p = ids[(50, y)] = int(rrt.add_node(tree, flags, 50.0, float(y), p))
+        p = ids[(50, y)] = int(add_node(tree, flags, 50.0, float(y), p))
     return tree, ids
 
 
@@ -565,7 +550,7 @@ def test_paper_invalidation_deletes_the_invalid_node_with_its_whole_subtree():
     expected_gone = descendants(tree.parent[:n].copy(), n, bad)
     assert {ids[(60, 60)], ids[(62, 62)], ids[(70, 50)]} <= expected_gone
     mark_obstacle(km, 61, 50)  # within the 2 px clearance of (60, 50) only
-    deleted = rrt.invalidate(tree, km, 2.0, True)
+    deleted = invalidate(tree, km, 2.0, True)
     assert deleted == len(expected_gone)
     assert set(tree.alive_ids().tolist()) == set(range(n)) - expected_gone
     assert tree.n_alive == n - len(expected_gone)
@@ -577,7 +562,7 @@ def test_clean_invalidation_reparents_the_valid_children_instead():
     n = tree.n_total
     mark_obstacle(km, 60, 46)  # within the 5 px clearance of (58, 50), (60, 50), (62, 50) only
     bad = {ids[(58, 50)], ids[(60, 50)], ids[(62, 50)]}
-    deleted = rrt.invalidate(tree, km, 5.0, False)
+    deleted = invalidate(tree, km, 5.0, False)
     assert deleted == 3
     assert set(tree.alive_ids().tolist()) == set(range(n)) - bad
     # their children move up to the nearest valid ancestor; the grandchildren keep their parent
@@ -587,7 +572,7 @@ def test_clean_invalidation_reparents_the_valid_children_instead():
     km_paper = free_map()
     tree_paper, _ = _branch_tree(km_paper)
     mark_obstacle(km_paper, 60, 46)
-    assert rrt.invalidate(tree_paper, km_paper, 2.0, True) == 0
+    assert invalidate(tree_paper, km_paper, 2.0, True) == 0
 
 
 def test_paper_bounds_never_grow_a_node_onto_a_known_obstacle_at_the_right_border():
@@ -601,9 +586,9 @@ def test_paper_bounds_never_grow_a_node_onto_a_known_obstacle_at_the_right_borde
         for x in range(SIZE - 1):
             mark_free(km, x, y)
         mark_obstacle(km, SIZE - 1, y)
-    tree = rrt.new_tree((248.7, 125.0), SIZE, SIZE, 5, 64, authors_bounds=True)
-    tree = rrt.reserve(tree, 20)
-    rrt.grow(tree, km.flags, make_state(np.random.SeedSequence(1)), 20, 1.0, 1000, True)
+    tree = new_tree((248.7, 125.0), SIZE, SIZE, 5, 64, authors_bounds=True)
+    tree = reserve(tree, 20)
+    grow(tree, km.flags, make_state(np.random.SeedSequence(1)), 20, 1.0, 1000, True)
     xy = tree.xy[1 : tree.n_total]
     on_obstacle = [(x, y) for x, y in xy if km.flags[int(y), int(x)] & OBSTACLE_KNOWN]
     assert on_obstacle == [], f"{len(on_obstacle)} nodes grown on known obstacle pixels, e.g. {on_obstacle[:2]}"
@@ -614,9 +599,9 @@ def test_paper_bounds_never_grow_a_node_onto_a_known_obstacle_at_the_right_borde
 
 def test_hash_priority_is_a_fixed_order_per_salt():
     ids = range(200)
-    a = [int(rrt.hash_priority(i, np.uint64(12345))) for i in ids]
-    b = [int(rrt.hash_priority(i, np.uint64(12345))) for i in ids]
-    c = [int(rrt.hash_priority(i, np.uint64(777))) for i in ids]
+    a = [int(hash_priority(i, np.uint64(12345))) for i in ids]
+    b = [int(hash_priority(i, np.uint64(12345))) for i in ids]
+    c = [int(hash_priority(i, np.uint64(777))) for i in ids]
     assert a == b
     order_a, order_c = np.argsort(a), np.argsort(c)
     assert not np.array_equal(order_a, order_c)
@@ -628,18 +613,18 @@ def test_hash_priority_is_a_fixed_order_per_salt():
 
 def test_hashed_search_takes_the_first_clear_unvisited_candidate_in_hash_order():
     km = free_map()
-    tree = rrt.new_tree((50.0, 50.0), SIZE, SIZE, 5, 64)
-    tree = rrt.reserve(tree, 16)
+    tree = new_tree((50.0, 50.0), SIZE, SIZE, 5, 64)
+    tree = reserve(tree, 16)
     ring = []
     for k in range(8):  # 8 nodes on a circle of 15 px around the robot; no pixel is observed yet,
         a = k * math.pi / 4  # so every node is a frontier node
-        ring.append(int(rrt.add_node(tree, km.flags, 50 + 15 * math.cos(a), 50 + 15 * math.sin(a), rrt.ROOT)))
+        ring.append(int(add_node(tree, km.flags, 50 + 15 * math.cos(a), 50 + 15 * math.sin(a), ROOT)))
     salt = np.uint64(42)
-    order = sorted(ring, key=lambda i: int(rrt.hash_priority(i, salt)))
+    order = sorted(ring, key=lambda i: int(hash_priority(i, salt)))
     assert order != ring and order != ring[::-1]
 
-    def search(robot_node=rrt.ROOT):
-        return int(rrt.hashed_visible_frontier(tree, km.flags, km.mode, 50.0, 50.0, robot_node, True, salt))
+    def search(robot_node=ROOT):
+        return int(hashed_visible_frontier(tree, km.flags, km.mode, 50.0, 50.0, robot_node, True, salt))
 
     assert search() == order[0]
     # a known obstacle halfway to the first one blocks its corridor: the next one is taken
@@ -650,7 +635,7 @@ def test_hashed_search_takes_the_first_clear_unvisited_candidate_in_hash_order()
     assert search() == order[2]
     assert search(robot_node=order[2]) == order[3]
     # the newest-first order of the clean rules ignores the salt
-    newest = int(rrt.newest_visible_frontier(tree, km.flags, km.mode, 50.0, 50.0, rrt.ROOT, False))
+    newest = int(newest_visible_frontier(tree, km.flags, km.mode, 50.0, 50.0, ROOT, False))
     assert newest == max(i for i in ring if i != order[0])
 
 
@@ -707,9 +692,9 @@ def test_first_destination_is_the_first_candidate_in_hash_order():
             if corridor_blocked(flags, ex.km.mode, fx, fy, x, y):
                 continue
             cands.append(int(i))
-        cands.sort(key=lambda i: int(rrt.hash_priority(i, ex.salt)))
+        cands.sort(key=lambda i: int(hash_priority(i, ex.salt)))
         got = ex._search(fx, fy, ex.node)
-        assert got == (cands[0] if cands else rrt.NONE)
+        assert got == (cands[0] if cands else NONE)
         assert len(cands) > 1, "the first step has several candidates (the check is not vacuous)"
         firsts.append(got)
         sets.append(sorted(cands))
@@ -978,15 +963,15 @@ def test_random_pruner_scope_follows_the_rules(profile):
 
 
 def _chain_tree(points_parents):
-    tree = rrt.new_tree((10.0, 10.0), 250, 250, 5, 64)
-    tree = rrt.reserve(tree, len(points_parents))
+    tree = new_tree((10.0, 10.0), 250, 250, 5, 64)
+    tree = reserve(tree, len(points_parents))
     flags = np.zeros((250, 250), dtype=np.uint8)
-    ids = [rrt.add_node(tree, flags, float(x), float(y), p) for (x, y), p in points_parents]
+    ids = [add_node(tree, flags, float(x), float(y), p) for (x, y), p in points_parents]
     return tree, ids
 
 
 def test_authors_fallback_path_runs_through_the_root_not_the_lca():
-    from graphsparse_cli.explore.explorer import authors_fallback_path
+    from graphsparse_cli.explore.paths import authors_fallback_path
 
     # root (10, 10) -> a (40, 10) -> b (70, 10) -> c (100, 10); a -> d (40, 40) -> e (40, 70)
     tree, (a, b, c, d, e) = _chain_tree([((40, 10), 0), ((70, 10), 1), ((100, 10), 2), ((40, 40), 1), ((40, 70), 4)])
@@ -995,8 +980,8 @@ def test_authors_fallback_path_runs_through_the_root_not_the_lca():
     n = authors_fallback_path(tree, km.flags, km.mode, c, e, out)
     # nothing blocks a line of sight: each half path keeps only its end and the root, so the
     # two are joined at the root although the lowest common ancestor is a
-    assert out[:n].tolist() == [c, rrt.ROOT, e]
-    n_lca = rrt.tree_path(tree, c, e, out)
+    assert out[:n].tolist() == [c, ROOT, e]
+    n_lca = tree_path(tree, c, e, out)
     assert out[:n_lca].tolist() == [c, b, a, d, e]
     # a known wall between the root and both c and e (but not between them and a): both half
     # paths keep a, where their sight line breaks, so they are joined there, not at the root

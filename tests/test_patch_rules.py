@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from graphsparse_cli.config import PROFILES, make_rules, make_sim_config
-from graphsparse_cli.experiments.episode import Episode, run_episode
+from graphsparse_cli.episode import Episode, run_episode
 from graphsparse_cli.prune.base import PruneView, StickyPruner, floor_shares, patch_of, select_prune
 
 SIZE, PATCH = 250, 25
@@ -89,13 +89,13 @@ def test_persistent_keeps_the_same_survivors_and_fresh_does_not():
 
 def test_persistent_prunes_the_explorers_last_try_first():
     """Among equal scores the node with the highest hash priority (the explorer tries it last) goes first."""
-    from graphsparse_cli.explore import rrt
+    from graphsparse_cli.explore.frontiers import hash_priorities
 
     ep = Episode(make_sim_config("dense", 100, rules=make_rules("paper")), 9)
     ep.advance()
     ids, xy = ep.prunable_nodes()
     key = ep.tie_key(ids)
-    assert np.array_equal(np.argsort(key), np.argsort(rrt.hash_priorities(ids, ep.explorer.salt))[::-1])
+    assert np.array_equal(np.argsort(key), np.argsort(hash_priorities(ids, ep.explorer.salt))[::-1])
 
 
 def test_sticky_scores_are_drawn_once_per_node_in_birth_order():
@@ -125,8 +125,8 @@ def test_fair_is_paper_with_the_exact_count():
 def test_an_old_checkpoint_scores_as_before(seed, coverage, pruned, end):
     """The v1 checkpoint shipped before the tie order, under the rules it then ran (the exact
     count; its own random tie-breaking), gives the rows graphsparse-cli 0.1.0 wrote (results/sweep)."""
-    from graphsparse_cli.prune.learned import LearnedPruner
-    from graphsparse_cli.prune.shipped import PAPER_V1_ACTOR_CHECKPOINT
+    from graphsparse_cli.agent.pruner import LearnedPruner
+    from graphsparse_cli.agent.shipped import PAPER_V1_ACTOR_CHECKPOINT
 
     sim = make_sim_config("dense", 100, rules=make_rules("fair", {"tie_order": "fresh"}))
     row = run_episode(sim, LearnedPruner(PAPER_V1_ACTOR_CHECKPOINT), seed).row
@@ -136,7 +136,7 @@ def test_an_old_checkpoint_scores_as_before(seed, coverage, pruned, end):
 @pytest.mark.parametrize("change", [{"patch_count": "largest_remainder"}, {"tie_order": "fresh"}])
 def test_the_patch_rules_do_not_act_on_none_or_the_global_random_arm(change):
     """Their ablation rows equal paper's row by row: only patch-wise pruners read them."""
-    from graphsparse_cli.prune.registry import make_pruner
+    from graphsparse_cli.experiments.pruners import make_pruner
 
     for pruner in ("none", "random"):
         for seed in (0, 5):
@@ -148,7 +148,7 @@ def test_the_patch_rules_do_not_act_on_none_or_the_global_random_arm(change):
 
 
 def test_tips_keeps_the_guard_then_deletes_the_oldest_and_shallowest_first():
-    from graphsparse_cli.agent.config import NODE_FEATURES
+    from graphsparse_cli.prune.node_table import NODE_FEATURES
     from graphsparse_cli.prune.tips import tips_retention
 
     f = np.zeros((1, 4, len(NODE_FEATURES)))
@@ -163,7 +163,7 @@ def test_tips_keeps_the_guard_then_deletes_the_oldest_and_shallowest_first():
 
 
 def test_tipsdest_also_deletes_the_explorer_s_last_destination_tries_first():
-    from graphsparse_cli.agent.config import NODE_FEATURES
+    from graphsparse_cli.prune.node_table import NODE_FEATURES
     from graphsparse_cli.prune.tips import DEST_WEIGHT, tips_retention
 
     f = np.zeros((1, 3, len(NODE_FEATURES)))

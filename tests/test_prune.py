@@ -6,8 +6,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from graphsparse_cli.config import make_rules, make_sim_config
-from graphsparse_cli.experiments.episode import Episode
-from graphsparse_cli.explore import rrt
+from graphsparse_cli.episode import Episode
+from graphsparse_cli.explore.tree import ROOT
 from graphsparse_cli.prune.base import (
     Pruner,
     PruneView,
@@ -119,14 +119,14 @@ def test_episode_prunes_the_budget_and_never_the_root_or_the_robot_node(profile)
         assert budget == min(expected, max(size_before - 2, 0))
         assert pruned == budget if profile == "fair" else pruned <= budget
         total_pruned, total_budget = total_pruned + pruned, total_budget + budget
-        assert ep.tree.alive[rrt.ROOT] and ep.tree.alive[robot_node]
+        assert ep.tree.alive[ROOT] and ep.tree.alive[robot_node]
         assert ep.tree.n_alive == size_before - pruned
         ep.advance()
         steps += 1
     assert steps > 5 and pruner.views
     assert (total_pruned == total_budget) if profile == "fair" else (0 < total_pruned < total_budget)
     for ids, _ in pruner.views:
-        assert rrt.ROOT not in ids
+        assert ROOT not in ids
 
 
 def test_patch_of_hand_cases():

@@ -19,7 +19,7 @@ from graphsparse_cli.cli.app import main
 from graphsparse_cli.experiments.evaluate import LocalPool
 from graphsparse_cli.experiments.results import TIMING_COLUMNS
 from graphsparse_cli.experiments.sweep import Cell, Grid, run_sweep
-from graphsparse_cli.prune.shipped import SHIPPED_LABEL
+from graphsparse_cli.agent.shipped import SHIPPED_LABEL
 
 ray = pytest.importorskip("ray")
 

@@ -14,9 +14,10 @@ import pytest
 
 from graphsparse_cli.cli.common import UsageError
 from graphsparse_cli.cli.report import report_command
+from graphsparse_cli.config import make_sim_config
 from graphsparse_cli.experiments import plots
 from graphsparse_cli.experiments import report as rep
-from graphsparse_cli.experiments.dataset import PRUNER_COLORS
+from graphsparse_cli.experiments.dataset import PRUNER_COLORS, RULE_COLUMNS, RULE_MIGRATION
 from graphsparse_cli.experiments.decomposition import PATCH_RANDOM as PATCH_RULES
 from graphsparse_cli.experiments.decomposition import decomposition_frame
 from graphsparse_cli.experiments.report import build_report
@@ -31,6 +32,8 @@ OFFSET = {"none": 0.0, "random": -8.0, "sticky": -5.0, "learned": -3.0}  # cover
 WALL_FACTOR = {"none": 1.0, "random": 0.7, "sticky": 0.6, "learned": 0.5}  # learned: speedup 2
 NODES = {"none": 1000.0, "random": 50.0, "sticky": 45.0, "learned": 40.0}  # nodes_mean per episode
 SEEDS = [0, 1, 2, 3]
+#: The rule columns every row carries (rules label and fields): the v1 rules, as these rows ran.
+CLEAN_RULE_COLUMNS = make_sim_config(rules="clean").rule_columns()
 
 
 def episode_row(density: str, moves: int, pruner: str, seed: int) -> dict:
@@ -47,7 +50,7 @@ def episode_row(density: str, moves: int, pruner: str, seed: int) -> dict:
         "end_reason": "moves", "nodes_end": int(2 * NODES[pruner]), "nodes_peak": int(2 * NODES[pruner]),
         "nodes_mean": NODES[pruner] + seed, "nodes_grown": 5000, "nodes_pruned": 0, "nodes_invalidated": 0,
         "growth_failures": 0, "collisions": 0, "distance_px": 100.0, "wall_s": wall * WALL_FACTOR[pruner] + 0.01 * seed,
-        "sim_s": wall, "pruner_s": 0.0,
+        "sim_s": wall, "pruner_s": 0.0, **CLEAN_RULE_COLUMNS,
     }  # fmt: skip
 
 
@@ -293,6 +296,36 @@ def test_missing_traces_or_columns_or_rows_is_an_error(tmp_path):
     with pytest.raises(ResultsError, match="no rows"):
         build_report(no_rows, tmp_path / "out")
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("lacks", [RULE_COLUMNS, ["rule_patch_count", "rule_tie_order"]], ids=["profiles", "patch-rules"])
+def test_a_file_without_the_rule_columns_is_a_one_line_error_naming_it_and_its_migration(tmp_path, lacks):
+    """Files written before the rule profiles (or before the patch count and tie order) are
+    not filled in when read: the error names the file and the script that migrates it."""
+    folder = write_dataset(tmp_path / "res", synthetic_rows())
+    current = pq.read_table(folder / "episodes-test-part0000.parquet")
+    old = folder / "episodes-old-part0000.parquet"
+    pq.write_table(current.drop_columns(lacks), old)
+    for read in (lambda: rep.load_dataset(folder), lambda: rep.read_kind(folder, "episodes", rep.EPISODE_REQUIRED)):
+        with pytest.raises(ResultsError) as info:
+            read()
+        said = str(info.value)
+        assert "\n" not in said and said.startswith(f"{old} lacks rule column(s) {lacks[0]}")
+        assert f"python {RULE_MIGRATION} {folder}" in said and str(folder / "episodes-test-part0000.parquet") not in said
+    with pytest.raises(UsageError) as info:
+        report_command(results=folder, out=tmp_path / "report")
+    said = info.value.format_message()
+    assert len(said.splitlines()) == 1 and str(old) in said and RULE_MIGRATION in said
+    assert not (tmp_path / "report").exists()
+    with pytest.raises(ResultsError, match="lacks rule column"):  # the --ablation and --decomposition folders too
+        build_report(write_dataset(tmp_path / "main", synthetic_rows()), tmp_path / "out", ablation_dir=folder)
+
+
+def test_rows_without_their_rules_are_an_error(tmp_path):
+    rows = [dict(r, rules=None) if r["pruner"] == "random" else r for r in synthetic_rows()]
+    folder = write_dataset(tmp_path / "res", rows)
+    with pytest.raises(ResultsError, match=r"episodes-test-part0000\.parquet has rows without their rules: null in rules$"):
+        rep.load_dataset(folder)
 
 
 def test_existing_target_is_refused_before_writing(dataset, tmp_path):

@@ -9,17 +9,28 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from naive import brute_nearest_d2, check_tree, pix, visible_frontier
 
-from graphsparse_cli.explore import rrt
-from graphsparse_cli.sim.knownmap import (
-    NEAR_EXPLORED,
-    NEAR_OBSTACLE,
-    corridor_blocked,
-    mark_free,
-    mark_obstacle,
-    new_known_map,
-    sense,
+from graphsparse_cli.explore.deletion import delete_node, invalidate, node_invalid
+from graphsparse_cli.explore.frontiers import is_frontier, nearest_frontier, newest_visible_frontier
+from graphsparse_cli.explore.growth import add_node, grow, new_tree
+from graphsparse_cli.explore.paths import tree_path
+from graphsparse_cli.explore.spatial_index import _nearest, nearest
+from graphsparse_cli.explore.tree import (
+    M_GRID,
+    M_GROWTH_FAILURES,
+    M_LEVELS,
+    M_STACK,
+    M_TRIES,
+    NO_HINT,
+    NONE,
+    P_CELL,
+    ROOT,
+    Tree,
+    reserve,
 )
+from graphsparse_cli.sim.collision import corridor_blocked
+from graphsparse_cli.sim.knownmap import NEAR_EXPLORED, NEAR_OBSTACLE, new_known_map
 from graphsparse_cli.sim.rng import make_state
+from graphsparse_cli.sim.sensing import mark_free, mark_obstacle, sense
 from graphsparse_cli.sim.world import make_world
 
 # The dense world known whole, under each profile's map rules: (known map, start, rules).
@@ -40,9 +51,9 @@ def test_nearest_equals_brute_force(n, seed, cell, kill, queries, profile):
     tree = grown_tree(km, start, n, seed, cell, rules)
     rng = np.random.default_rng(seed)
     for i in rng.permutation(np.arange(1, tree.n_total))[: int(kill * (tree.n_total - 1))]:
-        rrt.delete_node(tree, int(i))
+        delete_node(tree, int(i))
     for qx, qy in queries:
-        i = rrt.nearest(tree, qx, qy)
+        i = nearest(tree, qx, qy)
         assert tree.alive[i]
         d2 = (tree.xy[i, 0] - qx) ** 2 + (tree.xy[i, 1] - qy) ** 2
         assert math.isclose(d2, brute_nearest_d2(tree, qx, qy), rel_tol=0, abs_tol=1e-9)
@@ -62,15 +73,15 @@ def test_nearest_from_any_alive_start_is_the_same_node(n, seed, cell, kill, quer
     tree = grown_tree(km, start, n, seed, cell, rules)
     rng = np.random.default_rng(seed)
     for i in rng.permutation(np.arange(1, tree.n_total))[: int(kill * (tree.n_total - 1))]:
-        rrt.delete_node(tree, int(i))
+        delete_node(tree, int(i))
     alive = tree.alive_ids()
-    g, levels, cs = tree.meta[rrt.M_GRID], tree.meta[rrt.M_LEVELS], tree.params[rrt.P_CELL]
+    g, levels, cs = tree.meta[M_GRID], tree.meta[M_LEVELS], tree.params[P_CELL]
     arrays = (tree.cell_count, tree.cell_ids, tree.cell_xy, tree.pyramid, tree.search, g, levels, cs)
     for qx, qy in queries:
-        plain = rrt.nearest(tree, qx, qy)
+        plain = nearest(tree, qx, qy)
         for s in [*rng.choice(alive, size=min(5, len(alive)), replace=False), plain]:  # the answer itself too
             d2 = (tree.xy[s, 0] - qx) ** 2 + (tree.xy[s, 1] - qy) ** 2
-            assert rrt._nearest(*arrays, qx, qy, int(s), d2) == plain
+            assert _nearest(*arrays, qx, qy, int(s), d2) == plain
 
 
 @pytest.mark.parametrize("profile", [PAPER, CLEAN], ids=lambda r: r.label())
@@ -80,21 +91,21 @@ def test_grow_with_search_hints_grows_the_same_tree_as_without(profile, seed):
     rounds of growth and deletion that leave hints pointing at dead and far nodes."""
     world, km = known_world(seed, "dense", profile)
     authors = profile.bounds == "authors"
-    trees = [rrt.new_tree(world.start, 250, 250, 5, 64, authors_bounds=authors) for _ in range(2)]
-    trees[1] = trees[1]._replace(hint=rrt.NO_HINT)
+    trees = [new_tree(world.start, 250, 250, 5, 64, authors_bounds=authors) for _ in range(2)]
+    trees[1] = trees[1]._replace(hint=NO_HINT)
     rngs = [make_state(np.random.SeedSequence(seed)), make_state(np.random.SeedSequence(seed))]
     kill = np.random.default_rng(seed)
     for _ in range(12):
-        trees = [rrt.reserve(t, 100) for t in trees]
-        fails = [rrt.grow(t, km.flags, r, 100, 1.0, 1000) for t, r in zip(trees, rngs)]
+        trees = [reserve(t, 100) for t in trees]
+        fails = [grow(t, km.flags, r, 100, 1.0, 1000) for t, r in zip(trees, rngs)]
         assert fails[0] == fails[1]
         ids = trees[0].alive_ids()[1:]
         for i in kill.permutation(ids)[: len(ids) // 2]:
             for t in trees:
-                rrt.delete_node(t, int(i))
+                delete_node(t, int(i))
     a, b = trees
-    assert a.hint.shape[0] > 0 and (a.hint != rrt.NONE).any() and b.hint.shape[0] == 0
-    for name in rrt.Tree._fields:
+    assert a.hint.shape[0] > 0 and (a.hint != NONE).any() and b.hint.shape[0] == 0
+    for name in Tree._fields:
         if name != "hint":
             assert np.array_equal(getattr(a, name), getattr(b, name)), name
     assert np.array_equal(rngs[0], rngs[1])
@@ -105,12 +116,12 @@ def test_a_tree_pickled_before_hints_loads_without_them():
 
     world, km = known_world(0, "dense", PAPER)
     tree = grown_tree(km, world.start, 300, 0, 5, PAPER)
-    old = pickle.dumps(tuple(tree)[: len(rrt.Tree._fields) - 1])  # the fields a tree had before
-    loaded = rrt.Tree(*pickle.loads(old))
-    assert loaded.hint is rrt.NO_HINT
-    loaded = rrt.reserve(loaded, 50)
-    assert rrt.grow(loaded, km.flags, make_state(np.random.SeedSequence(1)), 50, 1.0, 1000) == 0
-    assert rrt.NO_HINT.shape == (0,)  # never written
+    old = pickle.dumps(tuple(tree)[: len(Tree._fields) - 1])  # the fields a tree had before
+    loaded = Tree(*pickle.loads(old))
+    assert loaded.hint is NO_HINT
+    loaded = reserve(loaded, 50)
+    assert grow(loaded, km.flags, make_state(np.random.SeedSequence(1)), 50, 1.0, 1000) == 0
+    assert NO_HINT.shape == (0,)  # never written
     check_tree(loaded)
 
 
@@ -130,8 +141,8 @@ def test_tree_stays_a_tree_under_growth_and_deletion(ops, seed, profile):
     rng = make_state(np.random.SeedSequence(seed))
     for op, k, pick in ops:
         if op == "grow":
-            tree = rrt.reserve(tree, k)
-            rrt.grow(tree, km.flags, rng, k, 1.0, 1000)
+            tree = reserve(tree, k)
+            grow(tree, km.flags, rng, k, 1.0, 1000)
         else:
             ids = tree.alive_ids()
             if len(ids) < 2:
@@ -139,10 +150,10 @@ def test_tree_stays_a_tree_under_growth_and_deletion(ops, seed, profile):
             if op == "delete":
                 for j in range(min(k, len(ids) - 1)):
                     victims = tree.alive_ids()[1:]
-                    rrt.delete_node(tree, int(victims[(pick + j) % len(victims)]))
+                    delete_node(tree, int(victims[(pick + j) % len(victims)]))
             else:
                 a, b = int(ids[pick % len(ids)]), int(ids[(pick // 7) % len(ids)])
-                n = rrt.tree_path(tree, a, b, tree.path)
+                n = tree_path(tree, a, b, tree.path)
                 path = tree.path[:n]
                 assert path[0] == a and path[-1] == b and len(set(path.tolist())) == n
                 for u, v in zip(path[:-1], path[1:]):  # consecutive path nodes share an edge
@@ -175,7 +186,7 @@ def test_invalidation_removes_every_violating_node_and_keeps_a_tree(rules):
         for dx in range(-2, 3):
             mark_obstacle(km, pix(cx) + dx, pix(cy))
     before = tree.n_alive
-    deleted = rrt.invalidate(tree, km, clearance, subtree)
+    deleted = invalidate(tree, km, clearance, subtree)
     assert deleted > 0 and tree.n_alive == before - deleted
     check_tree(tree)
     # the oracle: every node the map makes invalid, found by scanning the whole tree
@@ -184,7 +195,7 @@ def test_invalidation_removes_every_violating_node_and_keeps_a_tree(rules):
         assert not km.flags[min(pix(y), 249), min(pix(x), 249)] & NEAR_OBSTACLE
         p = tree.parent[i]
         assert not corridor_blocked(km.flags, km.mode, x, y, tree.xy[p, 0], tree.xy[p, 1])
-    assert rrt.invalidate(tree, km, clearance, subtree) == 0  # nothing left to do
+    assert invalidate(tree, km, clearance, subtree) == 0  # nothing left to do
 
 
 @BOTH
@@ -193,8 +204,8 @@ def test_root_is_never_deleted_by_invalidation(rules):
     tree = grown_tree(km, world.start, 200, 0, rules=rules)
     sx, sy = (pix(v) for v in world.start)
     mark_obstacle(km, sx + 1, sy)  # root now violates the clearance
-    rrt.invalidate(tree, km, float(rules.node_clearance), rules.invalidation == "subtree")
-    assert tree.alive[rrt.ROOT]
+    invalidate(tree, km, float(rules.node_clearance), rules.invalidation == "subtree")
+    assert tree.alive[ROOT]
     check_tree(tree)
 
 
@@ -202,13 +213,13 @@ def test_frontier_selection_prefers_the_newest_visible_node():
     world, km = sensed_world(3)
     tree = grown_tree(km, world.start, 1500, 2)
     rx, ry = world.start
-    best = rrt.newest_visible_frontier(tree, km.flags, km.mode, rx, ry)
+    best = newest_visible_frontier(tree, km.flags, km.mode, rx, ry)
     frontier, visible = visible_frontier(tree, km.flags, rx, ry)
-    assert best == (max(visible) if visible else rrt.NONE)
+    assert best == (max(visible) if visible else NONE)
     # the stack still holds every frontier node after its lazy compaction
-    stack = set(tree.frontier_stack[: tree.meta[rrt.M_STACK]].tolist())
+    stack = set(tree.frontier_stack[: tree.meta[M_STACK]].tolist())
     assert set(frontier) <= stack
-    near = rrt.nearest_frontier(tree, km.flags, rx, ry)
+    near = nearest_frontier(tree, km.flags, rx, ry)
     if frontier:
         d = [math.dist(tree.xy[i], (rx, ry)) for i in frontier if (pix(tree.xy[i, 0]), pix(tree.xy[i, 1])) != (pix(rx), pix(ry))]
         assert math.isclose(math.dist(tree.xy[near], (rx, ry)), min(d))
@@ -236,7 +247,7 @@ def test_nearest_equals_brute_force_on_trees_that_touch_the_border(seed, cell, q
     xy = tree.xy[tree.alive_ids()]
     assert xy.min() >= 0.0 and xy.max() <= 249.0  # nodes stay inside the map
     for qx, qy in queries + [(-0.3, 5.0), (249.4, 0.0), (-25.0, -25.0), (260.0, 125.0)]:
-        i = rrt.nearest(tree, qx, qy)
+        i = nearest(tree, qx, qy)
         d2 = (tree.xy[i, 0] - qx) ** 2 + (tree.xy[i, 1] - qy) ** 2
         assert math.isclose(d2, brute_nearest_d2(tree, qx, qy), rel_tol=0, abs_tol=1e-9)
 
@@ -250,13 +261,13 @@ def test_frontier_stack_compaction_after_the_map_grows():
     for _ in range(8):
         i = int(ids[rng.integers(len(ids))])  # reveal more of the map around a random node
         sense(km, tree.xy[i, 0], tree.xy[i, 1], rng.uniform(0, 2 * np.pi))
-        stack = tree.frontier_stack[: tree.meta[rrt.M_STACK]].copy()
-        stale_seen += sum(not rrt.is_frontier(tree, km.flags, j) for j in stack)
+        stack = tree.frontier_stack[: tree.meta[M_STACK]].copy()
+        stale_seen += sum(not is_frontier(tree, km.flags, j) for j in stack)
         rx, ry = world.start
-        best = rrt.newest_visible_frontier(tree, km.flags, km.mode, rx, ry)
+        best = newest_visible_frontier(tree, km.flags, km.mode, rx, ry)
         frontier, visible = visible_frontier(tree, km.flags, rx, ry)
-        assert best == (max(visible) if visible else rrt.NONE)
-        after = tree.frontier_stack[: tree.meta[rrt.M_STACK]]
+        assert best == (max(visible) if visible else NONE)
+        after = tree.frontier_stack[: tree.meta[M_STACK]]
         assert set(frontier) <= set(after.tolist())  # still a superset of the frontier
         assert np.all(np.diff(after) > 0)  # birth order kept
         assert len(after) <= len(stack)
@@ -273,8 +284,8 @@ def test_invalidation_catches_long_re_parented_edges():
         tree = grown_tree(km, (125.0, 125.0), 4000, trial)
         ids = tree.alive_ids()[1:]
         for i in rng.permutation(ids)[: int(0.97 * len(ids))]:  # prune 97 %: long edges
-            rrt.delete_node(tree, int(i))
-        rrt.invalidate(tree, km, 5.0, False)
+            delete_node(tree, int(i))
+        invalidate(tree, km, 5.0, False)
         alive = tree.alive_ids()[1:]
         lengths = np.hypot(*(tree.xy[alive] - tree.xy[tree.parent[alive]]).T)
         longest = max(longest, lengths.max())
@@ -282,20 +293,20 @@ def test_invalidation_catches_long_re_parented_edges():
             i = alive[j]
             mx, my = (tree.xy[i] + tree.xy[tree.parent[i]]) / 2
             mark_obstacle(km, pix(mx), pix(my))
-        rrt.invalidate(tree, km, 5.0, False)
+        invalidate(tree, km, 5.0, False)
         check_tree(tree)
-        violators += sum(rrt.node_invalid(tree, km.flags, km.mode, i) for i in tree.alive_ids()[1:])
+        violators += sum(node_invalid(tree, km.flags, km.mode, i) for i in tree.alive_ids()[1:])
     assert longest > 30 and violators == 0
 
 
 def test_grow_appends_exactly_like_add_node():
     world, km = sensed_world(8)
     grown = grown_tree(km, world.start, 1200, 5)
-    replay = rrt.new_tree(world.start, 250, 250, 5, 64)
-    replay = rrt.reserve(replay, grown.n_total)
+    replay = new_tree(world.start, 250, 250, 5, 64)
+    replay = reserve(replay, grown.n_total)
     for i in range(1, grown.n_total):
-        assert rrt.add_node(replay, km.flags, grown.xy[i, 0], grown.xy[i, 1], grown.parent[i]) == i
-    for name in rrt.Tree._fields:
+        assert add_node(replay, km.flags, grown.xy[i, 0], grown.xy[i, 1], grown.parent[i]) == i
+    for name in Tree._fields:
         a, b = getattr(grown, name), getattr(replay, name)
         if name in ("work", "stamp", "search", "cell_stamp", "hint"):
             continue  # scratch, and grow's search hints (add_node sets none)
@@ -306,6 +317,6 @@ def test_grow_appends_exactly_like_add_node():
             a, b = a[: grown.n_total], b[: grown.n_total]
         if name == "meta":
             a, b = a.copy(), b.copy()
-            a[rrt.M_GROWTH_FAILURES] = b[rrt.M_GROWTH_FAILURES] = 0
-            a[rrt.M_TRIES] = b[rrt.M_TRIES] = 0  # grow counts its tries, add_node has none
+            a[M_GROWTH_FAILURES] = b[M_GROWTH_FAILURES] = 0
+            a[M_TRIES] = b[M_TRIES] = 0  # grow counts its tries, add_node has none
         assert np.array_equal(a, b), name

@@ -14,7 +14,7 @@ import pytest
 from naive import check_tree
 
 from graphsparse_cli.config import PROFILES, field_changes, make_sim_config
-from graphsparse_cli.experiments.episode import run_episode
+from graphsparse_cli.episode import run_episode
 from graphsparse_cli.experiments.evaluate import trace_rows
 from graphsparse_cli.experiments.results import (
     EPISODE_SCHEMA,
@@ -24,16 +24,16 @@ from graphsparse_cli.experiments.results import (
     SchemaMismatch,
     check_rows,
 )
-from graphsparse_cli.explore import rrt
-from graphsparse_cli.explore.explorer import ARRIVAL_PX, R_X, R_Y
-from graphsparse_cli.prune.registry import make_pruner
+from graphsparse_cli.explore.travel import ARRIVAL_PX, R_X, R_Y
+from graphsparse_cli.explore.tree import NONE
+from graphsparse_cli.experiments.pruners import make_pruner
 
 COMBINATIONS = [(p, k, v) for p, q in (("paper", "clean"), ("clean", "paper")) for k, v in field_changes(p, q)]
 
 
 def check_timestep(ep) -> None:
     ex = ep.explorer
-    if ex.node != rrt.NONE and ex.tree.alive[ex.node]:
+    if ex.node != NONE and ex.tree.alive[ex.node]:
         d = math.hypot(ex.robot[R_X] - ex.tree.xy[ex.node, 0], ex.robot[R_Y] - ex.tree.xy[ex.node, 1])
         assert d <= ARRIVAL_PX, f"robot {d:.1f} px from its recorded node {ex.node}"
     check_tree(ex.tree)

@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 
 from graphsparse_cli.config import PROFILES, RULE_CHOICES, Rules, make_rules, make_sim_config, parse_sim_sets
-from graphsparse_cli.experiments.episode import run_episode
-from graphsparse_cli.prune.registry import make_pruner
+from graphsparse_cli.episode import run_episode
+from graphsparse_cli.experiments.pruners import make_pruner
 
 GOLDEN = json.loads((Path(__file__).parent / "data" / "golden_clean_v1.json").read_text())["rows"]
 VALUE_COLUMNS = [

@@ -7,6 +7,7 @@ import pytest
 from naive import dilate, pix
 
 from graphsparse_cli.config import PROFILES, make_sim_config
+from graphsparse_cli.sim.collision import collides
 from graphsparse_cli.sim.knownmap import (
     CORRIDOR,
     FREE_SEEN,
@@ -14,11 +15,9 @@ from graphsparse_cli.sim.knownmap import (
     NEAR_FREE,
     NEAR_OBSTACLE,
     OBSTACLE_KNOWN,
-    collides,
-    fov_mask,
     new_known_map,
-    sense,
 )
+from graphsparse_cli.sim.sensing import fov_mask, sense
 from graphsparse_cli.sim.world import make_world
 
 CLEAN = PROFILES["clean"]

@@ -12,7 +12,7 @@ import pytest
 from graphsparse_cli.experiments.evaluate import LocalPool
 from graphsparse_cli.experiments.results import TIMING_COLUMNS
 from graphsparse_cli.experiments.sweep import Cell, Grid, GridError, load_grid, plan, run_sweep
-from graphsparse_cli.prune.registry import PRUNERS
+from graphsparse_cli.experiments.pruners import PRUNERS
 
 GRID = Grid("tiny", (Cell("sparse", 8, 3), Cell("dense", 12, 2)), ("none", "random"), seed=40)
 VOLATILE = ["run_id", "timestamp", *TIMING_COLUMNS]
@@ -116,6 +116,27 @@ def test_bad_seeds_and_configs_fail_before_running():
         plan(Grid("g", (Cell("dense", 9, 2),), ("none",), seed=2**63 - 1))
     with pytest.raises(GridError, match="density"):
         plan(Grid("g", (Cell("foggy", 9, 2),), ("none",)))
+
+
+@pytest.mark.parametrize(
+    "cell, says",
+    [
+        ('density = "foggy"\nmoves = 9\nepisodes = 2\n', "unknown density 'foggy'; accepted: sparse"),
+        ('density = "dense"\nmoves = 9\nepisodes = 0\n', "episodes must be positive, got 0"),
+        ('density = "dense"\nmoves = 9\nepisodes = 2\nrules = "fancy"\n', "unknown rules profile 'fancy'; accepted: paper"),
+        ('density = "dense"\nmoves = 9\nepisodes = 2\nset = { node_clearance = 99 }\n', "sim.node_clearance takes an integer"),
+    ],
+)
+def test_an_error_in_a_cell_names_it_as_the_user_wrote_it_once(tmp_path, cell, says):
+    path = tmp_path / "grid.toml"
+    path.write_text('pruners = ["none"]\n[[config]]\ndensity = "dense"\nmoves = 9\nepisodes = 2\n[[config]]\n' + cell)
+    with pytest.raises(GridError) as info:
+        plan(load_grid(str(path)))
+    said = str(info.value)
+    assert said.startswith(f"config 2 of {path}: {says}") and "Cell(" not in said and said.count("config 2") == 1
+    builtin = Grid("tiny", (Cell("dense", 9, 2), Cell("dense", 9, 2, rules="fancy")), ("none",))
+    with pytest.raises(GridError, match=r"^config 2 of grid tiny: unknown rules profile 'fancy'; accepted: [a-z, ]+$"):
+        plan(builtin)
 
 
 def test_a_second_sweep_into_a_busy_folder_is_refused(tmp_path):

@@ -141,7 +141,7 @@ def test_env_reward_uses_its_coefficients():
     """R_t = 2 gain - 0.5 N_a - 0.25 each timestep, + 7 (e^C - 1) at the end (not the paper's numbers,
     so a constant written into the env instead of its Reward fails), against an Episode driven
     by hand with the same GMM scores."""
-    from graphsparse_cli.experiments.episode import Episode
+    from graphsparse_cli.episode import Episode
     from graphsparse_cli.train.env import GMMScores
 
     sim = make_sim_config("dense", moves=15)

@@ -20,9 +20,9 @@ from pathlib import Path
 
 import torch
 
-from graphsparse_cli.agent.config import AgentConfig, RetiredAgentError
+from graphsparse_cli.agent.config import AgentConfig
 from graphsparse_cli.agent.policy import Agent
-from graphsparse_cli.config import PROFILES, Rules, rules_from_dict
+from graphsparse_cli.config import RETIRED_IN, RetiredError, Rules, rules_from_dict
 
 FORMAT = "graphsparse-checkpoint"
 VERSION = 1
@@ -69,7 +69,7 @@ def read_checkpoint(path: Path, map_location: str | torch.device = "cpu") -> dic
         ckpt["meta"] = json.loads(ckpt["meta"])
         AgentConfig.from_dict(ckpt["config"]["agent"])
         rules_of(ckpt)
-    except RetiredAgentError as err:
+    except RetiredError as err:
         raise CheckpointError(f"checkpoint {path} holds {err}") from None
     except (KeyError, TypeError, ValueError) as err:
         raise CheckpointError(f"checkpoint {path} has a broken config ({err})") from None
@@ -77,10 +77,11 @@ def read_checkpoint(path: Path, map_location: str | torch.device = "cpu") -> dic
 
 
 def rules_of(ckpt: dict) -> Rules:
-    """The simulation rules the checkpoint was trained under; configs saved before the rule
-    profiles existed were trained under the v1 rules, ``clean``."""
+    """The simulation rules the checkpoint was trained under."""
     sim = ckpt["config"].get("sim")
-    return PROFILES["clean"] if sim is None else rules_from_dict(sim)
+    if sim is None:
+        raise RetiredError(f"no rules (older than the rule profiles), which graphsparse {RETIRED_IN} is the last release to read")
+    return rules_from_dict(sim)
 
 
 def rules_warning(label: str, trained: Rules, used: Rules) -> str | None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-from graphsparse_cli.config import PATCH_SIZE
+from graphsparse_cli.config import PATCH_SIZE, RETIRED_IN, RetiredError
 
 
 def require_positive_fields(obj: object, section: str, names: tuple[str, ...]) -> None:
@@ -17,12 +17,6 @@ def require_positive_fields(obj: object, section: str, names: tuple[str, ...]) -
 #: The action heads (:mod:`graphsparse_cli.agent.heads`): the paper's GMM over the map (the
 #: default) or a score per node (an extension).
 ACTIONS = ("gmm", "nodes")
-#: The last release that reads a checkpoint of the retired v1 actor or RGB state.
-RETIRED_IN = "0.1.0"
-
-
-class RetiredAgentError(ValueError):
-    """An agent config of a variant this version no longer builds (the v1 actor, the RGB state)."""
 
 
 @dataclass(frozen=True)
@@ -115,13 +109,13 @@ class AgentConfig:
         """From :meth:`to_dict`. Dicts of the releases that recorded ``actor`` and ``state`` read
         as long as they name the variants built here (``authors``, ``gray``); a dict of the v1
         actor or the RGB state (or saved before those fields existed, which means both) raises
-        :class:`RetiredAgentError`."""
+        :class:`~graphsparse_cli.config.RetiredError`."""
         d = dict(d)
         actor, state = d.pop("actor", "v1"), d.pop("state", "rgb")
         d.pop("sigma_min", None), d.pop("sigma_max", None)  # the v1 actor's std range
         retired = [name for name, bad in (("the v1 actor", actor != "authors"), ("the RGB state", state != "gray")) if bad]
         if retired:
-            raise RetiredAgentError(f"{' and '.join(retired)}, which graphsparse {RETIRED_IN} is the last release to read")
+            raise RetiredError(f"{' and '.join(retired)}, which graphsparse {RETIRED_IN} is the last release to read")
         return cls(**d)
 
     def to_dict(self) -> dict:

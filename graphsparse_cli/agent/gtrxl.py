@@ -59,10 +59,10 @@ def biased_attention(
     The bias rides in one extra key dimension: with q' = [q, sqrt(hd)] and k' = [k, bias],
     q' k'^T / sqrt(hd) = q k^T / sqrt(hd) + bias. The same function as an attention mask, but
     a mask with a gradient sends torch's CPU attention to its unfused path (a full softmax and
-    its backward in memory), while this keeps the fused kernel: the cpu preset's PPO update
-    runs about 1.4x faster (``benchmarks/bench_ppo_update.py``; values equal to float32
-    rounding). Only the training forward on the CPU takes it (on a GPU the odd head size could
-    rule out the fused kernels there: not measured); rollouts and evaluation keep the mask form."""
+    its backward in memory), while this keeps the fused kernel (values equal to float32
+    rounding; docs/findings.md has the measurement). Only the training forward on the CPU takes
+    it (on a GPU the odd head size could rule out the fused kernels there); rollouts and
+    evaluation keep the mask form."""
     b, h, t, hd = q.shape
     scale = 1.0 / math.sqrt(hd)
     q_ext = torch.cat([q, q.new_full((b, h, t, 1), math.sqrt(hd))], dim=-1)

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from graphsparse_cli.prune.node_table import EMPTY_SLOT
+from graphsparse_cli.explore.tree import NONE
 
 NOT_DRAWN = -1
 
@@ -79,7 +79,7 @@ def node_batch(
     """Node tables (ids int64[T, M_i], feats float32[T, M_i, F]) of several states as padded
     tensors: (feats [B, T, M, F], occupied bool[B, T, M])."""
     feats = pad_slots([torch.from_numpy(f) for _, f in tables], 0.0).to(device)
-    occupied = pad_slots([torch.from_numpy(ids != EMPTY_SLOT) for ids, _ in tables], False).to(device)
+    occupied = pad_slots([torch.from_numpy(ids != NONE) for ids, _ in tables], False).to(device)
     return feats, occupied
 
 

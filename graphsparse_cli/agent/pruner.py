@@ -42,7 +42,7 @@ class LearnedPruner(Pruner):
         driver's label. ``threads``: torch threads for this process (``torch.set_num_threads``,
         process-wide), 1 by default: a decision's forward is small, a second thread gains
         little and contends with a busy core, and in a pool every worker is one process on one
-        core anyway (``benchmarks/`` measures it). None leaves the process's setting."""
+        core anyway (docs/findings.md). None leaves the process's setting."""
         agent, ckpt = load_agent(checkpoint_path(checkpoint, rules), device)
         self.agent = agent
         self.cfg = agent.cfg

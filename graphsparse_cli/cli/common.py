@@ -13,9 +13,9 @@ __all__ = ["Abort", "CommandError", "TyperException", "UsageError"]
 
 from graphsparse_cli.config import PROFILES, Rules, SimConfig, make_rules, make_sim_config, parse_sim_sets
 from graphsparse_cli.experiments.evaluate import Executor, ExecutorError, LocalPool, available_cores
+from graphsparse_cli.experiments.pruners import PRUNERS
 from graphsparse_cli.experiments.ray_pool import AddressError, RayPool, check_address, ray_available
 from graphsparse_cli.experiments.results import ResultsError, prepare_output_dir
-from graphsparse_cli.prune.registry import PRUNERS
 
 #: The --pruner help text: the registry's names.
 PRUNER_HELP = f"Comma list of pruners: {', '.join(PRUNERS)}."
@@ -66,14 +66,14 @@ CheckpointOption = Annotated[
 def resolve_checkpoint(pruners: list[str], checkpoint: Path | None, rules: Rules) -> tuple[str | None, Rules | None]:
     """(label, rules it was trained under) of the learned pruner's checkpoint, (None, None) when
     it is not asked for; without ``checkpoint``, the shipped default of the run's ``rules``
-    (:func:`~graphsparse_cli.prune.shipped.shipped_checkpoint`). Checked by loading it: a
+    (:func:`~graphsparse_cli.agent.shipped.shipped_checkpoint`). Checked by loading it: a
     missing, corrupt or mismatched checkpoint is a usage error."""
     if "learned" not in pruners:
         if checkpoint is not None:
             raise usage_error("--checkpoint applies to the learned pruner; add learned to --pruner")
         return None, None
     from graphsparse_cli.agent.checkpoint import CheckpointError, load_agent, rules_of
-    from graphsparse_cli.prune.shipped import checkpoint_label, checkpoint_path
+    from graphsparse_cli.agent.shipped import checkpoint_label, checkpoint_path
 
     label = checkpoint_label(checkpoint, rules)
     try:

@@ -30,8 +30,8 @@ from graphsparse_cli.cli.common import (
 )  # fmt: skip
 from graphsparse_cli.config import Density
 from graphsparse_cli.experiments.evaluate import evaluate
+from graphsparse_cli.experiments.pruners import comparison_pairs
 from graphsparse_cli.experiments.summary import format_table, summarize
-from graphsparse_cli.prune.registry import comparison_pairs
 
 DEFAULT_OUT = Path("results") / "eval"
 

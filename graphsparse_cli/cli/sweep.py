@@ -8,6 +8,7 @@ from typing import Annotated, Optional
 
 import typer
 
+from graphsparse_cli.agent.shipped import shipped_checkpoint
 from graphsparse_cli.cli.common import (
     CheckpointOption,
     ExecutorOption,
@@ -25,7 +26,6 @@ from graphsparse_cli.cli.common import (
     warn_rules_mismatch,
 )
 from graphsparse_cli.experiments.sweep import GRIDS, GridError, load_grid, plan, run_sweep
-from graphsparse_cli.prune.shipped import shipped_checkpoint
 
 
 def sweep_command(

@@ -15,11 +15,11 @@ import polars as pl
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from graphsparse_cli.config import BEFORE_FIELDS, DENSITY_RANK, PROFILES, rule_types, rules_from_dict
+from graphsparse_cli.config import DENSITY_RANK, rule_types
 from graphsparse_cli.experiments.plots import Color
+from graphsparse_cli.experiments.pruners import PRUNERS
 from graphsparse_cli.experiments.results import ResultsError
-from graphsparse_cli.experiments.summary import CONFIG_KEYS, base_pruner, base_pruner_expr
-from graphsparse_cli.prune.registry import PRUNERS
+from graphsparse_cli.experiments.summary import CONFIG_KEYS, base_pruner
 
 BASELINE = "none"
 PRUNER_ORDER = tuple(PRUNERS)
@@ -30,9 +30,13 @@ EXTRA_COLORS: tuple[Color, ...] = (
 )  # fmt: skip
 MIN_EPISODES = 2  # a std (and an SE) needs two episodes
 
+#: The rule columns every episode row carries (``SimConfig.rule_columns()``): its rules label and each rule field.
+RULE_COLUMNS = ["rules", *(f"rule_{name}" for name in rule_types())]
+#: The script that adds the rule columns to a file written before they existed.
+RULE_MIGRATION = "results/migrations/add_rule_columns.py"
 EPISODE_REQUIRED = [
     "run_id", "config_hash", "pruner", "checkpoint", *[k for k in CONFIG_KEYS if k != "rules"], "episode", "seed", "version",
-    "coverage_pct", "nodes_mean", "nodes_end", "nodes_pruned", "moves", "wall_s",
+    "coverage_pct", "nodes_mean", "nodes_end", "nodes_pruned", "moves", "wall_s", *RULE_COLUMNS,
 ]  # fmt: skip
 TRACE_REQUIRED = ["run_id", "config_hash", "pruner", "density", "max_moves", "episode", "seed", "moves", "nodes"]
 #: Columns that attribute a trace row to its episode row (and so to its config).
@@ -50,7 +54,9 @@ def read_kind(results_dir: Path, prefix: str, required: list[str]) -> pl.DataFra
     Raises
     ------
     ResultsError
-        When there are no such files, they cannot be read, hold no rows, or lack a column of ``required``.
+        When there are no such files, they cannot be read, hold no rows, lack a column of ``required``
+        (a file without the rule columns: the message names :data:`RULE_MIGRATION`, which adds them)
+        or hold a null in a required rule column.
     """
     pattern = f"{prefix}-*.parquet"
     files = sorted(results_dir.glob(pattern))
@@ -66,12 +72,23 @@ def read_kind(results_dir: Path, prefix: str, required: list[str]) -> pl.DataFra
         except (pa.ArrowException, OSError) as err:
             raise ResultsError(f"cannot read {path}: {first_line(err)}") from None
         missing = [c for c in required if c not in names]
+        if missing and all(c in RULE_COLUMNS for c in missing):
+            shown = ", ".join(missing[:3]) + (f" and {len(missing) - 3} more" if len(missing) > 3 else "")
+            raise ResultsError(
+                f"{path} lacks rule column(s) {shown}: it was written before they existed; "
+                f"add them with python {RULE_MIGRATION} {results_dir}"
+            )
         if missing:
             raise ResultsError(f"{path} lacks column(s) {', '.join(missing)}")
-    try:  # file by file: rows from before the rule profiles lack the rule columns
-        frame = pl.concat([with_rules(pl.read_parquet(path)) for path in files], how="diagonal_relaxed")
+    try:  # file by file: files written before a column existed (budget_sum, decide_s, ...) lack it
+        parts = [pl.read_parquet(path) for path in files]
+        frame = pl.concat(parts, how="diagonal_relaxed")
     except (pl.exceptions.PolarsError, OSError) as err:
         raise ResultsError(f"cannot read {results_dir / pattern}: {first_line(err)}") from None
+    for path, part in zip(files, parts):
+        nulls = [c for c in RULE_COLUMNS if c in required and part[c].null_count()]
+        if nulls:
+            raise ResultsError(f"{path} has rows without their rules: null in {', '.join(nulls[:3])}")
     if frame.height == 0:
         raise ResultsError(f"{results_dir / pattern} hold no rows")
     return frame
@@ -93,47 +110,6 @@ def load_dataset(results_dir: Path) -> tuple[pl.DataFrame, pl.DataFrame]:
     episodes = read_kind(results_dir, "episodes", EPISODE_REQUIRED)
     traces = read_kind(results_dir, "traces", TRACE_REQUIRED)
     return episodes, traces
-
-
-def with_rules(frame: pl.DataFrame) -> pl.DataFrame:
-    """Rows labelled with the rules they ran. Rows written before the rule profiles existed ran
-    the v1 rules: ``clean``. Rows written before a rule field existed (:data:`BEFORE_FIELDS`:
-    the patch count and the tie order) get its column: where the rule does not act (``none``,
-    and ``random`` ranking the whole tree) the value of the row's profile, since such rows are
-    what the profile gives today (the same rows, checked seed by seed for ``paper``); for a
-    patch-wise pruner the value it ran (exact count, fresh ties), and its label is recomputed,
-    so e.g. a frontier row labelled ``paper`` before becomes ``fair+tie_order=fresh``."""
-    if "rules" in frame.columns:
-        frame = frame.with_columns(pl.col("rules").fill_null("clean"))
-    else:
-        frame = frame.with_columns(pl.lit("clean").alias("rules"))
-    missing = [k for k in BEFORE_FIELDS if f"rule_{k}" not in frame.columns]
-    if not missing or frame.height == 0:
-        return frame
-    scope = pl.col("rule_random_scope") if "rule_random_scope" in frame.columns else pl.lit("patch")
-    base = base_pruner_expr()
-    patchwise = ~((base == "none") | ((base == "random") & (scope == "global")))
-    profile = pl.col("rules").str.split("+").list.first()
-    frame = frame.with_columns(
-        pl.when(patchwise).then(pl.lit(str(BEFORE_FIELDS[k])))
-        .otherwise(profile.replace_strict({p: str(getattr(r, k)) for p, r in PROFILES.items()}, default=str(BEFORE_FIELDS[k])))
-        .alias(f"rule_{k}")
-        for k in missing
-    )  # fmt: skip
-    rule_cols = [f"rule_{f}" for f in rule_types() if f"rule_{f}" in frame.columns]
-    if len(rule_cols) < len(rule_types()):  # rows from before the profiles: clean, which is what they ran
-        return frame
-    combos = frame.filter(patchwise).select(rule_cols).unique()
-    labels = {}
-    for row in combos.iter_rows(named=True):
-        rules = rules_from_dict({k.removeprefix("rule_"): v for k, v in row.items()})
-        labels[tuple(row.values())] = rules.label()
-    if not labels:
-        return frame
-    schema = dict(frame.select(rule_cols).schema)
-    keyed = pl.DataFrame([dict(zip(rule_cols, k)) | {"_label": v} for k, v in labels.items()], schema_overrides=schema)
-    out = frame.join(keyed, on=rule_cols, how="left", nulls_equal=True, maintain_order="left")
-    return out.with_columns(pl.when(patchwise).then(pl.col("_label")).otherwise(pl.col("rules")).alias("rules")).drop("_label")
 
 
 def drop_repeats(episodes: pl.DataFrame) -> tuple[pl.DataFrame, int]:
@@ -176,7 +152,7 @@ def config_frame(episodes: pl.DataFrame) -> pl.DataFrame:
     ``<limit>s``: lambda_R when some config's differs from its lambda_M, the others when they
     vary between the dataset's configs.
     """
-    configs = with_rules(episodes).select(CONFIG_KEYS).unique()
+    configs = episodes.select(CONFIG_KEYS).unique()
     configs = configs.with_columns(
         pl.col("density").replace_strict(DENSITY_RANK, default=len(DENSITY_RANK), return_dtype=pl.Int64).alias("_rank")
     ).sort(["rules", "_rank", "density", "max_moves", "max_growth_attempts", "prune_frac", "time_limit_s"], nulls_last=False)

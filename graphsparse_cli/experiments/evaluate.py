@@ -22,10 +22,10 @@ from typing import Callable, Iterator, Protocol
 from tqdm import tqdm
 
 from graphsparse_cli.config import SimConfig
-from graphsparse_cli.experiments.episode import EpisodeResult, run_episode, warm_up
+from graphsparse_cli.episode import EpisodeResult, run_episode, warm_up
+from graphsparse_cli.experiments.pruners import make_pruner
 from graphsparse_cli.experiments.results import ResultsWriter, new_run_id
 from graphsparse_cli.prune.base import Pruner
-from graphsparse_cli.prune.registry import make_pruner
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,7 @@ import polars as pl
 from matplotlib.figure import Figure
 
 from graphsparse_cli.experiments import plots
-from graphsparse_cli.experiments.dataset import BASELINE, TRACE_JOIN, pruner_colors, with_rules
+from graphsparse_cli.experiments.dataset import BASELINE, TRACE_JOIN, pruner_colors
 from graphsparse_cli.experiments.summary import CONFIG_KEYS, base_pruner_expr, md_table
 
 
@@ -27,7 +27,7 @@ def graph_size_curves(traces: pl.DataFrame, episodes: pl.DataFrame, bins: int = 
         averaged), sorted by config, pruner and bin.
     """
     # trace rows name the pruner as run (``learned``); the episode row may carry its arm's label
-    episodes = with_rules(episodes).with_columns(pl.col("pruner").alias("_arm"), base_pruner_expr())
+    episodes = episodes.with_columns(pl.col("pruner").alias("_arm"), base_pruner_expr())
     episode_keys = CONFIG_KEYS + ["pruner", "run_id", "episode", "seed"]
     keyed = (
         traces.select(TRACE_JOIN + ["moves", "nodes"])

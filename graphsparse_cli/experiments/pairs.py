@@ -6,8 +6,8 @@ from __future__ import annotations
 import polars as pl
 
 from graphsparse_cli.experiments.dataset import with_config_order
+from graphsparse_cli.experiments.pruners import comparison_pairs
 from graphsparse_cli.experiments.summary import CONFIG_KEYS, base_pruner, md_table, signed, summarize
-from graphsparse_cli.prune.registry import comparison_pairs
 
 #: (pruner, baseline) pairs of the paired-differences table, when both have rows (the registry's).
 PAIRS = tuple(comparison_pairs())

@@ -21,8 +21,8 @@ A unit is a pure function of (config, pruner, checkpoint, seed), so the rows are
   at once; a SIGTERM during the start becomes KeyboardInterrupt, and afterwards the caller's
   handler is put back, so SIGTERM saves the finished episodes. A private runtime's daemons
   start with SIGINT blocked, so a terminal's Ctrl-C (sent to the whole process group) reaches
-  only the driver, which then shuts them down; a Ctrl-C during the start (about 3 s) takes
-  effect when it is up.
+  only the driver, which then shuts them down; a Ctrl-C during the start takes effect once
+  the runtime is up.
 - **Checkpoints travel with the tasks.** The driver reads each checkpoint file once and puts its
   bytes in the object store; a worker loads the learned pruner from those bytes, so a
   ``--checkpoint`` on the driver's disk works on nodes that do not share it. Rows keep the
@@ -48,7 +48,8 @@ from dataclasses import dataclass
 from typing import Iterator
 
 from graphsparse_cli import __version__
-from graphsparse_cli.experiments.episode import EpisodeResult, warm_up
+from graphsparse_cli.agent.shipped import checkpoint_path
+from graphsparse_cli.episode import EpisodeResult, warm_up
 from graphsparse_cli.experiments.evaluate import (
     RESUME_HINT,
     WINDOW_PER_WORKER,
@@ -58,7 +59,6 @@ from graphsparse_cli.experiments.evaluate import (
     run_unit,
 )
 from graphsparse_cli.prune.base import Pruner
-from graphsparse_cli.prune.shipped import checkpoint_path
 
 #: Seconds to wait for a TCP connection to ``--ray-address`` before calling it unreachable.
 CONNECT_TIMEOUT_S = 3.0
@@ -133,7 +133,7 @@ def _sigint_held() -> Iterator[None]:
 
 def _learned_from_bytes(unit: Unit, blob: bytes) -> Pruner:
     """The learned pruner from checkpoint bytes (a temporary file), labelled as on the driver."""
-    from graphsparse_cli.prune.learned import LearnedPruner
+    from graphsparse_cli.agent.pruner import LearnedPruner
 
     fd, name = tempfile.mkstemp(prefix="gsparse-ckpt-", suffix=".pt")
     try:

@@ -1,6 +1,6 @@
 """Images and videos of episodes (the paper's Fig. 1 panels), written with OpenCV.
 
-Panels are the agent's own frame (:func:`graphsparse_cli.sim.render.render_frame`) upscaled by
+Panels are the agent's own frame (:func:`graphsparse_cli.explore.render.render_frame`) upscaled by
 nearest neighbour, under a caption strip naming the pruner, coverage and graph size.
 """
 
@@ -12,10 +12,10 @@ import cv2
 import numpy as np
 
 from graphsparse_cli.config import SimConfig
-from graphsparse_cli.experiments.episode import Episode, run_episode
+from graphsparse_cli.episode import Episode, run_episode
+from graphsparse_cli.experiments.pruners import make_pruner
 from graphsparse_cli.experiments.results import publish, temp_path, write_bytes_new
-from graphsparse_cli.prune.registry import make_pruner
-from graphsparse_cli.sim.render import render_world
+from graphsparse_cli.explore.render import render_world
 from graphsparse_cli.sim.world import make_world
 
 CAPTION_PX = 30

@@ -10,11 +10,11 @@ import numpy as np
 import polars as pl
 from matplotlib.figure import Figure
 
+from graphsparse_cli.agent.shipped import default_label
 from graphsparse_cli.config import DENSITY_ORDER
 from graphsparse_cli.experiments import plots
-from graphsparse_cli.experiments.dataset import BASELINE, with_rules
+from graphsparse_cli.experiments.dataset import BASELINE
 from graphsparse_cli.experiments.summary import CONFIG_KEYS, base_pruner, md_table
-from graphsparse_cli.prune.shipped import default_label
 
 
 @dataclass(frozen=True)
@@ -34,7 +34,6 @@ def speedup_grid(episodes: pl.DataFrame, pruner: str = "learned") -> SpeedupGrid
     A (density, lambda_M) cell holding several configs is left empty. Returns None when no
     cell has rows of both.
     """
-    episodes = with_rules(episodes)
     rows = episodes.filter(pl.col("pruner").is_in([BASELINE, pruner]))
     # A cell is one config: where several configs (other lambda_R, lambda_f or time limit)
     # share a density and horizon, their wall times are not comparable and the cell stays empty.
@@ -65,7 +64,7 @@ def speedup_grid(episodes: pl.DataFrame, pruner: str = "learned") -> SpeedupGrid
 def speedup_arm(episodes: pl.DataFrame, pruners: list[str]) -> str | None:
     """The learned arm Fig. 4 shows: ``learned`` when there is one checkpoint, else the arm of
     the checkpoint a run under the rows' rules takes by default
-    (:func:`~graphsparse_cli.prune.shipped.default_label`: under ``fair`` the fair checkpoint);
+    (:func:`~graphsparse_cli.agent.shipped.default_label`: under ``fair`` the fair checkpoint);
     None when neither or several."""
     if "learned" in pruners:
         return "learned"

@@ -42,7 +42,7 @@ from __future__ import annotations
 import fcntl
 import tomllib
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator
 
@@ -50,8 +50,8 @@ import polars as pl
 
 from graphsparse_cli.config import PROFILES, Rules, SimConfig, field_changes, make_rules, make_sim_config
 from graphsparse_cli.experiments.evaluate import EvalOutcome, Executor, Unit, run_units
+from graphsparse_cli.experiments.pruners import PRUNERS
 from graphsparse_cli.experiments.results import new_run_id
-from graphsparse_cli.prune.registry import PRUNERS
 
 
 class GridError(ValueError):
@@ -76,6 +76,12 @@ class Grid:
     cells: tuple[Cell, ...]
     pruners: tuple[str, ...]
     seed: int = 0
+    #: The TOML file as the user named it; empty for a built-in grid.
+    source: str = field(default="", compare=False)
+
+    def where(self, k: int) -> str:
+        """Cell ``k`` (from 0) as the user wrote it: ``config 3 of grid.toml``, ``config 3 of grid ablation``."""
+        return f"config {k + 1} of {self.source or f'grid {self.name}'}"
 
 
 GRIDS: dict[str, Grid] = {
@@ -156,7 +162,7 @@ def load_grid(spec: str) -> Grid:
         values = {key: _typed(v, _CELL_KEYS[key], f"{where}: {key}") for key, v in table.items()}
         sets = tuple(sorted(values.pop("set", {}).items()))
         cells.append(Cell(**values, sets=sets))
-    return Grid(path.stem, tuple(cells), tuple(dict.fromkeys(pruners)), int(seed))
+    return Grid(path.stem, tuple(cells), tuple(dict.fromkeys(pruners)), int(seed), source=spec)
 
 
 def scaled(episodes: int, scale: float) -> int:
@@ -165,16 +171,17 @@ def scaled(episodes: int, scale: float) -> int:
 
 
 def cell_rules(cell: Cell, default: Rules) -> Rules:
-    """The rules of a cell: its own profile and fields, else the sweep's (``--rules``/``--set``)."""
+    """The rules of a cell: its own profile and fields, else the sweep's (``--rules``/``--set``);
+    :class:`GridError` (the caller names the cell) when they are not valid."""
     if cell.rules is None and not cell.sets:
         return default
     base = PROFILES[cell.rules] if cell.rules in PROFILES else None
     if cell.rules is not None and base is None:
-        raise GridError(f"unknown rules profile {cell.rules!r} in {cell}; accepted: {', '.join(PROFILES)}")
+        raise GridError(f"unknown rules profile {cell.rules!r}; accepted: {', '.join(PROFILES)}")
     try:
         return (base or default).override(dict(cell.sets))
     except ValueError as err:
-        raise GridError(f"{err} (in {cell})") from None
+        raise GridError(str(err)) from None
 
 
 def plan(
@@ -197,15 +204,15 @@ def plan(
     missing = [p for p in grid.pruners if p not in PRUNERS or (p == "learned" and checkpoint is None)]
     pruners = [p for p in grid.pruners if p not in missing]
     units = []
-    for cell in grid.cells:
+    for k, cell in enumerate(grid.cells):
         if cell.episodes <= 0:
-            raise GridError(f"episodes must be positive, got {cell.episodes} for {cell}")
-        try:
+            raise GridError(f"{grid.where(k)}: episodes must be positive, got {cell.episodes}")
+        try:  # GridError is a ValueError: the cell is named here, once
             config = make_sim_config(
                 cell.density, cell.moves, cell.growth_budget, time_limit_s=time_limit_s, rules=cell_rules(cell, rules)
             )
         except ValueError as err:
-            raise GridError(f"{err} (in {cell})") from None
+            raise GridError(f"{grid.where(k)}: {err}") from None
         for i in range(scaled(cell.episodes, scale)):
             units += [Unit(config, p, checkpoint if p == "learned" else None, i, grid.seed + i) for p in pruners]
     return units, missing

@@ -9,7 +9,7 @@ import polars as pl
 from matplotlib.figure import Figure
 
 from graphsparse_cli.experiments import plots
-from graphsparse_cli.experiments.dataset import ordered_pruners, with_config_order, with_rules
+from graphsparse_cli.experiments.dataset import ordered_pruners, with_config_order
 from graphsparse_cli.experiments.summary import CONFIG_KEYS, LABEL_SEP, base_pruner, md_table
 
 #: Parts of a timestep's time (ms), bottom up in the ``time_split`` figure, with their colours (BGR).
@@ -25,7 +25,7 @@ def time_split_frame(episodes: pl.DataFrame, configs: pl.DataFrame) -> pl.DataFr
     episodes / summed timesteps), and wall s per episode. Rows written before ``decide_s``
     existed count their decision (none for none and random) in the prune."""
     decide = pl.col("decide_s").fill_null(0.0) if "decide_s" in episodes.columns else pl.lit(0.0)
-    rows = with_rules(episodes).with_columns(decide.alias("_decide"))
+    rows = episodes.with_columns(decide.alias("_decide"))
     per = rows.group_by([*CONFIG_KEYS, "pruner"]).agg(
         (pl.col("sim_s").sum() / pl.col("timesteps").sum() * 1e3).alias("sim_ms"),
         (pl.col("_decide").sum() / pl.col("timesteps").sum() * 1e3).alias("decide_ms"),

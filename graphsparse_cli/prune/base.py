@@ -63,7 +63,7 @@ class PruneView:
     map_size : (width, height) in px
     budget : int             how many of them will be pruned
     frame : (state="rgb") -> uint8[H, W, C]   the rendered known map with the graph (the agent's
-                             state, RGB or gray: :func:`~graphsparse_cli.sim.render.render_frame`);
+                             state, RGB or gray: :func:`~graphsparse_cli.explore.render.render_frame`);
                              rendered on demand, so pruners that do not look pay nothing
     graph : MapGraph | None  the known map and the tree (None in hand-made views without them)
     robot_xy : (x, y)        the robot's position in px

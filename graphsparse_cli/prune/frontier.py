@@ -1,8 +1,7 @@
 """The ``frontier`` pruner: a zero-training rule that keeps the nodes the explorer still needs.
 
-Neither the paper nor the authors' code has one; it is what the headroom study
-(``benchmarks/bench_headroom.py``, README "Headroom under the paper rules") found best among
-rules with no learned parameter. Under the patch-wise rule (docs/rules.md §5) a pruner only chooses
+Neither the paper nor the authors' code has one; it is what the headroom study (docs/findings.md)
+found best among rules with no learned parameter. Under the patch-wise rule (docs/rules.md §5) a pruner only chooses
 *which* nodes of a patch go, so the score ranks nodes inside a patch:
 
 1. **frontier**: the node's unknown pixels, counted in the (2 r + 1)^2 box around its pixel
@@ -30,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from graphsparse_cli.explore.tree import NONE
 from graphsparse_cli.prune.base import Pruner, PruneView
 from graphsparse_cli.sim.collision import corridor_blocked
 from graphsparse_cli.sim.geometry import pixel_of
@@ -42,7 +42,6 @@ GUARD = 1.0e4
 #: explorer's frontier radius (docs/rules.md §4), which decides what a frontier node is.
 UNKNOWN_RADIUS = 4
 KNOWN = FREE_SEEN | OBSTACLE_KNOWN
-NO_PARENT = -1
 
 
 @njit(cache=True)
@@ -76,7 +75,7 @@ def lift_to_ancestors(parent, ids, own, value):
         if v <= 0.0:
             continue
         p = parent[ids[k]]
-        while p != NO_PARENT and value[p] < v:
+        while p != NONE and value[p] < v:
             value[p] = v
             p = parent[p]
     out = np.empty(ids.shape[0])
@@ -93,10 +92,10 @@ def reparent_blocked(parent, first_child, next_sibling, xy, flags, mode, ids):
     for k in range(ids.shape[0]):
         i = ids[k]
         p = parent[i]
-        if p == NO_PARENT:
+        if p == NONE:
             continue
         c = first_child[i]
-        while c != NO_PARENT:
+        while c != NONE:
             if corridor_blocked(flags, mode, xy[c, 0], xy[c, 1], xy[p, 0], xy[p, 1]):  # as node_invalid
                 out[k] = True
                 break

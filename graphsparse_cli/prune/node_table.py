@@ -17,13 +17,12 @@ import math
 import numpy as np
 from numba import njit
 
+from graphsparse_cli.explore.tree import NONE
 from graphsparse_cli.prune.base import PruneView, patch_of
-from graphsparse_cli.prune.frontier import NO_PARENT, UNKNOWN_RADIUS, reparent_blocked, unknown_near
+from graphsparse_cli.prune.frontier import UNKNOWN_RADIUS, reparent_blocked, unknown_near
 
 #: The features of a node, in the order of the table's feature axis.
 NODE_FEATURES = ("unknown_near", "reparent_blocked", "children", "depth", "age", "robot_distance", "destination_order")
-#: The id in an empty slot of the table.
-EMPTY_SLOT = -1
 #: The scale of the unknown-pixel feature: the pixels of the frontier pruner's box.
 UNKNOWN_BOX = (2 * UNKNOWN_RADIUS + 1) ** 2
 CHILDREN_SCALE = 8.0
@@ -40,13 +39,13 @@ def children_and_depth(parent, first_child, next_sibling, ids, depth):
     out = np.zeros(n)
     for k in range(n):
         c = first_child[ids[k]]
-        while c != NO_PARENT:
+        while c != NONE:
             kids[k] += 1.0
             c = next_sibling[c]
         # walk up to the first node of known depth (or the root), then fill the path back down
         i = ids[k]
         steps = 0
-        while depth[i] < 0 and parent[i] != NO_PARENT:
+        while depth[i] < 0 and parent[i] != NONE:
             i = parent[i]
             steps += 1
         base = depth[i] if depth[i] >= 0 else 0
@@ -76,7 +75,7 @@ def node_table(
     view: PruneView, robot_xy: tuple[float, float], patch_size: int, n_total: int
 ) -> tuple[np.ndarray, np.ndarray]:
     """(ids int64[T, M], feats float32[T, M, F]) of the view's prunable nodes: patch t's nodes
-    in ascending id in row t (:func:`~graphsparse_cli.prune.base.patch_of`), :data:`EMPTY_SLOT` after
+    in ascending id in row t (:func:`~graphsparse_cli.prune.base.patch_of`), :data:`NONE` after
     them; M is the largest patch's count (at least 1)."""
     g = view.graph
     if g is None:
@@ -105,7 +104,7 @@ def node_table(
     order = np.lexsort((ids, patch))  # by patch, then id
     start = np.concatenate([[0], np.cumsum(counts)[:-1]])
     slot = np.arange(len(ids)) - start[patch[order]]
-    table = np.full((patches, m), EMPTY_SLOT, dtype=np.int64)
+    table = np.full((patches, m), NONE, dtype=np.int64)
     out = np.zeros((patches, m, len(NODE_FEATURES)), dtype=np.float32)
     table[patch[order], slot] = ids[order]
     out[patch[order], slot] = feats[order]
@@ -115,7 +114,7 @@ def node_table(
 def by_node(node_ids: np.ndarray, table: np.ndarray, values: np.ndarray) -> np.ndarray:
     """float64[n]: the value of each node of ``node_ids`` (ascending, as a view's) from
     ``values`` [T, M], laid out as the node table ``table`` [T, M]."""
-    where = table != EMPTY_SLOT
+    where = table != NONE
     out = np.empty(len(node_ids))
     out[np.searchsorted(node_ids, table[where])] = values[where]
     return out

@@ -2,8 +2,8 @@
 
 Neither the paper nor the authors' code has it. It came out of a probe of hand rules over the
 node head's own features (:mod:`graphsparse_cli.prune.node_table`), run on scratch worlds
-5000 .. 5000 + n - 1 under ``fair`` (``benchmarks/probe_rules.py``; none of the reported seeds
-0 .. n - 1 nor the validation worlds). Inside each patch's share the rule deletes, lowest
+5000 .. 5000 + n - 1 under ``fair`` (docs/findings.md; none of the reported seeds 0 .. n - 1
+nor the validation worlds). Inside each patch's share the rule deletes, lowest
 retention first,
 
     retention = GUARD x reparent_blocked + DEPTH_WEIGHT x depth - age

@@ -7,10 +7,9 @@ Presets
 ``cpu``    Scaled down so that a useful run fits in about two hours on a 2-core laptop: a
            0.9 M-parameter agent (d_model 64, 2 layers, 4 heads of 16, FF 128, memory 100,
            d_comp 8, MLP [256, 256]), the same K = 32 components and lambda_w, updates every
-           1024 timesteps in 8 minibatches of 128, 3 x 10^5 timesteps (about 1.5 hours at the
-           median 56 timesteps/s measured on 2 cores), learning rate 3e-4 (at Table II's 1e-4
-           the mean action had not moved off its start after 31 updates: validation coverage
-           equal to the random pruner's to every digit); every other PPO setting is Table II's.
+           1024 timesteps in 8 minibatches of 128, 3 x 10^5 timesteps, learning rate 3e-4 (at
+           Table II's 1e-4 the mean action did not move off its start in a run of this size);
+           every other PPO setting is Table II's.
 ``tiny``   Seconds, for tests: a 16-wide one-layer agent on 10-move episodes.
 
 Every field can be overridden from a TOML file (sections ``[agent]``, ``[ppo]``, ``[run]``,
@@ -127,8 +126,8 @@ class RunConfig:
     eval_episodes: int = 32
     checkpoint_every: int = 1
     #: Every ``keep_every`` updates also keep the model weights as ``update<N>.pt`` (0 = off;
-    #: our rule): the candidates to pick from on validation worlds
-    #: (``benchmarks/select_checkpoint.py``) once the run has moved on.
+    #: our rule): the candidates to pick from on validation worlds (``gsparse eval --seed`` at
+    #: the validation base, docs/findings.md) once the run has moved on.
     keep_every: int = 0
     #: The node head's warm start (issue 18, our rule; 0 = off): the first ``imitate_updates``
     #: updates let the teacher pruner (``imitate_teacher``) act and fit the head to its draws (behaviour
@@ -195,7 +194,7 @@ class TrainConfig:
     def from_dict(cls, d: dict) -> "TrainConfig":
         """From :meth:`to_dict`; a field missing from a saved config takes the value it had
         before it existed (:data:`BEFORE_PPO`, :data:`BEFORE_RUN`, the rules' and agent's own)."""
-        sim = rules_from_dict(d["sim"]) if "sim" in d else PROFILES["clean"]  # runs before the profiles: v1 rules
+        sim = rules_from_dict(d["sim"])
         ppo = PPOConfig(**{**BEFORE_PPO, **d["ppo"]})
         return cls(d["preset"], AgentConfig.from_dict(d["agent"]), ppo, RunConfig(**{**BEFORE_RUN, **d["run"]}), sim)
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Callable, ClassVar, NamedTuple
+from typing import Any, Callable, ClassVar, NamedTuple
 
 import numpy as np
 import torch
@@ -30,8 +30,9 @@ from torch import nn
 from graphsparse_cli.agent.config import AgentConfig
 from graphsparse_cli.prune.base import Pruner, PruneView
 
-if TYPE_CHECKING:
-    from graphsparse_cli.agent.policy import Agent
+#: The network a head acts with: :class:`graphsparse_cli.agent.policy.Agent`, which builds its
+#: head (so this module does not import it).
+Agent = nn.Module
 
 #: How a decision is taken: the policy's mode (evaluation) or a draw from it (rollouts).
 GREEDY, SAMPLE = "greedy", "sample"

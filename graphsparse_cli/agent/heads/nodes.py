@@ -28,8 +28,9 @@ from graphsparse_cli.agent.plackett_luce import (
     plackett_luce_log_prob,
     ranks_from_keys,
 )
+from graphsparse_cli.explore.tree import NONE
 from graphsparse_cli.prune.base import PruneView
-from graphsparse_cli.prune.node_table import EMPTY_SLOT, NODE_FEATURES, by_node, node_table
+from graphsparse_cli.prune.node_table import NODE_FEATURES, by_node, node_table
 
 #: A node table: (ids int64[T, M], feats float32[T, M, F]).
 Table = tuple[np.ndarray, np.ndarray]
@@ -64,7 +65,7 @@ class KeyScores(HeadScorer):
     node's retention score is minus its key."""
 
     def __init__(self) -> None:
-        self.ids = np.full((1, 1), EMPTY_SLOT, dtype=np.int64)
+        self.ids = np.full((1, 1), NONE, dtype=np.int64)
         self.keys = np.zeros((1, 1))
 
     def set_action(self, action: np.ndarray, extra: Table) -> None:
@@ -72,7 +73,7 @@ class KeyScores(HeadScorer):
         keys = np.asarray(action, dtype=np.float64)
         if keys.shape != ids.shape:
             raise ValueError(f"the node head's action is a key per slot of shape {ids.shape}, got {keys.shape}")
-        self.ids, self.keys = ids, require_finite(np.where(ids != EMPTY_SLOT, keys, 0.0))
+        self.ids, self.keys = ids, require_finite(np.where(ids != NONE, keys, 0.0))
 
     def retention_scores(self, view: PruneView) -> np.ndarray:
         return by_node(view.node_ids, self.ids, -self.keys)
@@ -113,7 +114,7 @@ class NodeHead(ActionHead):
     def feedback(self, alive: np.ndarray, extra: Table) -> np.ndarray:
         """bool[T, M]: the slots whose node the prune deleted (invalidation comes after)."""
         ids = extra[0]
-        return (ids != EMPTY_SLOT) & (alive[np.maximum(ids, 0)] == 0)
+        return (ids != NONE) & (alive[np.maximum(ids, 0)] == 0)
 
     def modules(self) -> dict[str, nn.Module]:
         return {"node_scorer": NodeScorer(self.cfg.d_model, len(NODE_FEATURES), self.cfg.node_hidden)}

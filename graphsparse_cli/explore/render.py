@@ -13,7 +13,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from graphsparse_cli.sim.knownmap import FREE_SEEN, OBSTACLE_KNOWN, KnownMap, cast_fov, line_cells, pixel_of
+from graphsparse_cli.explore.tree import NONE
+from graphsparse_cli.sim.geometry import line_cells, pixel_of
+from graphsparse_cli.sim.knownmap import FREE_SEEN, OBSTACLE_KNOWN, KnownMap
+from graphsparse_cli.sim.sensing import cast_fov
 
 UNKNOWN = (0, 0, 0)
 FREE = (128, 128, 128)
@@ -61,7 +64,6 @@ def _line(out, cells, x0, y0, x1, y1, palette):
         _put(out, cells[k, 0], cells[k, 1], palette, P_EDGE)
 
 
-NO_PARENT = -1
 
 
 @njit(cache=True)
@@ -72,7 +74,7 @@ def _draw(km, xy, parent, ids, rx, ry, heading, palette, out):
     channels = out.shape[2]
     fov[:] = 0
     cast_fov(km, rx, ry, heading, False, True)
-    for y in range(h):  # every pixel is inside: no bounds test (10x faster than through _put)
+    for y in range(h):  # every pixel is inside: no bounds test (not through _put)
         for x in range(w):
             f = flags[y, x]
             if f & OBSTACLE_KNOWN:
@@ -91,7 +93,7 @@ def _draw(km, xy, parent, ids, rx, ry, heading, palette, out):
     for k in range(ids.shape[0]):
         i = ids[k]
         p = parent[i]
-        if p != NO_PARENT:
+        if p != NONE:
             _line(out, cells, pixel_of(xy[i, 0]), pixel_of(xy[i, 1]), pixel_of(xy[p, 0]), pixel_of(xy[p, 1]), palette)
     for k in range(ids.shape[0]):
         i = ids[k]
