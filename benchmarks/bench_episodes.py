@@ -1,6 +1,6 @@
 """Episode wall time per configuration, one core, kernels warm (JIT load excluded).
 
-Checks: README "Performance", the episode wall-time table (none and random per config, the
+Checks: docs/results/performance.md, "Episode wall time" (none and random per config, the
 target of a mean <= 15 s for an unpruned dense 2000 episode).
 
 Configs: sparse / moderate / dense at 100 moves, dense at 1000 and 2000 moves, each with the

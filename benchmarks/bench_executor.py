@@ -1,7 +1,7 @@
 """Episodes/s of ``gsparse sweep`` with the local process pool and with Ray, on this machine.
 
-Checks: README "Performance", "Executors" (episodes/s of the local pool against Ray, and that
-both write the same rows).
+Checks: docs/results/performance.md, "Executors: the local pool against Ray" (episodes/s of the
+local pool against Ray, and that both write the same rows).
 
 Runs the same command once per executor, each into a fresh temporary folder (one run each way,
 in turn, so they never share the cores), then checks that both wrote the same rows (timings

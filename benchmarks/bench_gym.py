@@ -1,7 +1,7 @@
 """Steps/s of the pruning MDP: through ``gymnasium.make`` vs the class directly, and vectorised by
 ``gymnasium.vector.AsyncVectorEnv`` vs our ``VecEnv`` (worker processes, the trainer's).
 
-Checks: README "Performance", "The Gymnasium environment" (steps/s through ``gymnasium.make``
+Checks: docs/results/performance.md, "The Gymnasium environment" (steps/s through ``gymnasium.make``
 and directly; AsyncVectorEnv against ``VecEnv``). Needs the ``[gym]`` extra.
 
 Every variant steps the same fixed random GMM action on ``--density`` / ``--moves`` episodes of

@@ -2,8 +2,8 @@
 states: the GMM head (forward with the mean action, then the mixture density at every node) and
 the node head (the node table, then the forward with the node scores).
 
-Checks: README "The node head" and "The fair protocol": a node-head decision costs what a GMM
-one does (moderate 100 under ``fair``, cpu preset, one torch thread).
+Checks: docs/results/performance.md, "The learned pruner's decision": a node-head decision
+costs what a GMM one does (moderate 100 under ``fair``, cpu preset, one torch thread).
 
 States: the decision points of a few episodes of ``--density`` / ``--moves`` under ``--rules``
 (the pruner that plays them is random; its deletions do not matter here). Each head is timed on

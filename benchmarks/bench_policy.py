@@ -1,8 +1,7 @@
 """Learned-pruner figures: parameter counts, policy time per pruning decision, training SPS.
 
-Checks: README "Performance", "The learned pruner's decision" (ms per decision at batch 1 and
-batch 8, per preset, on one thread and on the default threads), the parameter counts, and the
-speed paragraph of "The v1 checkpoint".
+Checks: docs/results/performance.md, "The learned pruner's decision" (ms per decision at batch 1
+and batch 8, per preset, on one thread and on the default threads, and the parameter counts).
 
 - parameters of each preset's agent (``paper`` should be ~117 M, the Table II architecture);
 - policy time per decision: one forward pass (tokenizer, GTrXL with a full memory, heads,

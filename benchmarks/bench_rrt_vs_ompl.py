@@ -1,7 +1,7 @@
 """RRT growth speed, ours (numba) vs OMPL's RRT (pip ``ompl`` Python bindings), in one run.
 
-Checks: README "Performance", the RRT growth rate against OMPL's RRT (nodes/s at 1k / 2k / 5k /
-60k nodes, and the >= 12x goal at 5k).
+Checks: docs/results/performance.md, "RRT growth against OMPL" (nodes/s against OMPL's RRT at
+1k / 2k / 5k / 60k nodes, and the >= 12x goal at 5k).
 
 Both grow a tree from ``world.start`` on the same fully known 250 x 250 world (``--density``,
 default dense: the spicy walls of docs/rules.md §1, start (132, 36)) with the same rule: a node is valid

@@ -1,7 +1,7 @@
 """Wall-clock speedup of pruning over none, interleaved on one core (the paper's Fig. 4 headline).
 
-Checks: README "Performance", "Speedup of pruning over none" (dense 1000 / 2000 under ``paper``),
-and the controlled fair figure of "The fair protocol" (``--rules fair``, dense 2000).
+Checks: docs/results/performance.md, "Speedup of pruning over none" (dense 1000 / 2000 under
+``paper``, and dense 2000 under ``--rules fair``).
 
 For each config (default dense 1000 and dense 2000 under the ``paper`` rules) the episodes of
 every pruner run on world seeds ``seed-base .. seed-base + n - 1``, pruner after pruner for each

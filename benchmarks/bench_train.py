@@ -1,7 +1,7 @@
 """Training speed: ``gsparse train``'s loop for ``--timesteps`` with ``--preset``, and the same
 environments stepped bare, in one run.
 
-Checks: README "Performance", "Training speed, split" (timesteps/s of the cpu preset, where the
+Checks: docs/results/performance.md, "Training speed" (timesteps/s of the cpu preset, where the
 time goes, ``train_over_env``).
 
 1. Train (a fresh run in a temporary folder, the preset's warm-up left out of the figures) with

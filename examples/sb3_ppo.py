@@ -1,5 +1,5 @@
-"""Stable-Baselines3's PPO on graphsparse/Prune-v0 for a few hundred steps (README, "The pruning
-MDP in Gymnasium"). Needs the [gym] extra and ``pip install stable-baselines3``."""
+"""Stable-Baselines3's PPO on graphsparse/Prune-v0 for a few hundred steps (docs/guides/gym.md).
+Needs the [gym] extra and ``pip install stable-baselines3``."""
 
 import gymnasium
 from stable_baselines3 import PPO

@@ -1,3 +1,3 @@
 """graphsparse: learned sparsification of RRT exploration graphs (Sastry, Poudel, Li)."""
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"

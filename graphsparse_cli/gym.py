@@ -20,7 +20,7 @@ Keyword arguments: ``density`` (sparse, moderate, dense, open), ``moves`` (lambd
 The GMM head's action space is a finite Box (:func:`graphsparse_cli.agent.gmm.action_bounds`):
 an action holds squashed values (means and weights near [0, 1], log-stds in [-4, -0.5]) and
 the Box is those ranges widened by 1 on each side; an action outside it is clipped.
-Stable-Baselines3 takes it as it is (README, "Gymnasium")::
+Stable-Baselines3 takes it as it is (docs/guides/gym.md)::
 
     from stable_baselines3 import PPO
     PPO("CnnPolicy", gymnasium.make("graphsparse/Prune-v0", moves=100)).learn(384)

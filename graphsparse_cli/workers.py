@@ -3,7 +3,7 @@
 A worker process (an environment of ``gsparse train``) runs one stream of work on one core.
 Left to their defaults, numpy's OpenBLAS and OpenMP start one thread per core in every worker,
 and those threads spin after each call, taking the cores the other workers need, which slows
-training (README "Performance"; an eval's episode workers gain nothing from it, so they keep the
+training (``results/benchmarks/bench_train-series.txt``; an eval's episode workers gain nothing from it, so they keep the
 defaults). The libraries read their thread count when they load, in the child, so the
 variables are set around the start of a child (``spawn``: it inherits the environment) and
 restored after.

@@ -67,8 +67,8 @@ def sim_config() -> SimConfig:
 #: test command reruns them under ``NUMBA_BOUNDSCHECK=1`` (Numba does not bounds-check otherwise).
 KERNEL_FILES = {
     "test_rrt.py", "test_sensing.py", "test_explorer.py", "test_world.py", "test_episode.py",
-    "test_paper_rules.py", "test_rule_combinations.py", "test_prune.py", "test_frontier_state.py",
-    "test_boundscheck.py",
+    "test_paper_world.py", "test_paper_explorer.py", "test_paper_episode.py", "test_paper_pruning.py",
+    "test_rule_combinations.py", "test_prune.py", "test_frontier_state.py", "test_boundscheck.py",
 }  # fmt: skip
 
 

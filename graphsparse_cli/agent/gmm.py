@@ -83,7 +83,14 @@ def authors_initial_bias(components: int, rng: np.random.Generator) -> np.ndarra
 def authors_scores(action: np.ndarray, node_xy: np.ndarray, map_size: float, threshold: float) -> np.ndarray:
     """float64[n]: ``exp(log_prob)`` of the authors' mixture of ``action`` (squashed values
     float[5K]) at each node (px float[n, 2]), computed in float32 as their torch code does:
-    off components (``w < threshold``) get logit -1e10 and log-std 13."""
+    off components (``w < threshold``) get logit -1e10 and log-std 13.
+
+    Only the components that are on are evaluated at the nodes: an off component's term is
+    about -1e10, so its share of the mixture, ``exp(term - max)``, is exactly 0.0 and it is
+    never the maximum; the shares are summed over all K columns in their places, as the full
+    computation sums them, so the result is the same to the bit. With every component off the
+    distance term (``z`` ~ 1e-6 at log-std 13) vanishes below float32 resolution of the rest,
+    so every node scores the same: the value is computed at one node and repeated."""
     a = require_finite(action)
     if a.ndim != 1 or a.shape[0] % 5:
         raise ValueError(f"a GMM action has 5 values per component, got shape {a.shape}")
@@ -94,13 +101,30 @@ def authors_scores(action: np.ndarray, node_xy: np.ndarray, map_size: float, thr
     log_std = np.where(on[:, None], p[:, SIGMA], np.float32(OFF_LOG_STD)).astype(np.float32)
     shifted = logits - logits.max()
     log_w = shifted - np.log(np.exp(shifted).sum(dtype=np.float32))  # log_softmax, as torch orders it
-    pts = (np.asarray(node_xy, dtype=np.float32) / np.float32(map_size))[:, None, :]  # [n, 1, 2]
-    z = (pts - p[None, :, MU]) * np.exp(-log_std)[None]  # [n, K, 2]
     log_norm = np.float32(-math.log(2.0 * math.pi)) - log_std.sum(axis=1)  # [K]
+    pts = (np.asarray(node_xy, dtype=np.float32) / np.float32(map_size))[:, None, :]  # [n, 1, 2]
+    n = pts.shape[0]
+    if not on.any():
+        if n == 0:
+            return np.empty(0)
+        one = _mixture_log_p(pts[:1], p[:, MU], log_std, log_w, log_norm)
+        return np.full(n, np.exp(one.astype(np.float32)).astype(np.float64)[0])
+    k = np.flatnonzero(on)
+    z = (pts - p[None, k][:, :, MU]) * np.exp(-log_std[k])[None]  # [n, K_on, 2]
+    terms = log_w[None, k] + log_norm[None, k] - np.float32(0.5) * (z * z).sum(axis=2, dtype=np.float32)
+    top = terms.max(axis=1, keepdims=True) if n else np.zeros((0, 1), np.float32)
+    shares = np.zeros((n, len(on)), dtype=np.float32)
+    shares[:, k] = np.exp(terms - top)
+    log_p = top[:, 0] + np.log(shares.sum(axis=1, dtype=np.float32))
+    return np.exp(log_p.astype(np.float32)).astype(np.float64)
+
+
+def _mixture_log_p(pts, mu, log_std, log_w, log_norm) -> np.ndarray:
+    """float32[n]: the mixture's log-density at ``pts`` [n, 1, 2] over every component."""
+    z = (pts - mu[None]) * np.exp(-log_std)[None]  # [n, K, 2]
     terms = log_w[None] + log_norm[None] - np.float32(0.5) * (z * z).sum(axis=2, dtype=np.float32)
     top = terms.max(axis=1, keepdims=True)
-    log_p = top[:, 0] + np.log(np.exp(terms - top).sum(axis=1, dtype=np.float32))
-    return np.exp(log_p.astype(np.float32)).astype(np.float64)
+    return top[:, 0] + np.log(np.exp(terms - top).sum(axis=1, dtype=np.float32))
 
 
 def action_bounds(components: int) -> tuple[np.ndarray, np.ndarray]:

@@ -12,6 +12,7 @@ job (:mod:`graphsparse_cli.agent.heads`).
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import torch
@@ -78,7 +79,29 @@ class Agent(nn.Module):
 
     def encode(self, frames: torch.Tensor, memory: torch.Tensor, valid: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """uint8[B, H, W, C], [B, L, M, d], bool[B, M] -> (tokens [B, T, d], entered [B, L, T, d])."""
+        traced = self.__dict__.get("_traced")
+        if traced is not None and frames.shape[0] == 1 and not torch.is_grad_enabled():
+            return traced(frames, memory, valid)
         return self.encoder(self.tokenizer(frames), memory, valid)
+
+    def trace_encoder(self) -> None:
+        """Run :meth:`encode` of one state without autograd (a pruning decision) through a
+        TorchScript trace of the tokenizer and the GTrXL: the same operations on the same
+        weights, values identical to the bit, without Python's call of every module. Batches
+        of more than one state and anything under autograd keep the eager path. The trace is no
+        submodule (``state_dict`` is unchanged); :meth:`load_state_dict` afterwards needs a new
+        trace."""
+        cfg = self.cfg
+        device = self.log_std.device
+        example = (
+            torch.zeros(1, cfg.image_size, cfg.image_size, cfg.channels, dtype=torch.uint8, device=device),
+            torch.zeros(1, cfg.layers, cfg.mem_len, cfg.d_model, device=device),
+            torch.zeros(1, cfg.mem_len, dtype=torch.bool, device=device),
+        )
+        with torch.no_grad(), warnings.catch_warnings():
+            warnings.simplefilter("ignore", torch.jit.TracerWarning)  # the fixed loops and shapes are meant
+            traced = torch.jit.trace(_Encode(self.tokenizer, self.encoder), example, check_trace=False)
+        self.__dict__["_traced"] = traced  # not a registered submodule
 
     def features(self, tokens: torch.Tensor) -> torch.Tensor:
         """[B, T, d] -> the compressed features the actor and critic read, [B, T * d_comp]."""
@@ -93,6 +116,17 @@ class Agent(nn.Module):
 
     def get_value(self, frames: torch.Tensor, memory: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
         return self.value_of(self.features(self.encode(frames, memory, valid)[0]))
+
+
+class _Encode(nn.Module):
+    """The tokenizer, then the GTrXL: what :meth:`Agent.trace_encoder` traces."""
+
+    def __init__(self, tokenizer: nn.Module, encoder: nn.Module) -> None:
+        super().__init__()
+        self.tokenizer, self.encoder = tokenizer, encoder
+
+    def forward(self, frames: torch.Tensor, memory: torch.Tensor, valid: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.encoder(self.tokenizer(frames), memory, valid)
 
 
 def parameter_count(model: nn.Module) -> int:

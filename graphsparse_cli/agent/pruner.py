@@ -44,6 +44,7 @@ class LearnedPruner(Pruner):
         little and contends with a busy core, and in a pool every worker is one process on one
         core anyway (docs/findings.md). None leaves the process's setting."""
         agent, ckpt = load_agent(checkpoint_path(checkpoint, rules), device)
+        agent.trace_encoder()  # every decision is one state without autograd
         self.agent = agent
         self.cfg = agent.cfg
         self.head = agent.head

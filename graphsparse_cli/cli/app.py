@@ -25,11 +25,20 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
     rich_markup_mode=None,  # help texts show "[default: ...]" and "[agent]" literally
 )
-app.command("train")(train_cmd.train_command)
-app.command("eval")(eval_cmd.eval_command)
-app.command("render")(render_cmd.render_command)
-app.command("sweep")(sweep_cmd.sweep_command)
-app.command("report")(report_cmd.report_command)
+# The one-line summaries of `gsparse --help`, each a whole sentence: click would otherwise cut a
+# docstring's first sentence at its first period (the report's "Fig. 3") or at 45 characters.
+SHORT_HELP = {
+    "train": "Train the learned pruner with PPO.",
+    "eval": "Evaluate pruners on paired episodes; print a summary.",
+    "render": "Draw each pruner's final map and graph (Fig. 1).",
+    "sweep": "Run a grid of paired episodes, resumably.",
+    "report": "Write Table I, the figures and report.md.",
+}
+app.command("train", short_help=SHORT_HELP["train"])(train_cmd.train_command)
+app.command("eval", short_help=SHORT_HELP["eval"])(eval_cmd.eval_command)
+app.command("render", short_help=SHORT_HELP["render"])(render_cmd.render_command)
+app.command("sweep", short_help=SHORT_HELP["sweep"])(sweep_cmd.sweep_command)
+app.command("report", short_help=SHORT_HELP["report"])(report_cmd.report_command)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -57,7 +57,7 @@ def parse_pruners(text: str) -> list[str]:
 CheckpointOption = Annotated[
     Optional[Path],
     typer.Option(
-        help="Learned pruner weights [default: the checkpoint shipped for the run's rules: paper, fair or clean].",
+        help="Learned pruner weights [default: the checkpoint shipped for the run's rules; clean takes paper's].",
         show_default=False,
     ),
 ]

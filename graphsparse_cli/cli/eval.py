@@ -33,7 +33,8 @@ from graphsparse_cli.experiments.evaluate import evaluate
 from graphsparse_cli.experiments.pruners import comparison_pairs
 from graphsparse_cli.experiments.summary import format_table, summarize
 
-DEFAULT_OUT = Path("results") / "eval"
+#: Under runs/, which git ignores: a run on the defaults leaves the checkout clean.
+DEFAULT_OUT = Path("runs") / "eval"
 
 
 def eval_command(

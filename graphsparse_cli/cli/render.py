@@ -23,6 +23,9 @@ from graphsparse_cli.cli.common import (
 from graphsparse_cli.config import Density
 from graphsparse_cli.experiments.render import render_episode_files
 
+#: Under runs/, which git ignores: a render on the defaults leaves the checkout clean.
+DEFAULT_OUT = Path("runs") / "render"
+
 
 def render_command(
     density: Annotated[Density, typer.Option(help="Obstacle density of the world.")] = Density.dense,
@@ -33,7 +36,7 @@ def render_command(
     rules: RulesOption = "paper",
     set_: SetOption = None,
     prune_frac: Annotated[float, typer.Option(help="lambda_f, in [0, 1).")] = 0.96,
-    out: Annotated[Path, typer.Option(help="Folder for the images.")] = Path("results") / "render",
+    out: Annotated[Path, typer.Option(help="Folder for the images.")] = DEFAULT_OUT,
     video: Annotated[bool, typer.Option(help="Also write an MP4 of each episode, one frame per timestep.")] = False,
     scale: Annotated[int, typer.Option(help="Upscaling of the 250 px frames (nearest neighbour), 1..8.")] = 3,
 ) -> int:

@@ -12,8 +12,10 @@ from graphsparse_cli.experiments.plots import FORMATS
 from graphsparse_cli.experiments.report import build_report, parse_formats
 from graphsparse_cli.experiments.results import ResultsError
 
+#: The input: the committed dataset of ``gsparse sweep --grid table1``.
 DEFAULT_RESULTS = Path("results") / "sweep"
-DEFAULT_OUT = Path("results") / "report"
+#: The output: under runs/, which git ignores, so a report on the defaults leaves the checkout clean.
+DEFAULT_OUT = Path("runs") / "report"
 
 
 def report_command(
@@ -27,7 +29,7 @@ def report_command(
     decomposition: Annotated[
         Optional[Path],
         typer.Option(help="Dataset of the random pruner under paper+random_scope=patch (grid table1-count-effect): "
-                     "adds decomposition.md and its figure (learned - random by count, tie and policy effect)."),
+                     "adds decomposition.md and its figure (learned - random by count, tie and tie-order effect)."),
     ] = None,
     format: Annotated[
         str,

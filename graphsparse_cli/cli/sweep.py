@@ -25,7 +25,11 @@ from graphsparse_cli.cli.common import (
     usage_error,
     warn_rules_mismatch,
 )
-from graphsparse_cli.experiments.sweep import GRIDS, GridError, load_grid, plan, run_sweep
+from graphsparse_cli.experiments.sweep import GRIDS, GridError, SweepOutcome, load_grid, plan, run_sweep
+
+#: Under runs/, which git ignores: a sweep on the defaults leaves the checkout clean (the
+#: committed datasets, results/sweep and the others, are written by naming them with --out).
+DEFAULT_OUT = Path("runs") / "sweep"
 
 
 def sweep_command(
@@ -37,8 +41,7 @@ def sweep_command(
     time_limit: Annotated[
         Optional[float], typer.Option(help="Wall-clock limit per episode in s, as the authors' runs (off by default).")
     ] = None,
-    out: Annotated[Path, typer.Option(help="Parquet dataset folder; a rerun skips what is there.")] = Path("results")
-    / "sweep",
+    out: Annotated[Path, typer.Option(help="Parquet dataset folder; a rerun skips what is there.")] = DEFAULT_OUT,
     checkpoint: CheckpointOption = None,
     rules: RulesOption = "paper",
     set_: SetOption = None,
@@ -66,9 +69,19 @@ def sweep_command(
     warn_rules_mismatch(label, trained, [u.config.rules for u in units if u.pruner == "learned"])  # after every check
     if missing:
         typer.echo(f"pruners not available in this installation (no checkpoint), left out: {', '.join(missing)}")
+
+    def say_other_rows(planned: SweepOutcome) -> None:  # before any unit runs
+        if planned.other_rows:
+            n = planned.other_rows
+            typer.echo(
+                f"{out} holds {n:,} {'row' if n == 1 else 'rows'} of other configs (config hashes not in this grid); "
+                "they are kept and not rerun",
+                err=True,
+            )
+
     try:
         with executor_errors():
-            outcome = run_sweep(spec, out, pool, episodes_scale, time_limit, progress, label, sim_rules)
+            outcome = run_sweep(spec, out, pool, episodes_scale, time_limit, progress, label, sim_rules, say_other_rows)
     except GridError as err:
         raise usage_error(str(err)) from None
     typer.echo(

@@ -11,6 +11,9 @@ from graphsparse_cli.cli.common import require_positive, run_exit_code, usage_er
 from graphsparse_cli.config import Density
 from graphsparse_cli.train.config import PRESETS, ConfigError, apply_overrides, resolve
 
+#: Under runs/, which git ignores.
+DEFAULT_RUN_DIR = Path("runs") / "train"
+
 
 def train_command(
     preset: Annotated[str, typer.Option(help=f"Hyperparameter preset: {', '.join(PRESETS)}.")] = "cpu",
@@ -32,7 +35,7 @@ def train_command(
     seed: Annotated[
         Optional[int], typer.Option(help="Run seed: weights, noise, training worlds [default: 1].", show_default=False)
     ] = None,
-    run_dir: Annotated[Path, typer.Option(help="Folder for config, checkpoints, log and curve.")] = Path("runs") / "train",
+    run_dir: Annotated[Path, typer.Option(help="Folder for config, checkpoints, log and curve.")] = DEFAULT_RUN_DIR,
     resume: Annotated[bool, typer.Option(help="Continue the run in --run-dir from its latest checkpoint.")] = False,
     config: Annotated[Optional[Path], typer.Option(help="TOML file with [agent], [ppo], [run] overrides.")] = None,
     rules: Annotated[str, typer.Option(help="Simulation rule profile: paper, clean or fair (docs/rules.md §0).")] = "paper",

@@ -109,7 +109,7 @@ def ablation_markdown(frame: pl.DataFrame) -> str:
             if r is None:
                 cells_text.append("-")
                 continue
-            text = f"{r['none_pp']:+.1f} +- {r['none_se']:.1f} / {r['gap_pp']:+.1f} +- {r['gap_se']:.1f}"
+            text = f"{_pm(r['none_pp'], r['none_se'])} / {_pm(r['gap_pp'], r['gap_se'])}"
             if c in ref_cells and r["n"] != ref_cells[c]["n"]:
                 text += f" (n = {r['n']})"  # a partial sweep: fewer pairs than the reference
             cells_text.append(text)
@@ -136,3 +136,8 @@ def ablation_figure(frame: pl.DataFrame, column: str, title: str) -> Figure:
         value_fmt="{:+.0f}", width_in=max(14.0, 0.9 * len(variants)),
         subtitle="leave-one-out: one rule field at its clean value, the rest paper; paired by world seed",
     )
+
+
+def _pm(value: float, se: float | None) -> str:
+    """``+1.2 +- 0.3``; a cell of one pair has no SE: ``+1.2 (n = 1, no SE)``."""
+    return f"{value:+.1f} +- {se:.1f}" if se is not None else f"{value:+.1f} (no SE)"

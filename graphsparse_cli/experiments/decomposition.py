@@ -7,7 +7,11 @@ and four arms on the same worlds (paired by seed) take them apart, each step cha
   deletes fewer nodes than the global floor(B) (both random scores);
 - **tie effect** = sticky - (random, ``random_scope=patch``): a fixed per-node order instead of
   a fresh draw at every decision (both patch-wise with the ``floor`` count);
-- **policy effect** = learned - sticky: what the policy's choices add over a persistent order.
+- **tie-order effect** (hash order vs. an independent persistent draw) = learned - sticky. A
+  GMM checkpoint with every component off (w < 0.5 everywhere) scores every node the same, so
+  the patch rule's ``persistent`` tie order decides which go: the explorer's hash order, its last
+  try first. The effect is then that order against sticky's independent persistent draw, not
+  a policy's choice. Only a checkpoint that switches components on adds its choices to it.
 
 The three sum to learned - random exactly, seed by seed: every mean and SE below is over the
 seeds all four arms share. The ``random_scope=patch`` rows come from their own dataset (the
@@ -31,6 +35,8 @@ PAPER = "paper"
 PATCH_RANDOM = "paper+random_scope=patch"
 #: A cell: a config but its rules (the four arms' rules labels differ).
 CELL_KEYS = [k for k in CONFIG_KEYS if k != "rules"]
+#: The frame's effect keys (``count_pp``, ...). ``policy`` is learned - sticky, shown as the tie-order
+#: effect: with every GMM component off it measures the hash order, not a policy (module docstring).
 EFFECTS = ("count", "tie", "policy")
 
 
@@ -86,7 +92,7 @@ def decomposition_markdown(frame: pl.DataFrame, embed: str) -> str:
         embed,
         "",
     ]
-    header = ["cell", "n", "count effect", "tie effect", "policy effect", "sum", "learned - random", "paper"]
+    header = ["cell", "n", "count effect", "tie effect", "tie-order effect", "sum", "learned - random", "paper"]
     for arm in frame["arm"].unique(maintain_order=True).to_list():
         rows = []
         for r in frame.filter(pl.col("arm") == arm).iter_rows(named=True):
@@ -108,7 +114,7 @@ def decomposition_figure(frame: pl.DataFrame, colors: dict[str, plots.Color]) ->
     totals = [(40, 40, 200), (60, 140, 250), (120, 60, 160)]  # BGR: red, orange, purple
     for i, arm in enumerate(arms):
         label = arm if len(arms) > 1 else "learned"
-        series += [f"policy effect ({label})", f"{label} - random"]
+        series += [f"tie-order effect ({label})", f"{label} - random"]
         palette += [colors.get(arm, plots.PALETTE[0]), totals[i % len(totals)]]
     series.append("paper: learned - random")
     palette.append((0, 0, 0))
@@ -129,6 +135,6 @@ def decomposition_figure(frame: pl.DataFrame, colors: dict[str, plots.Color]) ->
     return plots.bar_chart(
         groups, series, values, np.where(np.isfinite(errors), errors, np.nan),
         title="Learned - random under the authors' protocol, by effect (pp)",
-        subtitle="count = patch random - random; tie = sticky - patch random; policy = learned - sticky; paired, +-1 SE",
+        subtitle="count = patch random - random; tie = sticky - patch random; tie order = learned - sticky; paired, +-1 SE",
         y_label="coverage difference (pp)", colors=palette, value_fmt="{:+.1f}",
     )  # fmt: skip

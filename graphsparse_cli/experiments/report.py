@@ -255,7 +255,9 @@ def report_markdown(
     if missing:
         lines.append("- Missing pruners: " + "; ".join(f"{c}: {', '.join(p)}" for c, p in missing.items()) + ".")
     else:
-        lines.append("- Missing pruners: none; every config has rows of " + ", ".join(PRUNER_ORDER) + ".")
+        present = {base_pruner(arm) for arm in table.filter(pl.col("n") > 0)["pruner"].to_list()}
+        shown = [p for p in PRUNER_ORDER if p in present] + sorted(present - set(PRUNER_ORDER))
+        lines.append("- Missing pruners: none; every config has rows of " + ", ".join(shown) + ".")
     few = table.filter((pl.col("n") > 0) & (pl.col("n") < MIN_EPISODES))
     if few.height:
         lines.append(f"- Too few episodes (n < {MIN_EPISODES}, no std or SE): "
@@ -402,7 +404,7 @@ def build_report(
     if decomp is not None:
         texts[DECOMPOSITION_MD] = decomposition_markdown(decomp, embed(DECOMPOSITION_FIG))
         extra_sections += ["", "## What learned - random is made of", "",
-                           f"The count, tie and policy effects under the authors' protocol, with the patch-wise random "
+                           f"The count, tie and tie-order effects under the authors' protocol, with the patch-wise random "
                            f"rows of `{decomposition_dir}`: see `{DECOMPOSITION_MD}`, "
                            + ", ".join(f"`{n}`" for n in figure_files(DECOMPOSITION_FIG, formats)) + "."]  # fmt: skip
     if ablation_dir is not None:

@@ -35,12 +35,12 @@ def _rule_columns() -> list[tuple[str, pa.DataType, str]]:
     return [(f"rule_{name}", kinds[kind], f"rule field {name} (docs/rules.md)") for name, kind in rule_types().items()]
 
 
-#: (column, type, meaning). The README's schema section is generated from these lists.
+#: (column, type, meaning). docs/reference/schema.md is generated from these lists (``python docs/generate.py``).
 EPISODE_COLUMNS: list[tuple[str, pa.DataType, str]] = [
     ("run_id", pa.string(), "id of the run that wrote the row: UTC time, config hash, random suffix"),
     ("timestamp", pa.string(), "UTC time the run started, ISO 8601"),
     ("version", pa.string(), "graphsparse-cli version"),
-    ("pruner", pa.string(), "none, random, sticky, frontier or learned"),
+    ("pruner", pa.string(), "none, random, sticky, frontier, tips, tipsdest or learned"),
     ("checkpoint", pa.string(), "checkpoint of a learned pruner, else null"),
     ("checkpoint_rules", pa.string(), "rules label the learned pruner's checkpoint was trained under, else null"),
     ("rules_mismatch", pa.bool_(), "true when the checkpoint was trained under other rules than the row's (a warning)"),
@@ -247,11 +247,24 @@ class ResultsWriter:
 _HELD = {signal.SIGINT, signal.SIGTERM}
 
 
+def markdown_cell(text: str) -> str:
+    """``text`` safe in a Markdown table cell: no column break, no emphasis, no HTML."""
+    for char, escaped in (("\\", "\\\\"), ("|", "\\|"), ("*", "\\*"), ("<", "&lt;"), (">", "&gt;")):
+        text = text.replace(char, escaped)
+    return text
+
+
 def schema_markdown() -> str:
-    """The dataset schema as Markdown tables (kept in the README)."""
+    """The dataset schema as Markdown tables, one per file kind (column, type, whether it may be
+    null, meaning): the body of docs/reference/schema.md, written by ``python docs/generate.py``."""
     lines = []
-    for title, cols in (("episodes-*.parquet", EPISODE_COLUMNS), ("traces-*.parquet", TRACE_COLUMNS)):
-        lines += [f"`{title}`:", "", "| column | type | meaning |", "|---|---|---|"]
-        lines += [f"| `{n}` | {t} | {d} |" for n, t, d in cols]
+    kinds = (
+        ("episodes-*.parquet", "One row per (pruner, episode)", EPISODE_COLUMNS, NULLABLE_EPISODE_COLUMNS),
+        ("traces-*.parquet", "One row per (pruner, episode, timestep)", TRACE_COLUMNS, frozenset()),
+    )
+    for title, rows, cols, nullable in kinds:
+        lines += [f"## `{title}`", "", f"{rows}, {len(cols)} columns.", ""]
+        lines += ["| column | type | null | meaning |", "|---|---|---|---|"]
+        lines += [f"| `{n}` | {t} | {'yes' if n in nullable else 'no'} | {markdown_cell(d)} |" for n, t, d in cols]
         lines.append("")
     return "\n".join(lines)

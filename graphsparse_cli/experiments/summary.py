@@ -119,9 +119,11 @@ def summarize(rows: pl.DataFrame, baseline: str = "none") -> pl.DataFrame:
 
 
 def format_table(summary: pl.DataFrame) -> str:
-    """The summary as an aligned plain-text table (one line per pruner)."""
+    """The summary as an aligned plain-text table (one line per pruner; the first column as wide
+    as the longest pruner name, at least 8)."""
+    w = max([8, *(len(str(name)) for name in summary["pruner"].to_list())])
     header = (
-        f"{'pruner':<8} {'n':>4} {'coverage %':>15} {'nodes mean':>11} {'nodes end':>10} "
+        f"{'pruner':<{w}} {'n':>4} {'coverage %':>15} {'nodes mean':>11} {'nodes end':>10} "
         f"{'pruned':>8} {'moves':>7} {'wall s':>7} {'vs none (pp)':>16}"
     )
     lines = [header, "-" * len(header)]
@@ -135,7 +137,7 @@ def format_table(summary: pl.DataFrame) -> str:
         else:
             diff = f"{r['diff_pp']:+.2f} +- {r['diff_se']:.2f}"
         lines.append(
-            f"{r['pruner']:<8} {r['n']:>4} {cov:>15} {r['nodes_mean']:>11.0f} {r['nodes_end']:>10.0f} "
+            f"{r['pruner']:<{w}} {r['n']:>4} {cov:>15} {r['nodes_mean']:>11.0f} {r['nodes_end']:>10.0f} "
             f"{r['pruned_mean']:>8.0f} {r['moves_mean']:>7.1f} {r['wall_s_mean']:>7.2f} {diff:>16}"
         )
     return "\n".join(lines)

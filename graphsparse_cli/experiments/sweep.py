@@ -9,8 +9,10 @@ names, so two sweeps never write the same file.
 Resuming: before it starts, a sweep reads the ``(config_hash, pruner, checkpoint, seed)`` of
 every episode row already in the folder and skips those units; a sweep killed part-way and started again
 finishes exactly the rest. The config hash covers every simulation setting (budgets, prune
-fraction, time limit), so changing any of them starts new cells instead of mixing them. A lock
-file keeps a second sweep out of a folder while one is writing to it.
+fraction, time limit), so changing any of them starts new cells instead of mixing them. Rows of
+configurations that are not in the grid (another grid's, or other rules) are kept and never
+rerun; ``gsparse sweep`` says how many there are before it runs anything. A lock file keeps a
+second sweep out of a folder while one is writing to it.
 
 Grids (docs/rules.md §7):
 
@@ -44,7 +46,7 @@ import tomllib
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator
 
 import polars as pl
 
@@ -218,16 +220,25 @@ def plan(
     return units, missing
 
 
-def done_keys(out_dir: Path) -> set[tuple[str, str, str | None, int]]:
-    """(config hash, pruner, checkpoint, seed) of every episode row already in ``out_dir``."""
-    keys: set[tuple[str, str, str | None, int]] = set()
+#: (config hash, pruner, checkpoint, seed): what makes an episode row done.
+Key = tuple[str, str, str | None, int]
+
+
+def row_keys(out_dir: Path) -> list[Key]:
+    """(config hash, pruner, checkpoint, seed) of each episode row in ``out_dir``, one per row."""
+    keys: list[Key] = []
     for path in sorted(Path(out_dir).glob("episodes-*.parquet")):
         try:
             rows = pl.read_parquet(path, columns=["config_hash", "pruner", "checkpoint", "seed"])
         except Exception as err:  # polars raises several kinds for a damaged or foreign file
             raise GridError(f"cannot read {path} ({type(err).__name__}); move it out of the folder") from None
-        keys.update(rows.iter_rows())
+        keys.extend(rows.iter_rows())
     return keys
+
+
+def done_keys(out_dir: Path) -> set[Key]:
+    """(config hash, pruner, checkpoint, seed) of every episode row already in ``out_dir``."""
+    return set(row_keys(out_dir))
 
 
 def unit_key(unit: Unit, digests: dict[SimConfig, str]) -> tuple[str, str, str | None, int]:
@@ -259,6 +270,9 @@ class SweepOutcome:
     skipped: int
     missing_pruners: list[str]
     run: EvalOutcome | None
+    #: Episode rows already in the folder whose config hash no cell of the grid has (another
+    #: grid's, or other rules or budgets): kept, never rerun, not counted in ``skipped``.
+    other_rows: int = 0
 
 
 def run_sweep(
@@ -270,14 +284,22 @@ def run_sweep(
     progress: bool = True,
     checkpoint: str | None = None,
     rules: Rules | None = None,
+    on_plan: Callable[[SweepOutcome], None] | None = None,
 ) -> SweepOutcome:
-    """Run the units of ``grid`` not yet in ``out_dir``; see the module docstring."""
+    """Run the units of ``grid`` not yet in ``out_dir``; see the module docstring.
+    ``on_plan`` is called with the outcome so far (planned, skipped, other rows; no run yet)
+    once the folder is read, before any unit runs."""
     units, missing = plan(grid, scale, time_limit_s, checkpoint, rules)
     with folder_lock(out_dir):
-        done = done_keys(out_dir)
+        keys = row_keys(out_dir)
+        done = set(keys)
         digests: dict[SimConfig, str] = {}
         todo = [u for u in units if unit_key(u, digests) not in done]
-        outcome = SweepOutcome(grid, len(units), len(units) - len(todo), missing, None)
+        hashes = set(digests.values())  # every unit's config went through unit_key
+        other = sum(1 for key in keys if key[0] not in hashes)
+        outcome = SweepOutcome(grid, len(units), len(units) - len(todo), missing, None, other)
+        if on_plan is not None:
+            on_plan(outcome)
         if todo:
             run_id, timestamp = new_run_id(f"sweep-{grid.name}")
             outcome.run = run_units(todo, out_dir, run_id, timestamp, executor, progress)

@@ -15,7 +15,7 @@ found best among rules with no learned parameter. Under the patch-wise rule (doc
 3. **ancestors** (``ancestors=True``, off): every node scores at least the frontier score of its
    best descendant, so the tree paths that lead to the frontier survive. Off by default: on the
    headroom study's scratch worlds (paper rules) it added nothing to the guard at moderate and
-   dense 100 and cost 3.1 pp at dense 1000 (README, "Headroom under the paper rules").
+   dense 100 and cost 3.1 pp at dense 1000 (docs/findings.md, "Headroom").
 
 Ties (e.g. a patch with no frontier at all) go by the patch rule's ``tie_order`` (docs/rules.md
 §5): a fresh uniform draw at every decision (``clean``: in such a patch the rule is the random

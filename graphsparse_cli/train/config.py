@@ -16,7 +16,8 @@ Every field can be overridden from a TOML file (sections ``[agent]``, ``[ppo]``,
 ``[sim]``) and then from ``--set section.field=value``; the resolved config is saved with the
 run. ``[sim]`` holds the simulation rules (docs/rules.md §0, :class:`graphsparse_cli.config.Rules`): the
 ``paper`` profile by default (``gsparse train --rules clean`` for the v1 rules). A saved config
-without it comes from before the profiles existed, when every run used the ``clean`` rules.
+without it comes from before the profiles existed; graphsparse 0.1.0 is the last release that
+reads it.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from graphsparse_cli.agent.config import AgentConfig, require_positive_fields
-from graphsparse_cli.config import PROFILES, Density, Rules, rules_from_dict
+from graphsparse_cli.config import PROFILES, RETIRED_IN, Density, RetiredError, Rules, rules_from_dict
 from graphsparse_cli.train.reward import Reward
 
 #: The node head's imitation teachers (``run.imitate_teacher``): the zero-training rules whose
@@ -192,8 +193,11 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "TrainConfig":
-        """From :meth:`to_dict`; a field missing from a saved config takes the value it had
-        before it existed (:data:`BEFORE_PPO`, :data:`BEFORE_RUN`, the rules' and agent's own)."""
+        """From :meth:`to_dict`; a PPO or run field missing from a saved config takes the value
+        it had before it existed (:data:`BEFORE_PPO`, :data:`BEFORE_RUN`); a config without
+        rules, or of a retired agent, raises :class:`~graphsparse_cli.config.RetiredError`."""
+        if "sim" not in d:
+            raise RetiredError(f"a config without rules (older than the profiles), which graphsparse {RETIRED_IN} last reads")
         sim = rules_from_dict(d["sim"])
         ppo = PPOConfig(**{**BEFORE_PPO, **d["ppo"]})
         return cls(d["preset"], AgentConfig.from_dict(d["agent"]), ppo, RunConfig(**{**BEFORE_RUN, **d["run"]}), sim)

@@ -46,8 +46,8 @@ class Decision:
 
     action : the head's action, batched (the GMM's [B, 5K], the node head's keys [B, T, M])
     entered : [B, L, T, d] the GTrXL layer inputs, to append to the memory
-    value : [B] the critic's value, when asked for
-    log_prob : [B] the action's log-probability, where the action alone decides it
+    value : [B] the critic's value, when asked for (``with_value``)
+    log_prob : [B] the action's log-probability, where the action alone decides it (``with_value``)
     scores : the head's own scores, when its log-probability needs the environment's feedback
     """
 
@@ -144,7 +144,8 @@ class ActionHead(ABC):
     ) -> Decision:
         """A decision for frames uint8[B, H, W, C] and memory ([B, L, M, d], bool[B, M]);
         ``how`` is :data:`GREEDY` or :data:`SAMPLE`; ``teacher`` (imitation) takes the action
-        instead of the policy; ``with_value`` also runs the critic."""
+        instead of the policy; ``with_value`` also runs the critic and gives what a rollout
+        stores (:meth:`record`)."""
 
     @abstractmethod
     def env_actions(self, decision: Decision, extras: list[Any]) -> list[np.ndarray]:

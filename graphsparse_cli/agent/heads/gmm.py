@@ -82,8 +82,9 @@ class GMMHead(ActionHead):
         features = agent.features(tokens)
         mean = agent.mean_action(features)
         action = mean if how == GREEDY else mean + torch.randn_like(mean) * torch.exp(agent.log_std)
-        value = agent.value_of(features) if with_value else None
-        return Decision(action, entered, value, gaussian_log_prob(action, mean, agent.log_std))
+        if not with_value:  # a decision to act on, not to train from: no critic, no log-probability
+            return Decision(action, entered)
+        return Decision(action, entered, agent.value_of(features), gaussian_log_prob(action, mean, agent.log_std))
 
     def env_actions(self, decision: Decision, extras: list[Any]) -> list[np.ndarray]:
         return list(check_finite(decision.action))
