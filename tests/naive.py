@@ -106,3 +106,24 @@ def visible_frontier(tree: Tree, flags: np.ndarray, rx: float, ry: float) -> tup
         and (pix(tree.xy[i, 0]), pix(tree.xy[i, 1])) != (pix(rx), pix(ry))
     ]
     return frontier, visible
+
+
+def authors_scores_full(action, node_xy, map_size, threshold):
+    """The authors' mixture density at every node over every component (off ones included), in
+    float32 as their torch code computes it: the oracle of ``agent.gmm.authors_scores``."""
+    import math
+
+    p = np.asarray(action, np.float64).reshape(-1, 5).astype(np.float32)
+    w = p[:, 4]
+    on = w >= np.float32(threshold)
+    logits = np.where(on, w, np.float32(-1e10)).astype(np.float32)
+    log_std = np.where(on[:, None], p[:, 2:4], np.float32(13.0)).astype(np.float32)
+    shifted = logits - logits.max()
+    log_w = shifted - np.log(np.exp(shifted).sum(dtype=np.float32))
+    pts = (np.asarray(node_xy, dtype=np.float32) / np.float32(map_size))[:, None, :]
+    z = (pts - p[None, :, 0:2]) * np.exp(-log_std)[None]
+    log_norm = np.float32(-math.log(2.0 * math.pi)) - log_std.sum(axis=1)
+    terms = log_w[None] + log_norm[None] - np.float32(0.5) * (z * z).sum(axis=2, dtype=np.float32)
+    top = terms.max(axis=1, keepdims=True)
+    log_p = top[:, 0] + np.log(np.exp(terms - top).sum(axis=1, dtype=np.float32))
+    return np.exp(log_p.astype(np.float32)).astype(np.float64)

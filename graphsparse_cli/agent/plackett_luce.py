@@ -77,7 +77,11 @@ def node_batch(
     tables: list[tuple[np.ndarray, np.ndarray]], device: torch.device | str = "cpu"
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Node tables (ids int64[T, M_i], feats float32[T, M_i, F]) of several states as padded
-    tensors: (feats [B, T, M, F], occupied bool[B, T, M])."""
+    tensors: (feats [B, T, M, F], occupied bool[B, T, M]). One table needs no padding: its
+    arrays are viewed, not copied (a decision of the learned pruner)."""
+    if len(tables) == 1:
+        ids, f = tables[0]
+        return torch.from_numpy(f).unsqueeze(0).to(device), torch.from_numpy(ids != NONE).unsqueeze(0).to(device)
     feats = pad_slots([torch.from_numpy(f) for _, f in tables], 0.0).to(device)
     occupied = pad_slots([torch.from_numpy(ids != NONE) for ids, _ in tables], False).to(device)
     return feats, occupied

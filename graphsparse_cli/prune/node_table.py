@@ -23,6 +23,7 @@ from graphsparse_cli.prune.frontier import UNKNOWN_RADIUS, reparent_blocked, unk
 
 #: The features of a node, in the order of the table's feature axis.
 NODE_FEATURES = ("unknown_near", "reparent_blocked", "children", "depth", "age", "robot_distance", "destination_order")
+_F = len(NODE_FEATURES)
 #: The scale of the unknown-pixel feature: the pixels of the frontier pruner's box.
 UNKNOWN_BOX = (2 * UNKNOWN_RADIUS + 1) ** 2
 CHILDREN_SCALE = 8.0
@@ -84,30 +85,42 @@ def node_table(
     per_row = width // patch_size
     ids = np.asarray(view.node_ids, dtype=np.int64)
     xy = np.asarray(view.node_xy, dtype=np.float64)
-    patch = patch_of(xy, patch_size, per_row)
     kids, depth = children_and_depth(g.parent, g.first_child, g.next_sibling, ids, np.empty(g.parent.shape[0], np.int64))
-    feats = np.stack(
-        [
-            unknown_near(g.flags, g.xy, ids, UNKNOWN_RADIUS) / UNKNOWN_BOX,
-            reparent_blocked(g.parent, g.first_child, g.next_sibling, g.xy, g.flags, g.mode, ids).astype(np.float64),
-            np.minimum(kids / CHILDREN_SCALE, 1.0),
-            depth_feature(depth),
-            age_feature(ids, n_total),
-            np.hypot(xy[:, 0] - robot_xy[0], xy[:, 1] - robot_xy[1]) / math.hypot(width, height),
-            view.destination(ids) if view.destination is not None else np.zeros(len(ids)),
-        ],
-        axis=1,
-    )
-    patches = per_row * (height // patch_size)
-    counts = np.bincount(patch, minlength=patches)
-    m = max(int(counts.max()) if len(ids) else 0, 1)
-    order = np.lexsort((ids, patch))  # by patch, then id
-    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    slot = np.arange(len(ids)) - start[patch[order]]
-    table = np.full((patches, m), NONE, dtype=np.int64)
-    out = np.zeros((patches, m, len(NODE_FEATURES)), dtype=np.float32)
-    table[patch[order], slot] = ids[order]
-    out[patch[order], slot] = feats[order]
+    return _place(
+        ids, patch_of(xy, patch_size, per_row), per_row * (height // patch_size),
+        unknown_near(g.flags, g.xy, ids, UNKNOWN_RADIUS),
+        reparent_blocked(g.parent, g.first_child, g.next_sibling, g.xy, g.flags, g.mode, ids), kids, depth,
+        view.destination(ids) if view.destination is not None else np.zeros(len(ids)),
+        xy, float(robot_xy[0]), float(robot_xy[1]), math.hypot(width, height), n_total,
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def _place(ids, patch, patches, unknown, blocked, kids, depth, destination, xy, robot_x, robot_y, diagonal, n_total):
+    """The node table from each node's patch and raw features (``ids`` ascending): a counting
+    sort by patch that keeps the id order, each feature scaled as the module docstring says
+    (in float64, then stored as float32)."""
+    n = ids.shape[0]
+    counts = np.zeros(patches, np.int64)
+    for k in range(n):
+        counts[patch[k]] += 1
+    m = max(counts.max(), 1) if patches else 1
+    table = np.full((patches, m), NONE, np.int64)
+    out = np.zeros((patches, m, _F), np.float32)
+    fill = np.zeros(patches, np.int64)
+    grown = max(n_total - 1, 1)
+    for k in range(n):
+        p = patch[k]
+        s = fill[p]
+        fill[p] = s + 1
+        table[p, s] = ids[k]
+        out[p, s, 0] = unknown[k] / UNKNOWN_BOX
+        out[p, s, 1] = 1.0 if blocked[k] else 0.0
+        out[p, s, 2] = min(kids[k] / CHILDREN_SCALE, 1.0)
+        out[p, s, 3] = min(depth[k] / DEPTH_SCALE, 1.0)
+        out[p, s, 4] = (n_total - 1 - ids[k]) / grown
+        out[p, s, 5] = math.hypot(xy[k, 0] - robot_x, xy[k, 1] - robot_y) / diagonal
+        out[p, s, 6] = destination[k]
     return table, out
 
 

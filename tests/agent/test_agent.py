@@ -487,3 +487,39 @@ def test_nan_actor_raises_instead_of_pruning(tmp_path):
     save_atomic(model_checkpoint(agent, PRESETS["tiny"].to_json(), {}), tmp_path / "nan.pt")
     with pytest.raises(ValueError, match="non-finite GMM parameters"):
         run_episode(SIM, LearnedPruner(str(tmp_path / "nan.pt")), 21)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_authors_scores_equal_the_full_mixture_to_the_bit(seed):
+    """Evaluating only the components that are on (or, with all off, one node) gives exactly
+    the full computation over every component: with 0, some and all components on."""
+    from naive import authors_scores_full
+
+    rng = np.random.default_rng(seed)
+    for on_count in (0, 1, 5, 32):
+        action = np.zeros((32, 5))
+        action[:, gmm.MU] = rng.uniform(0, 1, (32, 2))
+        action[:, gmm.SIGMA] = rng.uniform(-4, -0.5, (32, 2))
+        action[:, gmm.WEIGHT] = rng.uniform(0, 0.499, 32)
+        action[rng.choice(32, on_count, replace=False), gmm.WEIGHT] = rng.uniform(0.5, 1, on_count)
+        for n in (0, 1, 300):
+            xy = rng.uniform(0, 250, (n, 2))
+            want = authors_scores_full(action.ravel(), xy, 250, 0.5)
+            assert np.array_equal(gmm.authors_scores(action.ravel(), xy, 250, 0.5), want), (on_count, n)
+
+
+@pytest.mark.parametrize("action", ["gmm", "nodes"])
+def test_the_traced_encoder_gives_the_eager_values_and_keeps_the_state_dict(action):
+    torch.manual_seed(3)
+    agent = Agent(replace(TINY, action=action)).eval()
+    keys = set(agent.state_dict())
+    x = frames(1, channels=1)
+    memory, valid = empty_memory(1, agent.cfg)
+    memory, valid = torch.randn_like(memory), valid | (torch.rand(valid.shape) < 0.5)
+    with torch.inference_mode():
+        eager = agent.encode(x, memory, valid)
+        agent.trace_encoder()
+        traced = agent.encode(x, memory, valid)
+        assert agent.__dict__.get("_traced") is not None
+    assert all(torch.equal(a, b) for a, b in zip(eager, traced))
+    assert set(agent.state_dict()) == keys
