@@ -37,7 +37,7 @@ def train_command(
     ] = None,
     run_dir: Annotated[Path, typer.Option(help="Folder for config, checkpoints, log and curve.")] = DEFAULT_RUN_DIR,
     resume: Annotated[bool, typer.Option(help="Continue the run in --run-dir from its latest checkpoint.")] = False,
-    config: Annotated[Optional[Path], typer.Option(help="TOML file with [agent], [ppo], [run] overrides.")] = None,
+    config: Annotated[Optional[Path], typer.Option(help="TOML file with [agent], [ppo], [run], [sim] overrides.")] = None,
     rules: Annotated[str, typer.Option(help="Simulation rule profile: paper, clean or fair (docs/rules.md §0).")] = "paper",
     set_: Annotated[
         Optional[list[str]],

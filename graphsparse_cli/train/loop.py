@@ -219,6 +219,12 @@ def _check_resumable(saved: dict, cfg: TrainConfig, path: Path) -> None:
             f"checkpoint {path} was trained with preset {old.get('preset')!r}, whose agent differs in {', '.join(diff)}; "
             f"resume with --preset {old.get('preset')} and the same agent settings"
         )
+    if old_cfg["sim"] != new["sim"]:
+        diff = _differing(old_cfg["sim"], new["sim"])
+        raise CheckpointError(
+            f"checkpoint {path} was trained under other rules ({', '.join(diff)}); "
+            f"resume with --rules {TrainConfig.from_dict(old).sim.label()}"
+        )
     for section in ("ppo", "run"):
         a = dict(old_cfg[section])
         b = dict(new[section])

@@ -62,6 +62,9 @@ def test_train_then_resume_with_another_preset_or_setting_is_refused(tmp_path, c
     one_line_error(code, err, "whose agent differs")
     code, _, err = run(["train", "--preset", "tiny", "--run-dir", str(run_dir), "--resume", "--set", "ppo.epochs=3"], capsys)
     one_line_error(code, err, "other ppo settings (epochs)")
+    for rules in ("fair", "clean"):  # a resume under other rules would train on another task
+        code, _, err = run(["train", "--preset", "tiny", "--run-dir", str(run_dir), "--resume", "--rules", rules], capsys)
+        one_line_error(code, err, "under other rules")
     assert (run_dir / "latest.pt").read_bytes() == before
     # Raising the budget and resuming continues the run.
     code, out, err = run(
