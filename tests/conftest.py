@@ -68,7 +68,7 @@ def sim_config() -> SimConfig:
 KERNEL_FILES = {
     "test_rrt.py", "test_sensing.py", "test_explorer.py", "test_world.py", "test_episode.py",
     "test_paper_world.py", "test_paper_explorer.py", "test_paper_episode.py", "test_paper_pruning.py",
-    "test_rule_combinations.py", "test_prune.py", "test_frontier_state.py", "test_boundscheck.py",
+    "test_rule_combinations.py", "test_prune.py", "test_frontier_state.py", "test_boundscheck.py", "test_node_head.py",
 }  # fmt: skip
 
 
