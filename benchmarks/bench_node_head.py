@@ -26,6 +26,7 @@ from dataclasses import replace
 import numpy as np
 import torch
 
+from graphsparse_cli.agent.config import STATE
 from graphsparse_cli.agent.gtrxl import empty_memory
 from graphsparse_cli.agent.heads.base import GREEDY
 from graphsparse_cli.agent.policy import Agent
@@ -39,7 +40,7 @@ def decide_and_score(agent: Agent, scorer, view, memory, valid) -> np.ndarray:
     """One decision of ``agent``'s head on ``view``, as the learned pruner takes it, and its scores."""
     head = agent.head
     extra = head.observe(view)
-    frame = torch.from_numpy(np.ascontiguousarray(view.frame(state="gray"))).unsqueeze(0)
+    frame = torch.from_numpy(np.ascontiguousarray(view.frame(state=STATE))).unsqueeze(0)
     decision = head.decide(agent, frame, memory, valid, head.batch([extra], "cpu"), GREEDY)
     scorer.set_action(head.env_actions(decision, [extra])[0], extra)
     return scorer.retention_scores(view)

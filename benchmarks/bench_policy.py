@@ -25,6 +25,7 @@ from pathlib import Path
 
 import torch
 
+from graphsparse_cli.agent.config import STATE
 from graphsparse_cli.agent.heads.base import GREEDY
 from graphsparse_cli.agent.policy import Agent, parameter_count
 from graphsparse_cli.config import make_sim_config
@@ -72,7 +73,7 @@ def main() -> None:
     ep = Episode(make_sim_config("dense", 100), seed=3)
     for _ in range(20):
         ep.advance()
-    frame = torch.from_numpy(ep.frame(state="gray")).unsqueeze(0)
+    frame = torch.from_numpy(ep.frame(state=STATE)).unsqueeze(0)
     threads = torch.get_num_threads()
     print(f"device {device}, torch threads {threads}; ms per decision (b = batch; act = actor only, what the learned "
           "pruner runs; 1t = one torch thread, as in a pool worker)")

@@ -38,7 +38,7 @@ from graphsparse_cli.agent.policy import Agent
 from graphsparse_cli.train.config import resolve
 from graphsparse_cli.train.env import VecEnv
 from graphsparse_cli.train.loop import reward_of, sim_config_of, train
-from graphsparse_cli.train.rollout import WorldSeeds
+from graphsparse_cli.train.rollout import WorldSeeds, unzip_observations
 
 
 def bare_env_rate(cfg, timesteps: int) -> tuple[float, dict[str, float]]:
@@ -49,7 +49,7 @@ def bare_env_rate(cfg, timesteps: int) -> tuple[float, dict[str, float]]:
     envs = VecEnv(n, sim_config_of(cfg), cfg.agent, reward_of(cfg), n > 1)
     try:
         seeds = WorldSeeds(cfg.run.seed)
-        frames, extras = map(list, zip(*(envs.call_one(i, "reset", seeds.next()) for i in range(n))))
+        frames, extras = unzip_observations(envs.call_one(i, "reset", seeds.next()) for i in range(n))
         torch.manual_seed(cfg.run.seed)
         agent = Agent(cfg.agent)
         head = agent.head

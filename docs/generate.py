@@ -142,20 +142,22 @@ def render() -> dict[Path, str]:
     return {DOCS / page: make().rstrip("\n") + "\n" for page, make in PAGES.items()}
 
 
+def _differs(path: Path, text: str) -> bool:
+    return not path.is_file() or path.read_text() != text
+
+
 def stale() -> list[Path]:
     """The generated pages whose file differs from what the code gives (or is missing)."""
-    return [path for path, text in render().items() if not path.is_file() or path.read_text() != text]
+    return [path for path, text in render().items() if _differs(path, text)]
 
 
 def write() -> list[Path]:
     """(Re)write the pages that changed; return them."""
-    changed = []
-    for path, text in render().items():
-        if not path.is_file() or path.read_text() != text:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(text)
-            changed.append(path)
-    return changed
+    changed = [(path, text) for path, text in render().items() if _differs(path, text)]
+    for path, text in changed:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+    return [path for path, _ in changed]
 
 
 def _shown(path: Path) -> str:

@@ -242,13 +242,20 @@ class RetiredError(ValueError):
     """Saved data of a format this release no longer reads (the message says which release does)."""
 
 
-def rules_from_dict(d: dict) -> Rules:
-    """Rules saved as a dict (a training run's config, a checkpoint's); ValueError when a field
-    is missing (such files were written before the field existed: graphsparse
-    :data:`RETIRED_IN` is the last release that reads them)."""
+def retired(what: str) -> RetiredError:
+    """The error for saved data holding ``what``, a retired format: it names the last release that reads it."""
+    return RetiredError(f"{what}, which graphsparse {RETIRED_IN} is the last release to read")
+
+
+def rules_from_dict(d: dict | None) -> Rules:
+    """Rules saved as a dict (a training run's config, a checkpoint's); :class:`RetiredError`
+    when there are none (saved before the rule profiles existed) or a field is missing (saved
+    before the field existed): graphsparse :data:`RETIRED_IN` is the last release that reads them."""
+    if d is None:
+        raise retired("no rules (older than the rule profiles)")
     missing = [name for name in rule_types() if name not in d]
     if missing:
-        raise RetiredError(f"rules without {', '.join(missing)}, which graphsparse {RETIRED_IN} is the last release to read")
+        raise retired(f"rules without {', '.join(missing)}")
     return Rules(**d)
 
 

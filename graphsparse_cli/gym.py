@@ -152,9 +152,12 @@ class LearnedPolicy:
         import torch  # here, not at module level: registering the env needs no torch
 
         from graphsparse_cli.agent.checkpoint import load_agent
+        from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
+        from graphsparse_cli.agent.heads.base import GREEDY, SAMPLE
         from graphsparse_cli.agent.shipped import checkpoint_path
 
-        self._torch = torch
+        self._torch, self._empty_memory, self._roll_memory = torch, empty_memory, roll_memory
+        self._how = {True: GREEDY, False: SAMPLE}
         if rules not in PROFILES:
             raise ValueError(f"rules takes a profile name: {', '.join(PROFILES)}; got {rules!r}")
         self.agent, _ = load_agent(checkpoint_path(checkpoint, PROFILES[rules]))
@@ -166,16 +169,13 @@ class LearnedPolicy:
         return {"components": self.cfg.components, "action": self.cfg.action}
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
-        from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
-        from graphsparse_cli.agent.heads.base import GREEDY, SAMPLE
-
         torch = self._torch
         keyed = isinstance(observation, dict)  # NodeHeadEnv's observation
         frames = torch.from_numpy(np.ascontiguousarray(observation["frame"] if keyed else observation))
         if frames.dim() == 3:
             frames = frames.unsqueeze(0)
         n = frames.shape[0]
-        memory, valid = state if state is not None else empty_memory(n, self.cfg)
+        memory, valid = state if state is not None else self._empty_memory(n, self.cfg)
         if episode_start is not None:
             fresh = torch.as_tensor(np.asarray(episode_start, dtype=bool).reshape(n))
             memory, valid = memory.clone(), valid.clone()
@@ -185,11 +185,11 @@ class LearnedPolicy:
             feats, occupied = NodeHeadEnv.policy_inputs(observation, n)
             inputs = (torch.from_numpy(feats), torch.from_numpy(occupied))
         with torch.inference_mode():
-            decision = self.agent.head.decide(self.agent, frames, memory, valid, inputs, GREEDY if deterministic else SAMPLE)
+            decision = self.agent.head.decide(self.agent, frames, memory, valid, inputs, self._how[bool(deterministic)])
         action = decision.action
         if keyed:
             action = action.masked_fill(~inputs[1], 0.0).clamp(-KEY_BOUND, KEY_BOUND)
-        memory, valid = roll_memory(memory, valid, decision.entered)
+        memory, valid = self._roll_memory(memory, valid, decision.entered)
         return action.numpy().astype(np.float32), (memory, valid)
 
 

@@ -202,17 +202,18 @@ def path_problem(token: str) -> str | None:
     if "://" in token or token.startswith(("/", "~", "-")) or ":" in token or _PLACEHOLDER.search(token):
         return None
     first = bare.split("/")[0]
-    if first in AUTHORS_CODE or ignored(token) or ("/" not in bare and output_names().fullmatch(bare)):
+    if first in AUTHORS_CODE or ("/" not in bare and output_names().fullmatch(bare)):
         return None
     if "/" in token and first not in _repo_entries() and not (token.endswith("/") or bare.endswith(SUFFIXES)):
         return None
     if "/" not in token:
         if token in known_names() or _git("rev-parse", "--is-shallow-repository").strip() == "true":
             return None  # a shallow clone lacks the history that names the retired files
-        return "no file of this name in the repo or its history"
+        return None if ignored(token) else "no file of this name in the repo or its history"
     if (ROOT / bare).exists() or (PACKAGE / bare).exists() or _module_attribute(bare):
         return None
-    return "no such file or folder (from the repo root or graphsparse_cli/)"
+    # git is asked last, for the few names that are no file: one subprocess each
+    return None if ignored(token) else "no such file or folder (from the repo root or graphsparse_cli/)"
 
 
 def link_problem(target: str) -> str | None:

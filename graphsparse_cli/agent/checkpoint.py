@@ -22,7 +22,7 @@ import torch
 
 from graphsparse_cli.agent.config import AgentConfig
 from graphsparse_cli.agent.policy import Agent
-from graphsparse_cli.config import RETIRED_IN, RetiredError, Rules, rules_from_dict
+from graphsparse_cli.config import RetiredError, Rules, rules_from_dict
 
 FORMAT = "graphsparse-checkpoint"
 VERSION = 1
@@ -78,10 +78,7 @@ def read_checkpoint(path: Path, map_location: str | torch.device = "cpu") -> dic
 
 def rules_of(ckpt: dict) -> Rules:
     """The simulation rules the checkpoint was trained under."""
-    sim = ckpt["config"].get("sim")
-    if sim is None:
-        raise RetiredError(f"no rules (older than the rule profiles), which graphsparse {RETIRED_IN} is the last release to read")
-    return rules_from_dict(sim)
+    return rules_from_dict(ckpt["config"].get("sim"))
 
 
 def rules_warning(label: str, trained: Rules, used: Rules) -> str | None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-from graphsparse_cli.config import PATCH_SIZE, RETIRED_IN, RetiredError
+from graphsparse_cli.config import PATCH_SIZE, retired
 
 
 def require_positive_fields(obj: object, section: str, names: tuple[str, ...]) -> None:
@@ -14,6 +14,8 @@ def require_positive_fields(obj: object, section: str, names: tuple[str, ...]) -
             raise ValueError(f"{section}.{name} must be a positive integer, got {getattr(obj, name)}")
 
 
+#: The state image the agent reads: the grayscale frame (:mod:`graphsparse_cli.explore.render`).
+STATE = "gray"
 #: The action heads (:mod:`graphsparse_cli.agent.heads`): the paper's GMM over the map (the
 #: default) or a score per node (an extension).
 ACTIONS = ("gmm", "nodes")
@@ -113,9 +115,9 @@ class AgentConfig:
         d = dict(d)
         actor, state = d.pop("actor", "v1"), d.pop("state", "rgb")
         d.pop("sigma_min", None), d.pop("sigma_max", None)  # the v1 actor's std range
-        retired = [name for name, bad in (("the v1 actor", actor != "authors"), ("the RGB state", state != "gray")) if bad]
-        if retired:
-            raise RetiredError(f"{' and '.join(retired)}, which graphsparse {RETIRED_IN} is the last release to read")
+        variants = [name for name, bad in (("the v1 actor", actor != "authors"), ("the RGB state", state != STATE)) if bad]
+        if variants:
+            raise retired(" and ".join(variants))
         return cls(**d)
 
     def to_dict(self) -> dict:
@@ -123,4 +125,4 @@ class AgentConfig:
         this release from one of the retired variants, :meth:`from_dict`)."""
         d = asdict(self)
         d["hidden"] = list(self.hidden)
-        return {**d, "actor": "authors", "state": "gray"}
+        return {**d, "actor": "authors", "state": STATE}

@@ -104,27 +104,20 @@ def authors_scores(action: np.ndarray, node_xy: np.ndarray, map_size: float, thr
     log_norm = np.float32(-math.log(2.0 * math.pi)) - log_std.sum(axis=1)  # [K]
     pts = (np.asarray(node_xy, dtype=np.float32) / np.float32(map_size))[:, None, :]  # [n, 1, 2]
     n = pts.shape[0]
-    if not on.any():
+    alike = not on.any()  # every node scores the same: evaluate one
+    if alike:
         if n == 0:
             return np.empty(0)
-        one = _mixture_log_p(pts[:1], p[:, MU], log_std, log_w, log_norm)
-        return np.full(n, np.exp(one.astype(np.float32)).astype(np.float64)[0])
-    k = np.flatnonzero(on)
+        pts = pts[:1]
+    k = np.arange(len(on)) if alike else np.flatnonzero(on)
     z = (pts - p[None, k][:, :, MU]) * np.exp(-log_std[k])[None]  # [n, K_on, 2]
     terms = log_w[None, k] + log_norm[None, k] - np.float32(0.5) * (z * z).sum(axis=2, dtype=np.float32)
-    top = terms.max(axis=1, keepdims=True) if n else np.zeros((0, 1), np.float32)
-    shares = np.zeros((n, len(on)), dtype=np.float32)
+    top = terms.max(axis=1, keepdims=True) if len(pts) else np.zeros((0, 1), np.float32)
+    shares = np.zeros((len(pts), len(on)), dtype=np.float32)
     shares[:, k] = np.exp(terms - top)
     log_p = top[:, 0] + np.log(shares.sum(axis=1, dtype=np.float32))
-    return np.exp(log_p.astype(np.float32)).astype(np.float64)
-
-
-def _mixture_log_p(pts, mu, log_std, log_w, log_norm) -> np.ndarray:
-    """float32[n]: the mixture's log-density at ``pts`` [n, 1, 2] over every component."""
-    z = (pts - mu[None]) * np.exp(-log_std)[None]  # [n, K, 2]
-    terms = log_w[None] + log_norm[None] - np.float32(0.5) * (z * z).sum(axis=2, dtype=np.float32)
-    top = terms.max(axis=1, keepdims=True)
-    return top[:, 0] + np.log(np.exp(terms - top).sum(axis=1, dtype=np.float32))
+    scores = np.exp(log_p.astype(np.float32)).astype(np.float64)
+    return np.full(n, scores[0]) if alike else scores
 
 
 def action_bounds(components: int) -> tuple[np.ndarray, np.ndarray]:

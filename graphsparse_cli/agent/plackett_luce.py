@@ -77,18 +77,17 @@ def node_batch(
     tables: list[tuple[np.ndarray, np.ndarray]], device: torch.device | str = "cpu"
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Node tables (ids int64[T, M_i], feats float32[T, M_i, F]) of several states as padded
-    tensors: (feats [B, T, M, F], occupied bool[B, T, M]). One table needs no padding: its
-    arrays are viewed, not copied (a decision of the learned pruner)."""
-    if len(tables) == 1:
-        ids, f = tables[0]
-        return torch.from_numpy(f).unsqueeze(0).to(device), torch.from_numpy(ids != NONE).unsqueeze(0).to(device)
+    tensors: (feats [B, T, M, F], occupied bool[B, T, M])."""
     feats = pad_slots([torch.from_numpy(f) for _, f in tables], 0.0).to(device)
     occupied = pad_slots([torch.from_numpy(ids != NONE) for ids, _ in tables], False).to(device)
     return feats, occupied
 
 
 def pad_slots(blocks: list[torch.Tensor], fill: float | int | bool) -> torch.Tensor:
-    """Stack per-state blocks [T, M_i, ...] into [B, T, max M_i, ...], ``fill`` in the new slots."""
+    """Stack per-state blocks [T, M_i, ...] into [B, T, max M_i, ...], ``fill`` in the new slots;
+    one block needs no padding and is viewed, not copied (a decision of the learned pruner)."""
+    if len(blocks) == 1:
+        return blocks[0].unsqueeze(0)
     m = max(b.shape[1] for b in blocks)
     out = blocks[0].new_full((len(blocks), blocks[0].shape[0], m, *blocks[0].shape[2:]), fill)
     for i, b in enumerate(blocks):

@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from graphsparse_cli.agent.checkpoint import load_agent, rules_of
+from graphsparse_cli.agent.config import STATE
 from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
 from graphsparse_cli.agent.heads.base import GREEDY
 from graphsparse_cli.agent.shipped import checkpoint_label, checkpoint_path
@@ -65,7 +66,7 @@ class LearnedPruner(Pruner):
     def observe(self, view: PruneView) -> None:
         """Every timestep: the agent decides (and remembers); the scores then follow its action."""
         extra = self.head.observe(view)
-        frame = torch.from_numpy(np.ascontiguousarray(view.frame(state="gray"))).unsqueeze(0).to(self.device)
+        frame = torch.from_numpy(np.ascontiguousarray(view.frame(state=STATE))).unsqueeze(0).to(self.device)
         inputs = self.head.batch([extra], self.device)
         decision = self.head.decide(self.agent, frame, self.memory, self.valid, inputs, GREEDY)
         self.memory, self.valid = roll_memory(self.memory, self.valid, decision.entered)

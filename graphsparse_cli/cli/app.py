@@ -34,11 +34,12 @@ SHORT_HELP = {
     "sweep": "Run a grid of paired episodes, resumably.",
     "report": "Write Table I, the figures and report.md.",
 }
-app.command("train", short_help=SHORT_HELP["train"])(train_cmd.train_command)
-app.command("eval", short_help=SHORT_HELP["eval"])(eval_cmd.eval_command)
-app.command("render", short_help=SHORT_HELP["render"])(render_cmd.render_command)
-app.command("sweep", short_help=SHORT_HELP["sweep"])(sweep_cmd.sweep_command)
-app.command("report", short_help=SHORT_HELP["report"])(report_cmd.report_command)
+COMMANDS = {
+    "train": train_cmd.train_command, "eval": eval_cmd.eval_command, "render": render_cmd.render_command,
+    "sweep": sweep_cmd.sweep_command, "report": report_cmd.report_command,
+}  # fmt: skip
+for name, command in COMMANDS.items():
+    app.command(name, short_help=SHORT_HELP[name])(command)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -139,5 +139,5 @@ def ablation_figure(frame: pl.DataFrame, column: str, title: str) -> Figure:
 
 
 def _pm(value: float, se: float | None) -> str:
-    """``+1.2 +- 0.3``; a cell of one pair has no SE: ``+1.2 (n = 1, no SE)``."""
+    """``+1.2 +- 0.3``; a cell of one pair has no SE: ``+1.2 (no SE)``."""
     return f"{value:+.1f} +- {se:.1f}" if se is not None else f"{value:+.1f} (no SE)"

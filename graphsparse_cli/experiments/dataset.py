@@ -15,10 +15,9 @@ import polars as pl
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from graphsparse_cli.config import DENSITY_RANK, rule_types
-from graphsparse_cli.experiments.plots import Color
-from graphsparse_cli.experiments.pruners import PRUNERS
-from graphsparse_cli.experiments.results import ResultsError
+from graphsparse_cli.config import DENSITY_RANK
+from graphsparse_cli.experiments.pruners import PRUNERS, Color
+from graphsparse_cli.experiments.results import RULE_COLUMNS, ResultsError
 from graphsparse_cli.experiments.summary import CONFIG_KEYS, base_pruner
 
 BASELINE = "none"
@@ -31,7 +30,6 @@ EXTRA_COLORS: tuple[Color, ...] = (
 MIN_EPISODES = 2  # a std (and an SE) needs two episodes
 
 #: The rule columns every episode row carries (``SimConfig.rule_columns()``): its rules label and each rule field.
-RULE_COLUMNS = ["rules", *(f"rule_{name}" for name in rule_types())]
 #: The script that adds the rule columns to a file written before they existed.
 RULE_MIGRATION = "results/migrations/add_rule_columns.py"
 EPISODE_REQUIRED = [

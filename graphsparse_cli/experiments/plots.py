@@ -24,7 +24,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-Color = tuple[int, int, int]  # BGR, as the registry and the episode renders give them
+from graphsparse_cli.experiments.pruners import Color  # BGR, as the registry and the episode renders give them
 
 #: Matplotlib's tab10 colours, in BGR.
 PALETTE: tuple[Color, ...] = ((180, 119, 31), (14, 127, 255), (44, 160, 44), (40, 39, 214), (189, 103, 148))

@@ -103,6 +103,8 @@ TRACE_COLUMNS: list[tuple[str, pa.DataType, str]] = [
 TIMING_COLUMNS = ("wall_s", "sim_s", "pruner_s", "decide_s")
 
 EPISODE_SCHEMA = pa.schema([(n, t) for n, t, _ in EPISODE_COLUMNS])
+#: The columns that say a row's rules: the label and one per rule field.
+RULE_COLUMNS = ["rules", *(name for name, _, _ in _rule_columns())]
 TRACE_SCHEMA = pa.schema([(n, t) for n, t, _ in TRACE_COLUMNS])
 
 #: The episode columns that may be null: a checkpoint (and its rules) only for a learned pruner,

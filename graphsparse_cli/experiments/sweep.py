@@ -236,12 +236,7 @@ def row_keys(out_dir: Path) -> list[Key]:
     return keys
 
 
-def done_keys(out_dir: Path) -> set[Key]:
-    """(config hash, pruner, checkpoint, seed) of every episode row already in ``out_dir``."""
-    return set(row_keys(out_dir))
-
-
-def unit_key(unit: Unit, digests: dict[SimConfig, str]) -> tuple[str, str, str | None, int]:
+def unit_key(unit: Unit, digests: dict[SimConfig, str]) -> Key:
     if unit.config not in digests:
         digests[unit.config] = unit.config.digest()
     return digests[unit.config], unit.pruner, unit.checkpoint, unit.seed

@@ -29,7 +29,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from graphsparse_cli.agent.config import AgentConfig, require_positive_fields
-from graphsparse_cli.config import PROFILES, RETIRED_IN, Density, RetiredError, Rules, rules_from_dict
+from graphsparse_cli.config import PROFILES, Density, Rules, rules_from_dict
 from graphsparse_cli.train.reward import Reward
 
 #: The node head's imitation teachers (``run.imitate_teacher``): the zero-training rules whose
@@ -196,9 +196,7 @@ class TrainConfig:
         """From :meth:`to_dict`; a PPO or run field missing from a saved config takes the value
         it had before it existed (:data:`BEFORE_PPO`, :data:`BEFORE_RUN`); a config without
         rules, or of a retired agent, raises :class:`~graphsparse_cli.config.RetiredError`."""
-        if "sim" not in d:
-            raise RetiredError(f"a config without rules (older than the profiles), which graphsparse {RETIRED_IN} last reads")
-        sim = rules_from_dict(d["sim"])
+        sim = rules_from_dict(d.get("sim"))
         ppo = PPOConfig(**{**BEFORE_PPO, **d["ppo"]})
         return cls(d["preset"], AgentConfig.from_dict(d["agent"]), ppo, RunConfig(**{**BEFORE_RUN, **d["run"]}), sim)
 

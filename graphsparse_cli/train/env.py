@@ -39,7 +39,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from graphsparse_cli.agent.config import AgentConfig
+from graphsparse_cli.agent.config import STATE, AgentConfig
 from graphsparse_cli.agent.heads import make_head
 from graphsparse_cli.config import SimConfig
 from graphsparse_cli.episode import END_TIME, Episode
@@ -128,7 +128,7 @@ class PruneEnv(gymnasium.Env if gymnasium is not None else object):
         if self.head.observes and not self.episode.done:
             self.extra = self.head.observe(self.episode.decision_view())
         t1 = time.perf_counter()
-        frame = self.episode.frame(self._frame, "gray").copy()
+        frame = self.episode.frame(self._frame, STATE).copy()
         self.times.sim += t1 - t0
         self.times.render += time.perf_counter() - t1
         return frame

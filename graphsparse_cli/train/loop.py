@@ -81,7 +81,7 @@ from graphsparse_cli.train.env import VecEnv
 from graphsparse_cli.train.imitation import teacher_keys
 from graphsparse_cli.train.ppo import imitation_update, ppo_update
 from graphsparse_cli.train.reward import Reward
-from graphsparse_cli.train.rollout import Actors, WorldSeeds, collect, play_episodes, warm_up_critic
+from graphsparse_cli.train.rollout import Actors, WorldSeeds, collect, play_episodes, unzip_observations, warm_up_critic
 from graphsparse_cli.train.tensorboard import ScalarLog
 from graphsparse_cli.train.welford import Welford
 
@@ -149,15 +149,6 @@ def validation_seeds(n: int) -> list[int]:
     return [VALIDATION_SEED_BASE + i for i in range(n)]
 
 
-def _unzip(pairs) -> tuple[list, list]:  # noqa: ANN001 - an iterable of (frame, extra)
-    """(frames, extras) of an iterable of (frame, extra) pairs."""
-    frames, extras = [], []
-    for frame, extra in pairs:
-        frames.append(frame)
-        extras.append(extra)
-    return frames, extras
-
-
 def _raise_interrupt(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
@@ -209,10 +200,10 @@ def _check_resumable(saved: dict, cfg: TrainConfig, path: Path) -> None:
     values they had before they existed)."""
     old = saved["config"]
     try:
-        old_cfg = TrainConfig.from_dict(old).to_dict()
+        old_train = TrainConfig.from_dict(old)
     except (KeyError, TypeError, ValueError) as err:
         raise CheckpointError(f"checkpoint {path} has a config this version cannot read ({err})") from None
-    new = cfg.to_dict()
+    old_cfg, old_rules, new = old_train.to_dict(), old_train.sim.label(), cfg.to_dict()
     if old_cfg["agent"] != new["agent"]:
         diff = _differing(old_cfg["agent"], new["agent"])
         raise CheckpointError(
@@ -223,7 +214,7 @@ def _check_resumable(saved: dict, cfg: TrainConfig, path: Path) -> None:
         diff = _differing(old_cfg["sim"], new["sim"])
         raise CheckpointError(
             f"checkpoint {path} was trained under other rules ({', '.join(diff)}); "
-            f"resume with --rules {TrainConfig.from_dict(old).sim.label()}"
+            f"resume with --rules {old_rules}"
         )
     for section in ("ppo", "run"):
         a = dict(old_cfg[section])
@@ -332,14 +323,15 @@ def train(
             if dev.type == "cuda" and "cuda_rng" in saved:
                 torch.cuda.set_rng_state(saved["cuda_rng"])
             if state.warmed:
-                frames, extras = _unzip(envs.call_one(i, "set_state", s.numpy().tobytes()) for i, s in enumerate(saved["envs"]))
+                states = (envs.call_one(i, "set_state", s.numpy().tobytes()) for i, s in enumerate(saved["envs"]))
+                frames, extras = unzip_observations(states)
                 memory, valid = saved["memory"].to(dev), saved["valid"].to(dev)
             bar.update(state.timesteps)
         if not state.warmed:
             if ppo.warmup_episodes > 0:
                 state.reward_scale = warm_up_critic(agent, optimizer, envs, seeds, cfg, dev, bar)
             state.env_seeds = [seeds.next() for _ in range(n)]
-            frames, extras = _unzip(envs.call_one(i, "reset", s) for i, s in enumerate(state.env_seeds))
+            frames, extras = unzip_observations(envs.call_one(i, "reset", s) for i, s in enumerate(state.env_seeds))
             memory, valid = empty_memory(n, acfg, dev)
             state.ep_return = [0.0] * n
             state.warmed = True

@@ -9,7 +9,7 @@ head acts: every head-specific step is a call of :class:`~graphsparse_cli.agent.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
+from typing import Any, Callable, Iterable
 
 import numpy as np
 import torch
@@ -45,6 +45,15 @@ class Actors:
     extras: list
     memory: torch.Tensor
     valid: torch.Tensor
+
+
+def unzip_observations(pairs: Iterable[tuple[np.ndarray, Any]]) -> tuple[list[np.ndarray], list]:
+    """(frames, extras) of the environments' (frame, the head's extra observation) pairs."""
+    frames, extras = [], []
+    for frame, extra in pairs:
+        frames.append(frame)
+        extras.append(extra)
+    return frames, extras
 
 
 def collect(
@@ -130,7 +139,7 @@ def warm_up_critic(agent, optimizer, envs: VecEnv, seeds: WorldSeeds, cfg: Train
     ppo, acfg = cfg.ppo, cfg.agent
     n = envs.n
     head = agent.head
-    frames, extras = map(list, zip(*(envs.call_one(i, "reset", seeds.next()) for i in range(n))))
+    frames, extras = unzip_observations(envs.call_one(i, "reset", seeds.next()) for i in range(n))
     memory, valid = empty_memory(n, acfg, device)
     open_eps: list[list] = [[] for _ in range(n)]
     done_eps: list[list] = []

@@ -43,7 +43,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import secrets
 import sys
 from pathlib import Path
 
@@ -51,7 +50,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from graphsparse_cli.config import PROFILES, Rules, rule_types
-from graphsparse_cli.experiments.results import EPISODE_SCHEMA
+from graphsparse_cli.experiments.results import EPISODE_SCHEMA, temp_path
+from graphsparse_cli.experiments.summary import base_pruner
 
 #: The rule fields this migration knows (the ``Rules`` fields when it was written), in order.
 RULE_FIELDS = (
@@ -65,7 +65,6 @@ BEFORE_FIELDS = {"patch_count": "largest_remainder", "tie_order": "fresh"}
 #: The profile of rows written before the rule profiles existed: the v1 rules.
 V1_PROFILE = "clean"
 RULE_COLUMNS = ("rules", *(f"rule_{f}" for f in RULE_FIELDS))
-LABEL_SEP = "@"  # learned@<checkpoint label>: the pruner is the part before it
 
 
 def missing_rule_columns(names: list[str]) -> list[str]:
@@ -78,7 +77,7 @@ def column(table: pa.Table, name: str) -> list:
 
 def patchwise(pruner: str, scope: str) -> bool:
     """Whether a pruner deletes patch by patch, i.e. whether the patch count and tie order act."""
-    base = pruner.split(LABEL_SEP, 1)[0]
+    base = base_pruner(pruner)
     return not (base == "none" or (base == "random" and scope == "global"))
 
 
@@ -125,7 +124,7 @@ def migrated(table: pa.Table, path: Path) -> pa.Table:
 
 def write_atomic(table: pa.Table, path: Path) -> None:
     """Write ``table`` over ``path``: a temporary file in the same folder, then ``os.replace``."""
-    tmp = path.with_name(f".{path.stem}.migrate-{os.getpid()}-{secrets.token_hex(3)}.tmp.parquet")
+    tmp = temp_path(path)
     try:
         pq.write_table(table, tmp)
         with open(tmp, "rb") as f:
