@@ -59,6 +59,7 @@ nav:
   - Guides:
       - Reproduce Table I: guides/reproduce-table1.md
       - Train a pruner: guides/train.md
+      - Search a rule with evolution strategies: guides/evolve.md
       - Write a new pruner: guides/new-pruner.md
       - Gymnasium environment: guides/gym.md
       - Run on a Ray cluster: guides/ray.md

@@ -163,7 +163,9 @@ class Episode:
         np.bitwise_and(km.flags, KNOWN_BITS, out=self._known_flags)  # no ground truth for pruners
         graph = MapGraph(self._known_flags, km.mode, t.xy, t.parent, t.first_child, t.next_sibling)
         robot = (float(self.explorer.robot[0]), float(self.explorer.robot[1]))
-        return PruneView(ids, xy, (size, size), budget, self.frame, graph, robot, t.n_total, self.destination_order)
+        spent = self.explorer.counter if self.config.rules.budget == "counter" else self.explorer.moves
+        progress = min(spent / self.config.episode.max_moves, 1.0)
+        return PruneView(ids, xy, (size, size), budget, self.frame, graph, robot, t.n_total, self.destination_order, progress)
 
     def destination_order(self, ids: np.ndarray) -> np.ndarray:
         """float64[n] in [0, 1): where each node of ``ids`` stands in the order the explorer tries

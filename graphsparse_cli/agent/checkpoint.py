@@ -3,9 +3,12 @@
 Layout (``FORMAT`` 1)::
 
     format   "graphsparse-checkpoint"     version  1
-    kind     "model" (weights only: what eval needs) or "train" (everything --resume needs)
-    config   JSON text of the resolved training config (its "agent" section builds the network)
-    model    the agent's state_dict
+    kind     "model" (weights only: what eval needs), "train" (everything --resume needs) or
+             "rule" (a linear rule of ``gsparse evolve``, no network)
+    config   JSON text of the resolved training config (its "agent" section builds the network;
+             for "rule": "terms" and "weights" of :mod:`graphsparse_cli.prune.linear`, "sim",
+             "training")
+    model    the agent's state_dict (not in "rule")
     meta     JSON text: update, timesteps, validation coverage, ... (and RNG states for "train")
     + for "train": optimizer, torch_rng, env states, GTrXL memory, current frames
 
@@ -16,16 +19,21 @@ from __future__ import annotations
 
 import json
 import os
+from dataclasses import asdict
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from graphsparse_cli.agent.config import AgentConfig
 from graphsparse_cli.agent.policy import Agent
 from graphsparse_cli.config import RetiredError, Rules, rules_from_dict
+from graphsparse_cli.prune.linear import TERMS, check_weights
 
 FORMAT = "graphsparse-checkpoint"
 VERSION = 1
+#: The kind of a checkpoint that holds a linear rule (:mod:`graphsparse_cli.prune.linear`).
+RULE = "rule"
 
 
 class CheckpointError(Exception):
@@ -49,6 +57,19 @@ def model_checkpoint(agent: Agent, config_json: str, meta: dict) -> dict:
             "model": agent.state_dict(), "meta": json.dumps(meta)}  # fmt: skip
 
 
+def rule_checkpoint(weights: np.ndarray, rules: Rules, training: dict, meta: dict) -> dict:
+    """A checkpoint of the linear rule ``weights`` (as :data:`~graphsparse_cli.prune.linear.TERMS`)
+    found under ``rules``; ``training`` says how (the search's settings), ``meta`` what it scored."""
+    config = {"policy": "linear", "terms": list(TERMS), "weights": [float(w) for w in check_weights(weights)],
+              "sim": asdict(rules), "training": training}  # fmt: skip
+    return {"format": FORMAT, "version": VERSION, "kind": RULE, "config": json.dumps(config), "meta": json.dumps(meta)}
+
+
+def rule_weights(ckpt: dict) -> np.ndarray:
+    """The weights of a ``rule`` checkpoint (read by :func:`read_checkpoint`)."""
+    return np.asarray(ckpt["config"]["weights"], dtype=np.float64)
+
+
 def read_checkpoint(path: Path, map_location: str | torch.device = "cpu") -> dict:
     """The checkpoint dict, validated; raises CheckpointError with a one-line reason."""
     path = Path(path)
@@ -67,7 +88,12 @@ def read_checkpoint(path: Path, map_location: str | torch.device = "cpu") -> dic
     try:
         ckpt["config"] = json.loads(ckpt["config"])
         ckpt["meta"] = json.loads(ckpt["meta"])
-        AgentConfig.from_dict(ckpt["config"]["agent"])
+        if ckpt.get("kind") == RULE:
+            if tuple(ckpt["config"]["terms"]) != TERMS:
+                raise ValueError(f"its rule weighs {ckpt['config']['terms']}, this gsparse weighs {list(TERMS)}")
+            check_weights(rule_weights(ckpt))
+        else:
+            AgentConfig.from_dict(ckpt["config"]["agent"])
         rules_of(ckpt)
     except RetiredError as err:
         raise CheckpointError(f"checkpoint {path} holds {err}") from None
@@ -108,6 +134,8 @@ def load_weights(agent: Agent, ckpt: dict, path: Path) -> None:
 def load_agent(path: Path, device: str | torch.device = "cpu") -> tuple[Agent, dict]:
     """(agent in eval mode, checkpoint dict) from any checkpoint kind."""
     ckpt = read_checkpoint(path, device)
+    if ckpt.get("kind") == RULE:
+        raise CheckpointError(f"checkpoint {path} holds a linear rule of gsparse evolve, not a network")
     agent = Agent(agent_config_of(ckpt)).to(device)
     load_weights(agent, ckpt, path)
     agent.eval()

@@ -10,7 +10,8 @@ is a rank per slot: ``rank[t, m] = i`` when the node was the i-th (from 0) drawn
     log p = sum_i ( s_{c_i} - log sum_{j not in c_0..c_{i-1}} exp s_j ),
 
 the sum over the patch's valid nodes; Gumbel-top-k (perturb every score by an independent
-standard Gumbel, take the k largest in order) samples exactly that distribution.
+standard Gumbel, take the k largest in order) samples exactly that distribution. At a
+temperature T the draw is over ``s / T``: the noise is T x Gumbel (:func:`gumbel_keys`).
 """
 
 from __future__ import annotations
@@ -23,12 +24,15 @@ from graphsparse_cli.explore.tree import NONE
 NOT_DRAWN = -1
 
 
-def gumbel_keys(scores: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
-    """``scores`` plus independent standard Gumbel noise, drawn on the CPU (from ``generator``,
-    or torch's default one, which a training run saves): the k largest keys of a patch, in
-    order, are a Plackett-Luce draw of k."""
+def gumbel_keys(scores: torch.Tensor, generator: torch.Generator | None = None, temperature: float = 1.0) -> torch.Tensor:
+    """``scores`` plus ``temperature`` x independent standard Gumbel noise, drawn on the CPU
+    (from ``generator``, or torch's default one, which a training run saves): the k largest
+    keys of a patch, in order, are a Plackett-Luce draw of k over ``scores / temperature``
+    (the keys divided by the temperature are those scores plus standard Gumbel noise, in the
+    same order), so its log-probability is :func:`plackett_luce_log_prob` of ``scores /
+    temperature``. The same uniforms at any temperature."""
     u = torch.rand(scores.shape, generator=generator, dtype=scores.dtype).clamp_(1e-20, 1.0).to(scores.device)
-    return scores - torch.log(-torch.log(u))
+    return scores - temperature * torch.log(-torch.log(u))
 
 
 def gumbel_top_k(scores: torch.Tensor, shares: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:

@@ -7,7 +7,9 @@ takes the greedy decision (the policy's mode, no sampling noise), so an episode 
 deterministic function of the world seed and the checkpoint.
 
 With no checkpoint given, the one shipped in the package for the given rules is used
-(:mod:`.shipped`).
+(:mod:`.shipped`). :func:`load_pruner` builds whichever a checkpoint holds: this network, or the
+linear rule of ``gsparse evolve`` (:class:`~graphsparse_cli.prune.linear.LinearPruner`); both
+run as ``learned``.
 """
 
 from __future__ import annotations
@@ -17,13 +19,27 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from graphsparse_cli.agent.checkpoint import load_agent, rules_of
+from graphsparse_cli.agent.checkpoint import RULE, load_agent, read_checkpoint, rule_weights, rules_of
 from graphsparse_cli.agent.config import STATE
 from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
 from graphsparse_cli.agent.heads.base import GREEDY
 from graphsparse_cli.agent.shipped import checkpoint_label, checkpoint_path
 from graphsparse_cli.config import Rules
 from graphsparse_cli.prune.base import Pruner, PruneView
+from graphsparse_cli.prune.linear import LinearPruner
+
+
+def load_pruner(checkpoint: str | Path | None = None, rules: Rules | None = None, label: str | None = None) -> Pruner:
+    """The ``learned`` pruner of a checkpoint (None: the one shipped for ``rules``): a
+    :class:`LearnedPruner` for a network, a :class:`~graphsparse_cli.prune.linear.LinearPruner`
+    for a rule of ``gsparse evolve``. ``label`` as :class:`LearnedPruner` takes it. A bad file
+    raises :class:`~graphsparse_cli.agent.checkpoint.CheckpointError`."""
+    path = checkpoint_path(checkpoint, rules)
+    ckpt = read_checkpoint(path)
+    if ckpt.get("kind") != RULE:
+        return LearnedPruner(checkpoint, label=label, rules=rules)
+    shown = label if label is not None else checkpoint_label(checkpoint, rules)
+    return LinearPruner(rule_weights(ckpt), LearnedPruner.name, shown, rules_of(ckpt))
 
 
 class LearnedPruner(Pruner):

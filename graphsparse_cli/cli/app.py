@@ -11,6 +11,7 @@ import sys
 import typer
 
 from graphsparse_cli.cli import eval as eval_cmd
+from graphsparse_cli.cli import evolve as evolve_cmd
 from graphsparse_cli.cli import render as render_cmd
 from graphsparse_cli.cli import report as report_cmd
 from graphsparse_cli.cli import sweep as sweep_cmd
@@ -19,7 +20,7 @@ from graphsparse_cli.cli.common import Abort, TyperException
 
 app = typer.Typer(
     name="gsparse",
-    help="Learned sparsification of RRT exploration graphs: train, evaluate, sweep, report, render.",
+    help="Learned sparsification of RRT exploration graphs: train, evolve, evaluate, sweep, report, render.",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
@@ -29,13 +30,15 @@ app = typer.Typer(
 # docstring's first sentence at its first period (the report's "Fig. 3") or at 45 characters.
 SHORT_HELP = {
     "train": "Train the learned pruner with PPO.",
+    "evolve": "Search a linear pruning rule with CMA-ES against tipsdest.",
     "eval": "Evaluate pruners on paired episodes; print a summary.",
     "render": "Draw each pruner's final map and graph (Fig. 1).",
     "sweep": "Run a grid of paired episodes, resumably.",
     "report": "Write Table I, the figures and report.md.",
 }
 COMMANDS = {
-    "train": train_cmd.train_command, "eval": eval_cmd.eval_command, "render": render_cmd.render_command,
+    "train": train_cmd.train_command, "evolve": evolve_cmd.evolve_command, "eval": eval_cmd.eval_command,
+    "render": render_cmd.render_command,
     "sweep": sweep_cmd.sweep_command, "report": report_cmd.report_command,
 }  # fmt: skip
 for name, command in COMMANDS.items():

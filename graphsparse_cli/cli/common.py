@@ -72,15 +72,16 @@ def resolve_checkpoint(pruners: list[str], checkpoint: Path | None, rules: Rules
         if checkpoint is not None:
             raise usage_error("--checkpoint applies to the learned pruner; add learned to --pruner")
         return None, None
-    from graphsparse_cli.agent.checkpoint import CheckpointError, load_agent, rules_of
-    from graphsparse_cli.agent.shipped import checkpoint_label, checkpoint_path
+    from graphsparse_cli.agent.checkpoint import CheckpointError
+    from graphsparse_cli.agent.pruner import load_pruner
+    from graphsparse_cli.agent.shipped import checkpoint_label
 
     label = checkpoint_label(checkpoint, rules)
     try:
-        _, ckpt = load_agent(checkpoint_path(label))
+        pruner = load_pruner(label)
     except CheckpointError as err:
         raise usage_error(str(err)) from None
-    return label, rules_of(ckpt)
+    return label, pruner.trained_rules
 
 
 def warn_rules_mismatch(label: str | None, trained: Rules | None, used: list[Rules]) -> None:

@@ -31,6 +31,16 @@ def report_command(
         typer.Option(help="Dataset of the random pruner under paper+random_scope=patch (grid table1-count-effect): "
                      "adds decomposition.md and its figure (learned - random by count, tie and tie-order effect)."),
     ] = None,
+    speedup: Annotated[
+        Optional[Path],
+        typer.Option(help="Dataset of gsparse sweep --grid fig4: Fig. 4 from its rows (none and learned of each world "
+                     "timed in one run) [default: --results' own rows].", show_default=False),
+    ] = None,
+    evolve: Annotated[
+        Optional[Path],
+        typer.Option(help="The --run-dir of a gsparse evolve search: adds its learning curve and validations.",
+                     show_default=False),
+    ] = None,
     format: Annotated[
         str,
         typer.Option("--format", help=f"Figure formats, a comma list of {', '.join(FORMATS)} (PNG: report, PDF: papers)."),
@@ -42,7 +52,7 @@ def report_command(
     except ValueError as err:
         raise usage_error(str(err)) from None
     try:
-        outcome = build_report(results, out, ablation, decomposition, formats)
+        outcome = build_report(results, out, ablation, decomposition, formats, speedup_dir=speedup, evolve_dir=evolve)
     except ResultsError as err:
         raise usage_error(str(err)) from None
     except FileExistsError as err:

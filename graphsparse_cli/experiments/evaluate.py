@@ -8,6 +8,7 @@ evaluation keeps every finished episode on disk.
 
 from __future__ import annotations
 
+import inspect
 import itertools
 import multiprocessing as mp
 import os
@@ -17,14 +18,14 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Iterator, Protocol
+from typing import Callable, ClassVar, Iterator, Protocol
 
 from tqdm import tqdm
 
 from graphsparse_cli.config import SimConfig
 from graphsparse_cli.episode import EpisodeResult, run_episode, warm_up
 from graphsparse_cli.experiments.pruners import make_pruner
-from graphsparse_cli.experiments.results import ResultsWriter, new_run_id
+from graphsparse_cli.experiments.results import ResultsWriter, new_run_id, run_info
 from graphsparse_cli.prune.base import Pruner
 
 
@@ -82,7 +83,8 @@ class Executor(Protocol):
 
     The seam for other engines (:class:`LocalPool` here, ``ray_pool.RayPool``): an executor
     only has to implement ``run``; the callers write results and handle interruption. ``run`` must stop its workers when the
-    caller stops iterating (``close`` of the generator or KeyboardInterrupt).
+    caller stops iterating (``close`` of the generator or KeyboardInterrupt). What a run's sidecar
+    records of it are its ``kind`` and ``worker_count`` where it has them (:func:`executor_fields`).
     """
 
     def run(self, units: list[Unit]) -> Iterator[EpisodeResult]: ...
@@ -101,6 +103,12 @@ class LocalPool:
 
     workers: int = 1
     max_retries: int = 3
+    kind: ClassVar[str] = "local"
+
+    @property
+    def worker_count(self) -> int:
+        """Processes that run units: ``workers``, or this process alone."""
+        return max(self.workers, 1)
 
     def run(self, units: list[Unit]) -> Iterator[EpisodeResult]:
         if self.workers <= 1 or len(units) <= 1:
@@ -168,6 +176,22 @@ def available_cores() -> int:
         return os.cpu_count() or 1
 
 
+def executor_fields(executor: Executor) -> tuple[str | None, int | None]:
+    """(kind, worker count) of ``executor`` as a run's sidecar records them: its own ``kind`` and
+    ``worker_count`` (:class:`LocalPool`, ``RayPool``), None for what it does not say."""
+    return getattr(executor, "kind", None), getattr(executor, "worker_count", None)
+
+
+def torch_threads(units: list[Unit]) -> int | None:
+    """Torch threads of a worker process that runs the learned pruner (its ``threads`` default,
+    set when the pruner is built); None when no unit runs it."""
+    if not any(u.pruner == "learned" for u in units):
+        return None
+    from graphsparse_cli.agent.pruner import LearnedPruner
+
+    return inspect.signature(LearnedPruner).parameters["threads"].default
+
+
 def _raise_interrupt(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
@@ -180,11 +204,15 @@ def run_units(
     executor: Executor,
     progress: bool = True,
     on_result: Callable[[dict], None] | None = None,
+    *,
+    command: str,
 ) -> EvalOutcome:
-    """Run ``units`` on ``executor``, writing each finished episode to ``out_dir``; Ctrl-C /
-    SIGTERM stop it with every finished episode saved (``outcome.interrupted``)."""
+    """Run ``units`` on ``executor``, writing each finished episode to ``out_dir`` and, with the
+    first, the run's sidecar (``command``: eval or sweep; :data:`~.results.RUN_INFO_FIELDS`);
+    Ctrl-C / SIGTERM stop it with every finished episode saved (``outcome.interrupted``)."""
     outcome = EvalOutcome(run_id=run_id)
-    writer = ResultsWriter(out_dir, run_id)
+    info = run_info(run_id, timestamp, command, *executor_fields(executor), torch_threads(units))
+    writer = ResultsWriter(out_dir, run_id, info=info)
     t0 = time.perf_counter()
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     bar = tqdm(total=len(units), desc="episodes", unit="ep", disable=not progress, dynamic_ncols=True)
@@ -248,4 +276,4 @@ def evaluate(
     units = plan_units(config, pruners, episodes, seed, checkpoint)
     for u in units[: len(pruners)]:  # fail fast on a bad pruner name in this process
         make_pruner(u.pruner, u.checkpoint)
-    return run_units(units, out_dir, run_id, timestamp, executor or LocalPool(1), progress)
+    return run_units(units, out_dir, run_id, timestamp, executor or LocalPool(1), progress, command="eval")

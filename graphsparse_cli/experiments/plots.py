@@ -288,9 +288,12 @@ def stacked_panels(
 
 @styled
 def line_plot(series: Sequence[Series], *, title: str, x_label: str, y_label: str,
-              x_range: tuple[float, float] | None = None, marks: Sequence[tuple[float, str]] = ()) -> Figure:  # fmt: skip
+              x_range: tuple[float, float] | None = None, marks: Sequence[tuple[float, str]] = (),
+              from_zero: bool = True) -> Figure:  # fmt: skip
     """One line plot with a legend (the training curve); ``marks``: (x, label) of dashed
-    vertical lines (e.g. where imitation hands over to PPO), those inside ``x_range`` only."""
+    vertical lines (e.g. where imitation hands over to PPO), those inside ``x_range`` only.
+    ``from_zero``: the y axis starts at 0 (coverage); otherwise it fits the data, with a line
+    at 0 (a difference)."""
     fig = new_figure(9.0, 5.5)
     ax = fig.add_subplot()
     for x, label in marks:
@@ -304,7 +307,10 @@ def line_plot(series: Sequence[Series], *, title: str, x_label: str, y_label: st
                 markersize=3)  # fmt: skip
     if x_range is not None:
         ax.set_xlim(*x_range)
-    ax.set_ylim(bottom=0.0)
+    if from_zero:
+        ax.set_ylim(bottom=0.0)
+    else:
+        ax.axhline(0.0, color="#444444", linewidth=0.8)
     ax.set_xlabel(x_label)
     ax.set_ylabel(y_label)
     ax.grid(color="#e4e4e4")

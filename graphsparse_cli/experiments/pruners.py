@@ -35,9 +35,9 @@ class PrunerSpec:
 
 def _learned(checkpoint: str | None) -> Pruner:
     # Imported on first use: torch is only loaded by runs that need the learned pruner.
-    from graphsparse_cli.agent.pruner import LearnedPruner
+    from graphsparse_cli.agent.pruner import load_pruner
 
-    return LearnedPruner(checkpoint)
+    return load_pruner(checkpoint)
 
 
 #: name -> spec, in the order of every table and legend.

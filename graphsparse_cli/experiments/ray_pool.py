@@ -45,7 +45,7 @@ import socket
 import tempfile
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Iterator
+from typing import ClassVar, Iterator
 
 from graphsparse_cli import __version__
 from graphsparse_cli.agent.shipped import checkpoint_path
@@ -133,13 +133,13 @@ def _sigint_held() -> Iterator[None]:
 
 def _learned_from_bytes(unit: Unit, blob: bytes) -> Pruner:
     """The learned pruner from checkpoint bytes (a temporary file), labelled as on the driver."""
-    from graphsparse_cli.agent.pruner import LearnedPruner
+    from graphsparse_cli.agent.pruner import load_pruner
 
     fd, name = tempfile.mkstemp(prefix="gsparse-ckpt-", suffix=".pt")
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(blob)
-        return LearnedPruner(name, label=unit.checkpoint)
+        return load_pruner(name, label=unit.checkpoint)
     finally:
         os.unlink(name)
 
@@ -169,6 +169,12 @@ class RayPool:
     address: str | None = None
     workers: int = 0  # CPUs of a local runtime; 0 = every core (ignored with an address)
     max_retries: int = 3
+    kind: ClassVar[str] = "ray"
+
+    @property
+    def worker_count(self) -> int | None:
+        """CPUs of a local runtime; None on a cluster (its CPUs are the cluster's to say)."""
+        return None if self.address is not None else self.workers or available_cores()
 
     def connect(self) -> bool:
         """Initialise Ray unless it is already; True when this call started it. A failure to

@@ -9,12 +9,15 @@ schema in :mod:`.results`) and writes, into an output folder that it never overw
 - ``fig3_pp_difference``: each pruner minus ``none`` in pp per config, +-1 SE of the paired
   difference (the paper's Fig. 3, :mod:`.table1`); the paired differences between pruners
   (:mod:`.pairs`) go in ``report.md``;
-- ``fig4_speedup``: wall-clock speedup, mean ``wall_s`` of none / of learned, densities x
-  horizons (the paper's Fig. 4, :mod:`.speedup`);
+- ``fig4_speedup``: wall-clock speedup, mean ``wall_s`` of none / of learned over the worlds both
+  ran in one run, densities x horizons, naming the machine and workers from the runs' sidecars
+  (the paper's Fig. 4, :mod:`.speedup`); with ``speedup_dir``, from that dataset (grid ``fig4``);
 - ``graph_size``: mean alive nodes against moves made, one panel per config (:mod:`.graph_size`);
 - ``time_split``: a timestep's time split into simulation, decision and prune (:mod:`.time_split`);
 - with ``ablation_dir``: ``ablation.md``, ``ablation_none``, ``ablation_gap`` (:mod:`.ablation`);
   with ``decomposition_dir``: ``decomposition.md`` and ``decomposition`` (:mod:`.decomposition`);
+  with ``evolve_dir`` (a ``gsparse evolve`` search): ``es_curve`` and a section of its
+  validations (:mod:`.evolve_report`);
 - ``report.md``: the machine, versions, checkpoints, protocol, n, the wall-clock limit, missing
   pruners, every table, tying the files together.
 
@@ -51,9 +54,10 @@ from graphsparse_cli.experiments.dataset import (
     read_kind,
 )
 from graphsparse_cli.experiments.decomposition import decomposition_figure, decomposition_frame, decomposition_markdown
+from graphsparse_cli.experiments.evolve_report import ES_CURVE, curve_figure, read_search, search_section
 from graphsparse_cli.experiments.graph_size import graph_size_curves, graph_size_figure, graph_size_reduction, graph_size_section
 from graphsparse_cli.experiments.pairs import pairs_frame, pairs_section
-from graphsparse_cli.experiments.results import ResultsError, prepare_output_dir, write_bytes_new
+from graphsparse_cli.experiments.results import ResultsError, prepare_output_dir, read_run_infos, write_bytes_new
 from graphsparse_cli.experiments.speedup import figure4, speedup_arm, speedup_grid, speedup_section
 from graphsparse_cli.experiments.summary import CONFIG_KEYS, base_pruner, label_checkpoints, md_table, summarize
 from graphsparse_cli.experiments.table1 import (
@@ -80,10 +84,11 @@ TIME_SPLIT = "time_split"
 ABLATION_NONE = "ablation_none"
 ABLATION_GAP = "ablation_gap"
 DECOMPOSITION_FIG = "decomposition"
-FIGURES = (FIG3, FIG4, GRAPH_SIZE, TIME_SPLIT, ABLATION_NONE, ABLATION_GAP, DECOMPOSITION_FIG)
+FIGURES = (FIG3, FIG4, GRAPH_SIZE, TIME_SPLIT, ABLATION_NONE, ABLATION_GAP, DECOMPOSITION_FIG, ES_CURVE)
 #: What report.md calls each figure.
 FIGURE_TITLES = {FIG3: "Fig. 3", FIG4: "Fig. 4", GRAPH_SIZE: "graph size", TIME_SPLIT: "time split",
-                 ABLATION_NONE: "ablation: none", ABLATION_GAP: "ablation: gap", DECOMPOSITION_FIG: "decomposition"}  # fmt: skip
+                 ABLATION_NONE: "ablation: none", ABLATION_GAP: "ablation: gap", DECOMPOSITION_FIG: "decomposition",
+                 ES_CURVE: "CMA-ES curve"}  # fmt: skip
 
 
 def parse_formats(text: str) -> tuple[str, ...]:
@@ -293,14 +298,15 @@ def check_targets(out_dir: Path, formats: tuple[str, ...] = plots.FORMATS) -> di
     return targets
 
 
-def fig4_reason(episodes: pl.DataFrame, table: pl.DataFrame, pruners: list[str], arm: str | None) -> str:
+def fig4_reason(episodes: pl.DataFrame, arm: str | None) -> str:
     """Why Fig. 4 has nothing to show."""
-    if arm is None and any(base_pruner(p) == "learned" for p in pruners):
+    learned = [p for p in episodes["pruner"].unique().to_list() if base_pruner(p) == "learned"]
+    if arm is None and learned:
         return ("the dataset holds several learned checkpoints, none of them the default of its rules; Fig. 4 takes "
                 "one (report each checkpoint's rows apart)")  # fmt: skip
-    if "learned" not in pruners or table.filter((pl.col("pruner") == "learned") & (pl.col("n") > 0)).height == 0:
+    if not learned:
         return "the dataset has no learned rows"
-    return "no (density, moves) has rows of both none and learned"
+    return "no (density, moves) has none and learned rows of one world from the same run (grid fig4 makes them)"
 
 
 def build_report(
@@ -309,6 +315,8 @@ def build_report(
     ablation_dir: Path | None = None,
     decomposition_dir: Path | None = None,
     formats: tuple[str, ...] = plots.FORMATS,
+    speedup_dir: Path | None = None,
+    evolve_dir: Path | None = None,
 ) -> ReportOutcome:
     """Read the dataset in ``results_dir`` and write the report files into ``out_dir``.
 
@@ -329,6 +337,12 @@ def build_report(
         (:mod:`graphsparse_cli.experiments.decomposition`).
     formats : tuple of str
         Figure formats, of :data:`~graphsparse_cli.experiments.plots.FORMATS` (default both).
+    speedup_dir : Path, optional
+        Dataset of ``gsparse sweep --grid fig4``: Fig. 4 is drawn from its rows and sidecars
+        instead of ``results_dir``'s.
+    evolve_dir : Path, optional
+        The ``--run-dir`` of a ``gsparse evolve`` search: adds its learning curve and the table
+        of its validations (:mod:`graphsparse_cli.experiments.evolve_report`).
 
     Raises
     ------
@@ -362,9 +376,14 @@ def build_report(
             drawn[stem] = fig
 
     add(FIG3, figure3(table), "no config has rows of both none and another pruner")
-    speed_arm = speedup_arm(episodes, pruners)
-    grid = speedup_grid(episodes, speed_arm) if speed_arm is not None else None
-    add(FIG4, None if grid is None else figure4(grid, speed_arm), fig4_reason(episodes, table, pruners, speed_arm))
+    speed_dir = Path(speedup_dir) if speedup_dir is not None else results_dir
+    speed_rows = episodes
+    if speedup_dir is not None:
+        speed_rows = label_checkpoints(drop_repeats(read_kind(speed_dir, "episodes", EPISODE_REQUIRED))[0])
+    speed_arm = speedup_arm(speed_rows, ordered_pruners(speed_rows["pruner"].unique().to_list()))
+    grid = speedup_grid(speed_rows, speed_arm) if speed_arm is not None else None
+    infos = read_run_infos(speed_dir)
+    add(FIG4, None if grid is None else figure4(grid, speed_arm, infos), fig4_reason(speed_rows, speed_arm))
     curves = graph_size_curves(traces, episodes)
     add(GRAPH_SIZE, graph_size_figure(curves, configs, pruners) if curves.height else None, "no trace row matches an episode row")
     split = time_split_frame(episodes, configs)
@@ -381,6 +400,10 @@ def build_report(
         texts[ABLATION_MD] = ablation_markdown(frame)
         drawn[ABLATION_NONE] = ablation_figure(frame, "none_pp", "Rule ablation: unpruned (none) coverage shift")
         drawn[ABLATION_GAP] = ablation_figure(frame, "gap_pp", "Rule ablation: shift of the random - none gap")
+    search = None
+    if evolve_dir is not None:
+        search = read_search(Path(evolve_dir))
+        drawn[ES_CURVE] = curve_figure(*search[1:], search[0])
     if decomposition_dir is not None:
         patch_rows, _ = drop_repeats(read_kind(Path(decomposition_dir), "episodes", EPISODE_REQUIRED))
         frame = decomposition_frame(episodes, patch_rows)
@@ -407,6 +430,8 @@ def build_report(
                            f"The count, tie and tie-order effects under the authors' protocol, with the patch-wise random "
                            f"rows of `{decomposition_dir}`: see `{DECOMPOSITION_MD}`, "
                            + ", ".join(f"`{n}`" for n in figure_files(DECOMPOSITION_FIG, formats)) + "."]  # fmt: skip
+    if search is not None:
+        extra_sections += ["", *search_section(Path(evolve_dir), search[0], search[1], search[2], embed(ES_CURVE))]
     if ablation_dir is not None:
         names = ", ".join(f"`{n}`" for s in (ABLATION_NONE, ABLATION_GAP) for n in figure_files(s, formats))
         extra_sections += ["", "## Rule ablation", "", f"From `{ablation_dir}`: see `{ABLATION_MD}`, {names}."]
@@ -414,7 +439,7 @@ def build_report(
         *table1_section(table, TABLE_MD, TABLE_CSV), "",
         *figure3_section(table, embed(FIG3), skipped.get(FIG3)),
         *pairs_section(pairs_frame(episodes, configs)),
-        "", *speedup_section(grid, embed(FIG4), skipped.get(FIG4)),
+        "", *speedup_section(grid, embed(FIG4), skipped.get(FIG4), infos, speedup_dir),
         *graph_size_section(reduction, embed(GRAPH_SIZE), skipped.get(GRAPH_SIZE)),
         *time_split_section(split, embed(TIME_SPLIT)),
         *extra_sections,

@@ -3,7 +3,9 @@
 A results folder holds two kinds of files, told apart by their name:
 
 - ``episodes-<run_id>-part<k>.parquet``: one row per (pruner, episode), schema :data:`EPISODE_SCHEMA`;
-- ``traces-<run_id>-part<k>.parquet``: one row per (pruner, episode, timestep), :data:`TRACE_SCHEMA`.
+- ``traces-<run_id>-part<k>.parquet``: one row per (pruner, episode, timestep), :data:`TRACE_SCHEMA`;
+- ``run-<run_id>.json``: the run's command, executor, workers and machine, :data:`RUN_INFO_FIELDS`,
+  written with the run's first part (folders written before it existed have none).
 
 Every run writes its own files (the run id is in the name) and flushes finished episodes as a
 new part every 20 s and when it stops: Ctrl-C or SIGTERM saves every finished episode; a hard
@@ -14,7 +16,9 @@ overwritten. Read the whole folder with ``polars.read_parquet(folder / "episodes
 
 from __future__ import annotations
 
+import json
 import os
+import platform
 import secrets
 import shutil
 import signal
@@ -25,6 +29,8 @@ from pathlib import Path
 
 import pyarrow as pa
 import pyarrow.parquet as pq
+
+from graphsparse_cli import __version__
 
 
 def _rule_columns() -> list[tuple[str, pa.DataType, str]]:
@@ -112,6 +118,22 @@ TRACE_SCHEMA = pa.schema([(n, t) for n, t, _ in TRACE_COLUMNS])
 NULLABLE_EPISODE_COLUMNS = frozenset({"checkpoint", "checkpoint_rules", "time_limit_s"})
 
 
+#: The run sidecar ``run-<run_id>.json``: (key, JSON type, meaning), every key always present.
+RUN_INFO_FIELDS: list[tuple[str, str, str]] = [
+    ("run_id", "string", "id of the run, as in its rows"),
+    ("command", "string", "the gsparse command that ran it: eval or sweep"),
+    ("executor", "string", "where its episodes ran: local (a process pool) or ray; null for another executor"),
+    ("workers", "integer", "worker processes of the local pool, CPUs of a local Ray runtime; null for a Ray cluster"),
+    ("host", "string", "host name of the machine that ran the command (with a Ray cluster: the driver's)"),
+    ("cpu_model", "string", "that machine's CPU model: /proc/cpuinfo's model name, else platform.processor(); null if neither"),
+    ("logical_cores", "integer", "that machine's logical cores (os.cpu_count)"),
+    ("torch_threads", "integer", "torch threads per worker process where a learned pruner ran, else null"),
+    ("version", "string", "graphsparse-cli version"),
+    ("timestamp", "string", "UTC time the run started, ISO 8601, as in its rows"),
+]
+NULLABLE_RUN_INFO_FIELDS = frozenset({"executor", "workers", "cpu_model", "torch_threads"})
+
+
 class ResultsError(Exception):
     """A results folder that cannot be used; the message says why."""
 
@@ -196,13 +218,79 @@ def write_bytes_new(data: bytes, path: Path) -> None:
     publish(tmp, path)
 
 
-class ResultsWriter:
-    """Buffers finished episodes and flushes them as new parts of one run's files."""
+def cpu_model() -> str | None:
+    """This machine's CPU model: the first ``model name`` of /proc/cpuinfo, else
+    ``platform.processor()``; None when neither says."""
+    try:
+        with open("/proc/cpuinfo") as info:
+            for line in info:
+                key, _, value = line.partition(":")
+                if key.strip() == "model name" and value.strip():
+                    return value.strip()
+    except OSError:
+        pass
+    return platform.processor() or None
 
-    def __init__(self, out_dir: Path, run_id: str, flush_every_s: float = 20.0) -> None:
+
+def run_info(
+    run_id: str, timestamp: str, command: str, executor: str | None, workers: int | None, torch_threads: int | None
+) -> dict:
+    """The sidecar of a run (:data:`RUN_INFO_FIELDS`), this machine's fields filled in."""
+    return {
+        "run_id": run_id,
+        "command": command,
+        "executor": executor,
+        "workers": workers,
+        "host": platform.node() or "unknown",
+        "cpu_model": cpu_model(),
+        "logical_cores": os.cpu_count() or 1,
+        "torch_threads": torch_threads,
+        "version": __version__,
+        "timestamp": timestamp,
+    }
+
+
+def run_info_path(out_dir: Path, run_id: str) -> Path:
+    return Path(out_dir) / f"run-{run_id}.json"
+
+
+def check_run_info(info: dict) -> None:
+    """:class:`SchemaMismatch` unless ``info`` has exactly the keys of :data:`RUN_INFO_FIELDS`,
+    null only where :data:`NULLABLE_RUN_INFO_FIELDS` allows."""
+    expected = {name for name, _, _ in RUN_INFO_FIELDS}
+    if info.keys() != expected:
+        extra, missing = sorted(info.keys() - expected), sorted(expected - info.keys())
+        raise SchemaMismatch(f"run info keys differ from RUN_INFO_FIELDS: unknown {extra}, missing {missing}")
+    nulls = sorted(k for k, v in info.items() if v is None and k not in NULLABLE_RUN_INFO_FIELDS)
+    if nulls:
+        raise SchemaMismatch(f"null in non-nullable run info fields {nulls}")
+
+
+def read_run_infos(results_dir: Path) -> dict[str, dict]:
+    """Run id -> sidecar of every ``run-*.json`` in ``results_dir``; a run without one is simply
+    absent (its machine is unknown). :class:`ResultsError` naming a sidecar that is not JSON."""
+    infos: dict[str, dict] = {}
+    for path in sorted(Path(results_dir).glob("run-*.json")):
+        try:
+            info = json.loads(path.read_text())
+            infos[info["run_id"]] = info
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as err:
+            raise ResultsError(f"cannot read run sidecar {path} ({type(err).__name__}); move it out of the folder") from None
+    return infos
+
+
+class ResultsWriter:
+    """Buffers finished episodes and flushes them as new parts of one run's files; with
+    ``info`` (:func:`run_info`), the first part that holds rows is preceded by the run's
+    sidecar ``run-<run_id>.json``, which, as every file here, is never overwritten."""
+
+    def __init__(self, out_dir: Path, run_id: str, flush_every_s: float = 20.0, info: dict | None = None) -> None:
+        if info is not None:
+            check_run_info(info)
         self.out_dir = Path(out_dir)
         self.run_id = run_id
         self.flush_every_s = flush_every_s
+        self._info = info
         self._rows: list[dict] = []
         self._traces: list[dict] = []
         self._part = 0
@@ -232,6 +320,9 @@ class ResultsWriter:
             signal.pthread_sigmask(signal.SIG_BLOCK, _HELD)
         try:
             self.out_dir.mkdir(parents=True, exist_ok=True)
+            if self._info is not None:  # before the rows it describes; FileExistsError if there
+                write_bytes_new(json.dumps(self._info, indent=2).encode() + b"\n", run_info_path(self.out_dir, self.run_id))
+                self._info = None
             name = f"{self.run_id}-part{self._part:04d}.parquet"
             self._part += 1
             episodes = pa.Table.from_pylist(self._rows, schema=EPISODE_SCHEMA)  # checked in add()
@@ -257,16 +348,17 @@ def markdown_cell(text: str) -> str:
 
 
 def schema_markdown() -> str:
-    """The dataset schema as Markdown tables, one per file kind (column, type, whether it may be
-    null, meaning): the body of docs/reference/schema.md, written by ``python docs/generate.py``."""
+    """The dataset schema as Markdown tables, one per file kind (column or key, type, whether it
+    may be null, meaning): the body of docs/reference/schema.md, written by ``python docs/generate.py``."""
     lines = []
     kinds = (
-        ("episodes-*.parquet", "One row per (pruner, episode)", EPISODE_COLUMNS, NULLABLE_EPISODE_COLUMNS),
-        ("traces-*.parquet", "One row per (pruner, episode, timestep)", TRACE_COLUMNS, frozenset()),
+        ("episodes-*.parquet", "One row per (pruner, episode)", "columns", EPISODE_COLUMNS, NULLABLE_EPISODE_COLUMNS),
+        ("traces-*.parquet", "One row per (pruner, episode, timestep)", "columns", TRACE_COLUMNS, frozenset()),
+        ("run-*.json", "One JSON object per run: where and how it ran", "keys", RUN_INFO_FIELDS, NULLABLE_RUN_INFO_FIELDS),
     )
-    for title, rows, cols, nullable in kinds:
-        lines += [f"## `{title}`", "", f"{rows}, {len(cols)} columns.", ""]
-        lines += ["| column | type | null | meaning |", "|---|---|---|---|"]
+    for title, rows, unit, cols, nullable in kinds:
+        lines += [f"## `{title}`", "", f"{rows}, {len(cols)} {unit}.", ""]
+        lines += [f"| {unit[:-1]} | type | null | meaning |", "|---|---|---|---|"]
         lines += [f"| `{n}` | {t} | {'yes' if n in nullable else 'no'} | {markdown_cell(d)} |" for n, t, d in cols]
         lines.append("")
     return "\n".join(lines)

@@ -20,6 +20,13 @@ Grids (docs/rules.md §7):
   with n = 100; pruners none, random, sticky, frontier, learned.
 - ``speedup``: sparse / moderate / dense x 100, 500, 1000, 2000 moves, n = 20; none, random,
   sticky, frontier, learned (Fig. 4 is none / learned; the others show what pruning alone saves).
+- ``fig4``: the ``speedup`` grid's cells with none and learned only, the rows of Fig. 4. The
+  plan's order (config-major, then episode, then pruner) hands out none and learned of one world
+  one after the other, so a run of this grid times both arms of every world in the same run,
+  interleaved on the same workers; Fig. 4 compares only such pairs
+  (:func:`~graphsparse_cli.experiments.speedup.speedup_grid`). Run it into a folder of its own:
+  in a folder that already holds none or learned rows of these cells, resuming skips them and
+  the arms of a world end up in different runs.
 - ``ablation`` (beyond the paper): the ``paper`` profile and, for every rule field, the
   profile with that one field set to its ``clean`` value (leave-one-out), on sparse / moderate /
   dense at 100 moves (n = 100) and dense at 1000 moves (n = 30), none and random, paired.
@@ -86,6 +93,9 @@ class Grid:
         return f"config {k + 1} of {self.source or f'grid {self.name}'}"
 
 
+#: The cells of Fig. 4: three densities x four horizons, n = 20.
+SPEEDUP_CELLS = tuple(Cell(d, m, 20) for d in ("sparse", "moderate", "dense") for m in (100, 500, 1000, 2000))
+
 GRIDS: dict[str, Grid] = {
     "table1": Grid(
         "table1",
@@ -98,11 +108,8 @@ GRIDS: dict[str, Grid] = {
         ),
         ("none", "random", "sticky", "frontier", "learned"),
     ),
-    "speedup": Grid(
-        "speedup",
-        tuple(Cell(d, m, 20) for d in ("sparse", "moderate", "dense") for m in (100, 500, 1000, 2000)),
-        ("none", "random", "sticky", "frontier", "learned"),
-    ),
+    "speedup": Grid("speedup", SPEEDUP_CELLS, ("none", "random", "sticky", "frontier", "learned")),
+    "fig4": Grid("fig4", SPEEDUP_CELLS, ("none", "learned")),
 }
 
 
@@ -297,5 +304,5 @@ def run_sweep(
             on_plan(outcome)
         if todo:
             run_id, timestamp = new_run_id(f"sweep-{grid.name}")
-            outcome.run = run_units(todo, out_dir, run_id, timestamp, executor, progress)
+            outcome.run = run_units(todo, out_dir, run_id, timestamp, executor, progress, command="sweep")
     return outcome

@@ -71,6 +71,8 @@ class PruneView:
     destination : (ids) -> float64[n] in [0, 1)   where each node stands in the explorer's
                              destination order (0 = tried first; ``candidate_order``), None in
                              hand-made views
+    progress : float         the episode's progress in [0, 1]: moves made / lambda_M (under the one-counter
+                             budget: the counter / lambda)
     """
 
     node_ids: np.ndarray
@@ -82,6 +84,7 @@ class PruneView:
     robot_xy: tuple[float, float] = (0.0, 0.0)
     n_total: int = 0
     destination: Callable[[np.ndarray], np.ndarray] | None = None
+    progress: float = 0.0
 
 
 class Pruner(ABC):

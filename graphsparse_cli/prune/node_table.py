@@ -72,34 +72,60 @@ def age_feature(ids: np.ndarray, n_total: int) -> np.ndarray:
     return (n_total - 1 - ids) / max(n_total - 1, 1)
 
 
-def node_table(
-    view: PruneView, robot_xy: tuple[float, float], patch_size: int, n_total: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """(ids int64[T, M], feats float32[T, M, F]) of the view's prunable nodes: patch t's nodes
-    in ascending id in row t (:func:`~graphsparse_cli.prune.base.patch_of`), :data:`NONE` after
-    them; M is the largest patch's count (at least 1)."""
+def node_features(view: PruneView, robot_xy: tuple[float, float], n_total: int) -> np.ndarray:
+    """float32[n, F]: the :data:`NODE_FEATURES` of each of the view's prunable nodes, in the
+    view's (ascending id) order, each scaled as the module docstring says."""
     g = view.graph
     if g is None:
-        raise ValueError("the node table needs the known map and the tree (PruneView.graph)")
+        raise ValueError("the node features need the known map and the tree (PruneView.graph)")
     width, height = view.map_size
-    per_row = width // patch_size
     ids = np.asarray(view.node_ids, dtype=np.int64)
     xy = np.asarray(view.node_xy, dtype=np.float64)
     kids, depth = children_and_depth(g.parent, g.first_child, g.next_sibling, ids, np.empty(g.parent.shape[0], np.int64))
-    return _place(
-        ids, patch_of(xy, patch_size, per_row), per_row * (height // patch_size),
-        unknown_near(g.flags, g.xy, ids, UNKNOWN_RADIUS),
+    return _scaled(
+        ids, unknown_near(g.flags, g.xy, ids, UNKNOWN_RADIUS),
         reparent_blocked(g.parent, g.first_child, g.next_sibling, g.xy, g.flags, g.mode, ids), kids, depth,
         view.destination(ids) if view.destination is not None else np.zeros(len(ids)),
         xy, float(robot_xy[0]), float(robot_xy[1]), math.hypot(width, height), n_total,
     )  # fmt: skip
 
 
+def node_table(
+    view: PruneView, robot_xy: tuple[float, float], patch_size: int, n_total: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """(ids int64[T, M], feats float32[T, M, F]) of the view's prunable nodes: patch t's nodes
+    in ascending id in row t (:func:`~graphsparse_cli.prune.base.patch_of`), :data:`NONE` after
+    them; M is the largest patch's count (at least 1)."""
+    feats = node_features(view, robot_xy, n_total)
+    width, height = view.map_size
+    per_row = width // patch_size
+    ids = np.asarray(view.node_ids, dtype=np.int64)
+    patch = patch_of(np.asarray(view.node_xy, dtype=np.float64), patch_size, per_row)
+    return _place(ids, patch, per_row * (height // patch_size), feats)
+
+
 @njit(cache=True)
-def _place(ids, patch, patches, unknown, blocked, kids, depth, destination, xy, robot_x, robot_y, diagonal, n_total):
-    """The node table from each node's patch and raw features (``ids`` ascending): a counting
-    sort by patch that keeps the id order, each feature scaled as the module docstring says
-    (in float64, then stored as float32)."""
+def _scaled(ids, unknown, blocked, kids, depth, destination, xy, robot_x, robot_y, diagonal, n_total):
+    """The features from each node's raw values, scaled as the module docstring says (in
+    float64, then stored as float32)."""
+    n = ids.shape[0]
+    out = np.zeros((n, _F), np.float32)
+    grown = max(n_total - 1, 1)
+    for k in range(n):
+        out[k, 0] = unknown[k] / UNKNOWN_BOX
+        out[k, 1] = 1.0 if blocked[k] else 0.0
+        out[k, 2] = min(kids[k] / CHILDREN_SCALE, 1.0)
+        out[k, 3] = min(depth[k] / DEPTH_SCALE, 1.0)
+        out[k, 4] = (n_total - 1 - ids[k]) / grown
+        out[k, 5] = math.hypot(xy[k, 0] - robot_x, xy[k, 1] - robot_y) / diagonal
+        out[k, 6] = destination[k]
+    return out
+
+
+@njit(cache=True)
+def _place(ids, patch, patches, feats):
+    """The node table from each node's patch and features (``ids`` ascending): a counting sort
+    by patch that keeps the id order."""
     n = ids.shape[0]
     counts = np.zeros(patches, np.int64)
     for k in range(n):
@@ -108,19 +134,12 @@ def _place(ids, patch, patches, unknown, blocked, kids, depth, destination, xy, 
     table = np.full((patches, m), NONE, np.int64)
     out = np.zeros((patches, m, _F), np.float32)
     fill = np.zeros(patches, np.int64)
-    grown = max(n_total - 1, 1)
     for k in range(n):
         p = patch[k]
         s = fill[p]
         fill[p] = s + 1
         table[p, s] = ids[k]
-        out[p, s, 0] = unknown[k] / UNKNOWN_BOX
-        out[p, s, 1] = 1.0 if blocked[k] else 0.0
-        out[p, s, 2] = min(kids[k] / CHILDREN_SCALE, 1.0)
-        out[p, s, 3] = min(depth[k] / DEPTH_SCALE, 1.0)
-        out[p, s, 4] = (n_total - 1 - ids[k]) / grown
-        out[p, s, 5] = math.hypot(xy[k, 0] - robot_x, xy[k, 1] - robot_y) / diagonal
-        out[p, s, 6] = destination[k]
+        out[p, s, :] = feats[k, :]
     return table, out
 
 

@@ -46,10 +46,18 @@ class RolloutBuffer:
     def compute_returns_and_advantage(self, last_value: torch.Tensor, gamma: float, gae_lambda: float) -> None:
         self.advantages, self.returns = compute_gae(self.rewards, self.values, self.dones, last_value, gamma, gae_lambda)
 
-    def flat(self) -> Batch:
+    def flat(self, kept: torch.Tensor | None = None) -> Batch:
+        """The rollout as one batch of S x N samples (sample ``t * envs + i`` at row ``t * envs
+        + i``); ``kept`` bool[S, N]: only those samples, in the same order, their flat indices
+        kept in ``index`` (the teacher advantage leaves out the steps of cut episodes)."""
+
         def f(x: torch.Tensor) -> torch.Tensor:
             return x.reshape(self.steps * self.envs, *x.shape[2:])
 
         index = torch.arange(self.steps * self.envs, device=self.values.device)
-        return Batch(f(self.frames), f(self.memory), f(self.valid), index,
-                     *(f(x) for x in (self.values, self.advantages, self.returns)))  # fmt: skip
+        batch = Batch(f(self.frames), f(self.memory), f(self.valid), index,
+                      *(f(x) for x in (self.values, self.advantages, self.returns)))  # fmt: skip
+        if kept is None:
+            return batch
+        rows = f(kept).nonzero(as_tuple=True)[0]
+        return Batch(*(x[rows] for x in batch))

@@ -24,13 +24,14 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import tomllib
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from graphsparse_cli.agent.config import AgentConfig, require_positive_fields
 from graphsparse_cli.config import PROFILES, Density, Rules, rules_from_dict
-from graphsparse_cli.train.reward import Reward
+from graphsparse_cli.train.reward import REWARDS, PotentialReward, Reward, TrainingReward
 
 #: The node head's imitation teachers (``run.imitate_teacher``): the zero-training rules whose
 #: choice :func:`graphsparse_cli.train.imitation.teacher_keys` hands to the environments.
@@ -40,6 +41,8 @@ IMITATION_TEACHERS = ("frontier", "tips", "tipsdest")
 REWARD_NORMS = ("welford", "none")
 #: ppo.node_ratio: the node head's PPO ratio, of the whole draw or per patch (PPOConfig).
 NODE_RATIOS = ("patch", "joint")
+#: ppo.advantage: GAE against the critic, or the episode's return against the teacher's (PPOConfig).
+ADVANTAGES = ("gae", "teacher")
 
 
 @dataclass(frozen=True)
@@ -61,6 +64,28 @@ class PPOConfig:
         so a small step moves it far: 25-55 % of the samples clipped, measured); ``patch`` =
         one ratio per patch that deletes, each clipped on its own with the state's advantage
         (a factorised action's usual PPO). Runs saved before it existed: ``joint``.
+    advantage : ``gae`` (the default): GAE against the critic. ``teacher`` (issue 31, our
+        rule): every timestep of an episode on world w gets the advantage (the episode's return
+        - the return of the teacher pruner ``run.imitate_teacher`` on world w, under the same
+        simulation and the same reward, both before any normalisation), normalised per
+        minibatch as GAE's are (``norm_adv``). The teacher plays each world once (cached by
+        world seed), in the environments' workers after the rollout. An episode that the
+        rollout's end cuts has no return yet: its timesteps in that rollout are left out of the
+        update (policy and critic); when it ends in a later rollout, its timesteps there get
+        the whole episode's advantage. The critic's loss stays as it is, on the GAE returns of
+        the samples kept, so that ``gae`` can take over from the same weights; the policy's
+        gradient does not read the critic. Runs saved before it existed: ``gae``.
+    temperature : the node head's rollout draws are ``scores + temperature x Gumbel``, a
+        Plackett-Luce draw over ``scores / temperature``, and PPO's log-probabilities are
+        those of that tempered distribution (the ratio stays one distribution's); finite and
+        > 0, 1 = untempered (the default, and runs saved before it existed). Validation and
+        evaluation are greedy at any temperature; imitation fits the untempered scores.
+
+    Under the potential reward (``run.reward = potential``), ``reward_norm = welford`` divides
+    by the running std without subtracting the running mean
+    (:attr:`~graphsparse_cli.train.reward.PotentialReward.centred`): a subtracted mean is a
+    per-timestep constant, the term that reward leaves out. The teacher advantage does not
+    read the normalisation at all.
     """
 
     learning_rate: float = 1e-4
@@ -84,8 +109,14 @@ class PPOConfig:
     critic_only_updates: int = 15
     reward_norm: str = "welford"
     node_ratio: str = "patch"
+    advantage: str = "gae"
+    temperature: float = 1.0
 
     def __post_init__(self) -> None:
+        if self.advantage not in ADVANTAGES:
+            raise ValueError(f"ppo.advantage takes one of {', '.join(ADVANTAGES)}, got {self.advantage!r}")
+        if not 0.0 < self.temperature < math.inf:
+            raise ValueError(f"ppo.temperature must be a finite number > 0, got {self.temperature}")
         if self.node_ratio not in NODE_RATIOS:
             raise ValueError(f"ppo.node_ratio takes one of {', '.join(NODE_RATIOS)}, got {self.node_ratio!r}")
         require_positive_fields(self, "ppo", ("update_timesteps", "epochs", "minibatches"))
@@ -112,6 +143,13 @@ class RunConfig:
     held-out evaluation worlds that pick the best checkpoint are ``VALIDATION_SEED_BASE + i``.
     Both lie far above the seeds ``gsparse eval`` and ``gsparse sweep`` use by default
     (0 .. n - 1), so the reported numbers are on worlds training never saw nor selected on.
+
+    The reward (:mod:`graphsparse_cli.train.reward`): ``reward = paper`` (the default) reads
+    ``gain_coef``, ``lambda_a``, ``lambda_b`` and ``reward_constant``; ``reward = potential``
+    (issue 31, our rule) reads ``potential_scale`` (Phi per pp of coverage),
+    ``potential_gamma`` (the shaping discount; 1: the undiscounted return is the coverage
+    gained, in pp x scale) and ``potential_lambda_a`` (the attempts term, 0 = off). Runs saved
+    before these fields existed: ``paper``.
     """
 
     timesteps: int = 1_000_000
@@ -123,6 +161,10 @@ class RunConfig:
     lambda_a: float = Reward.lambda_a
     lambda_b: float = Reward.lambda_b
     reward_constant: float = Reward.constant
+    reward: str = "paper"
+    potential_scale: float = PotentialReward.scale
+    potential_gamma: float = PotentialReward.gamma
+    potential_lambda_a: float = PotentialReward.lambda_a
     eval_every: int = 10
     eval_episodes: int = 32
     checkpoint_every: int = 1
@@ -135,8 +177,9 @@ class RunConfig:
     #: cloning, :func:`graphsparse_cli.train.ppo.imitation_update`) and the critic to the
     #: returns of those rollouts; PPO takes over after them.
     imitate_updates: int = 0
-    #: Whose choice the warm start imitates: ``frontier``, ``tips`` or ``tipsdest``
-    #: (:data:`IMITATION_TEACHERS`; runs saved before the field read frontier).
+    #: Whose choice the warm start imitates, and whose return on the same world the teacher
+    #: advantage (``ppo.advantage = teacher``) is measured against: ``frontier``, ``tips`` or
+    #: ``tipsdest`` (:data:`IMITATION_TEACHERS`; runs saved before the field read frontier).
     imitate_teacher: str = "frontier"
     #: A checkpoint whose model weights start the run instead of a fresh initialisation ("" =
     #: fresh; our rule): e.g. a clone to imitate for longer, or a run to continue under another
@@ -155,10 +198,24 @@ class RunConfig:
         require_positive_fields(self, "run", ("timesteps", "moves", "envs", "eval_every", "eval_episodes", "checkpoint_every"))
         if self.seed < 0:
             raise ValueError(f"run.seed must be >= 0, got {self.seed}")
+        if self.reward not in REWARDS:
+            raise ValueError(f"run.reward takes one of {', '.join(REWARDS)}, got {self.reward!r}")
+        if not self.potential_scale > 0:
+            raise ValueError(f"run.potential_scale must be > 0, got {self.potential_scale}")
+        if not 0.0 <= self.potential_gamma <= 1.0:
+            raise ValueError(f"run.potential_gamma must be in [0, 1], got {self.potential_gamma}")
+
+    def make_reward(self) -> TrainingReward:
+        """The reward ``reward`` names, with this run's coefficients."""
+        if self.reward == "potential":
+            return PotentialReward(self.potential_scale, self.potential_gamma, self.potential_lambda_a)
+        return Reward(self.gain_coef, self.lambda_a, self.lambda_b, self.reward_constant)
 
 
 #: What the training fields added with the authors' actor were before they existed (runs
 #: saved then: no constant, no normalisation, no critic-only updates, the rate annealed to 0).
+#: A field whose default is what runs did before it existed needs no entry (run.reward,
+#: run.potential_*, ppo.advantage, ppo.temperature: the defaults are the earlier behaviour).
 BEFORE_PPO: dict[str, object] = {"lr_end_frac": 0.0, "critic_only_updates": 0, "reward_norm": "none", "node_ratio": "joint"}
 BEFORE_RUN: dict[str, object] = {"reward_constant": 0.0}
 
@@ -180,6 +237,8 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if self.run.imitate_updates and self.agent.action != "nodes":
             raise ValueError("run.imitate_updates warm-starts the node head; it needs agent.action=nodes")
+        if self.ppo.temperature != 1.0 and self.agent.action != "nodes":
+            raise ValueError("ppo.temperature tempers the node head's draws; it needs agent.action=nodes")
 
     def to_dict(self) -> dict:
         run = asdict(self.run)

@@ -11,7 +11,9 @@ patch-wise rule, runs the explorer to the next timestep and returns the reward (
 
 ``gain`` is the fraction of free space newly observed during the timestep, ``N_a`` the growth
 attempts averaged over its moves, ``c`` the authors' constant (-2), ``C`` the final coverage
-fraction. Every episode end (docs/rules.md §5:
+fraction; or, with the potential reward the env was built with
+(:class:`~graphsparse_cli.train.reward.PotentialReward`, ``run.reward = potential``),
+``gamma_Phi Phi(s') - Phi(s)`` for ``Phi = scale x coverage in pp``. Every episode end (docs/rules.md §5:
 the budget, the coverage goal, a step that gave up) is a termination: the budgets are part of
 the task; only the opt-in wall-clock limit (``time_limit_s``) ends an episode as ``truncated``.
 ``info``: ``coverage`` (fraction), ``nodes`` (alive), ``pruned`` (this timestep),
@@ -27,7 +29,9 @@ the extra it is the same class on ``object``; ``gsparse train`` steps it either 
 
 :class:`VecEnv` steps several environments together, each in its own worker process when asked
 (``processes=True``) or in this process; both give the same results. Workers talk to the
-trainer over one-way OS pipes; nothing touches files or sockets.
+trainer over one-way OS pipes; nothing touches files or sockets. :meth:`VecEnv.pruner_returns`
+plays a zero-training pruner's episodes there too (:func:`pruner_return`: the teacher's return
+of ``ppo.advantage = teacher``).
 """
 
 from __future__ import annotations
@@ -43,8 +47,10 @@ from graphsparse_cli.agent.config import STATE, AgentConfig
 from graphsparse_cli.agent.heads import make_head
 from graphsparse_cli.config import SimConfig
 from graphsparse_cli.episode import END_TIME, Episode
+from graphsparse_cli.experiments.pruners import make_pruner
+from graphsparse_cli.prune.base import Pruner
 from graphsparse_cli.train.config import TRAIN_SEED_BASE, TRAIN_SEED_END
-from graphsparse_cli.train.reward import Reward
+from graphsparse_cli.train.reward import Reward, TrainingReward
 from graphsparse_cli.workers import single_threaded_children
 
 try:  # the optional [gym] extra
@@ -54,7 +60,7 @@ except ImportError:  # pragma: no cover - exercised by installs without the extr
     gymnasium = None
     spaces = None
 
-__all__ = ["PruneEnv", "StepInfo", "VecEnv"]
+__all__ = ["PruneEnv", "StepInfo", "VecEnv", "pruner_return"]
 
 #: Worlds of unseeded resets: the training range (``train.config.TRAIN_SEED_BASE`` and up).
 UNSEEDED_WORLDS = (TRAIN_SEED_BASE, TRAIN_SEED_END)
@@ -86,7 +92,7 @@ class PruneEnv(gymnasium.Env if gymnasium is not None else object):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, sim: SimConfig, agent: AgentConfig, reward: Reward = Reward()) -> None:
+    def __init__(self, sim: SimConfig, agent: AgentConfig, reward: TrainingReward = Reward()) -> None:
         if sim.world.size != agent.image_size:
             raise ValueError(f"agent.image_size {agent.image_size} must equal the world size {sim.world.size}")
         self.sim = sim
@@ -165,6 +171,20 @@ class PruneEnv(gymnasium.Env if gymnasium is not None else object):
         return self._observe(time.perf_counter()), self.extra
 
 
+def pruner_return(sim: SimConfig, reward: TrainingReward, pruner: Pruner, world: int) -> float:
+    """The return under ``reward`` of ``pruner``'s episode on world ``world``: what
+    :meth:`PruneEnv.step` pays an agent that deletes what the pruner deletes, summed in the
+    same order (the episode as :func:`graphsparse_cli.episode.run_episode` plays it)."""
+    pruner.reset(world)
+    ep = Episode(sim, world)
+    total = 0.0
+    while not ep.done:
+        ep.prune(pruner)
+        info = ep.advance()
+        total += float(reward(info.gain, info.mean_attempts, ep.done, ep.coverage))
+    return total
+
+
 def step_info(info: dict, done: bool) -> StepInfo:
     """The trainer's view of a step's ``info`` (``done``: terminated or truncated)."""
     return StepInfo(info["coverage"], done, info["end_reason"])
@@ -186,13 +206,23 @@ def _times(env: PruneEnv) -> dict[str, float]:
     return asdict(env.times)
 
 
+def _pruner_returns(env: PruneEnv, name: str, worlds: list[int]) -> list[float]:
+    """The returns of pruner ``name`` on ``worlds`` under the env's simulation and reward
+    (their time counts as the env's ``sim``)."""
+    t0 = time.perf_counter()
+    out = [pruner_return(env.sim, env.reward, make_pruner(name), w) for w in worlds]
+    env.times.sim += time.perf_counter() - t0
+    return out
+
+
 #: What the trainer asks of an environment, by name (the same in a worker and in process).
 _COMMANDS = {
     "reset": _reset, "step": _step, "get_state": PruneEnv.get_state, "set_state": PruneEnv.set_state, "times": _times,
+    "pruner_returns": _pruner_returns,
 }  # fmt: skip
 
 
-def _worker(conn_in, conn_out, sim: SimConfig, agent: AgentConfig, reward: Reward) -> None:
+def _worker(conn_in, conn_out, sim: SimConfig, agent: AgentConfig, reward: TrainingReward) -> None:
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the trainer handles Ctrl-C and closes us
@@ -213,7 +243,7 @@ def _worker(conn_in, conn_out, sim: SimConfig, agent: AgentConfig, reward: Rewar
 class VecEnv:
     """``n`` pruning environments stepped together; ``processes`` puts each in a worker."""
 
-    def __init__(self, n: int, sim: SimConfig, agent: AgentConfig, reward: Reward, processes: bool) -> None:
+    def __init__(self, n: int, sim: SimConfig, agent: AgentConfig, reward: TrainingReward, processes: bool) -> None:
         self.n = n
         self.processes = processes
         if not processes:
@@ -256,6 +286,11 @@ class VecEnv:
 
     def step(self, actions: np.ndarray) -> list[tuple[np.ndarray, float, StepInfo]]:
         return self._call("step", [(a,) for a in actions])
+
+    def pruner_returns(self, name: str, worlds: list[list[int]]) -> list[list[float]]:
+        """Environment i plays pruner ``name`` on each world of ``worlds[i]`` (all environments
+        at once) and returns the episodes' returns under its reward (:func:`pruner_return`)."""
+        return self._call("pruner_returns", [(name, w) for w in worlds])
 
     def get_states(self) -> list[bytes]:
         return self._call("get_state", [()] * self.n)

@@ -14,6 +14,19 @@ with the run) before the critic and GAE see it; the first ``ppo.critic_only_upda
 (Table II's warm-up of 15, which the authors count in PPO iterations) train the critic alone;
 the learning rate falls linearly to ``ppo.lr_end_frac`` (half) of its start.
 
+PPO's objective mended (issue 31, our rules; each off by default, and off in runs saved before
+it existed): ``run.reward = potential`` pays the coverage gained as a potential difference
+(:class:`~graphsparse_cli.train.reward.PotentialReward`: no per-timestep constant, no terminal
+bonus; Welford only scales it, it does not centre it). ``ppo.advantage = teacher`` replaces
+GAE's advantages by the episode's return less the teacher pruner's (``run.imitate_teacher``)
+on the same world under the same reward, the same for every timestep of the episode; the
+teacher's episodes run in the environments' workers after each rollout, once per world (a
+cache by world seed, rebuilt after a resume, where it gives the same numbers); the timesteps of
+an episode the rollout's end cuts are left out of that update (``kept_frac`` in the log), and
+the log's ``teacher_gap`` is the mean return gap of the episodes that ended in the rollout.
+``ppo.temperature`` tempers the node head's rollout draws (scores + T x Gumbel, scored over
+scores / T). Details: :class:`~graphsparse_cli.train.config.PPOConfig`.
+
 The earlier warm-up of this project (``ppo.warmup_episodes``, 0 = off by default; runs saved
 before the authors' rules carry 15): before the first update the initial policy plays that
 many complete episodes. The standard deviation of their
@@ -78,9 +91,10 @@ from graphsparse_cli.config import SimConfig, make_sim_config
 from graphsparse_cli.train.buffer import RolloutBuffer
 from graphsparse_cli.train.config import VALIDATION_SEED_BASE, TrainConfig
 from graphsparse_cli.train.env import VecEnv
+from graphsparse_cli.train.gae import episode_advantages
 from graphsparse_cli.train.imitation import teacher_keys
-from graphsparse_cli.train.ppo import imitation_update, ppo_update
-from graphsparse_cli.train.reward import Reward
+from graphsparse_cli.train.ppo import UpdateStats, imitation_update, ppo_update
+from graphsparse_cli.train.reward import TrainingReward
 from graphsparse_cli.train.rollout import Actors, WorldSeeds, collect, play_episodes, unzip_observations, warm_up_critic
 from graphsparse_cli.train.tensorboard import ScalarLog
 from graphsparse_cli.train.welford import Welford
@@ -98,6 +112,7 @@ LOG_SCHEMA = {
     "policy_loss": pl.Float64, "value_loss": pl.Float64, "entropy": pl.Float64, "approx_kl": pl.Float64,
     "clip_frac": pl.Float64, "explained_variance": pl.Float64, "epochs_run": pl.Int64,
     "episodes": pl.Int64, "ep_coverage_pct": pl.Float64, "ep_return": pl.Float64, "val_coverage_pct": pl.Float64,
+    "teacher_gap": pl.Float64, "kept_frac": pl.Float64,
 }  # fmt: skip
 
 
@@ -113,8 +128,21 @@ def sim_config_of(cfg: TrainConfig) -> SimConfig:
     return make_sim_config(cfg.run.density.value, cfg.run.moves, rules=cfg.sim)
 
 
-def reward_of(cfg: TrainConfig) -> Reward:
-    return Reward(cfg.run.gain_coef, cfg.run.lambda_a, cfg.run.lambda_b, cfg.run.reward_constant)
+def reward_of(cfg: TrainConfig) -> TrainingReward:
+    return cfg.run.make_reward()
+
+
+def teacher_gaps(
+    envs: VecEnv, teacher: str, ended: list[list[tuple[int, float]]], cache: dict[int, float]
+) -> list[list[float]]:
+    """Per environment, each ended episode's return less the teacher pruner's on its world
+    (``ppo.advantage = teacher``); ``ended[i]``: (world, return) of the episodes environment i
+    ended in the rollout, in order. The teacher plays the worlds ``cache`` (world -> return)
+    lacks, each environment its own at once, and they are added to it."""
+    todo = [sorted({w for w, _ in eps if w not in cache}) for eps in ended]
+    for worlds, returns in zip(todo, envs.pruner_returns(teacher, todo)):
+        cache.update(zip(worlds, returns))
+    return [[g - cache[w] for w, g in eps] for eps in ended]
 
 
 @dataclass
@@ -348,17 +376,27 @@ def train(
         clock = _Clock(timings, envs)
         scalars = ScalarLog(run_dir, state.timesteps)
         teacher = partial(teacher_keys, run.imitate_teacher)
+        teacher_returns: dict[int, float] = {}  # world seed -> the teacher's return (ppo.advantage = teacher)
         finished = 0
+        ended: list[list[tuple[int, float]]] = [[] for _ in range(n)]  # (world, return) of the rollout's ended episodes
+
+        def by_warmup_scale(r: float) -> float:
+            return r / state.reward_scale
+
+        normalise = by_warmup_scale
+        if ppo.reward_norm == "welford":  # it centres the paper's reward, and only scales the potential reward (PPOConfig)
+            normalise = welford.normalise if reward.centred else welford.rescale
 
         def on_result(i: int, r: float, done: bool, coverage: float) -> tuple[float, int]:
             nonlocal finished
             state.ep_return[i] += r
             if done:
                 recent.append((100.0 * coverage, state.ep_return[i]))
+                ended[i].append((state.env_seeds[i], state.ep_return[i]))
                 finished += 1
                 state.ep_return[i] = 0.0
                 state.env_seeds[i] = seeds.next()
-            return (welford.normalise(r) if ppo.reward_norm == "welford" else r / state.reward_scale), state.env_seeds[i]
+            return normalise(r), state.env_seeds[i]
 
         def on_step() -> None:
             state.timesteps += n
@@ -373,9 +411,12 @@ def train(
             if ppo.anneal_lr:
                 optimizer.param_groups[0]["lr"] = ppo.learning_rate * (1.0 - (1.0 - ppo.lr_end_frac) * state.update / n_updates)
             finished = 0
+            for eps in ended:
+                eps.clear()
             store = head.new_store(steps * n, dev)
             imitating = state.update < run.imitate_updates  # the teacher pruner acts (RunConfig)
-            collect(agent, envs, actors, buffer, store, on_result, dev, teacher if imitating else None, clock.lap, on_step)
+            collect(agent, envs, actors, buffer, store, on_result, dev, teacher if imitating else None, clock.lap, on_step,
+                    ppo.temperature)  # fmt: skip
             frames, memory, valid = actors.frames, actors.memory, actors.valid
             with torch.no_grad():
                 fr = torch.from_numpy(np.stack(frames)).to(dev)
@@ -383,11 +424,21 @@ def train(
             clock.lap("policy")
             torch.set_num_threads(update_threads)
             buffer.compute_returns_and_advantage(last_value, ppo.gamma, ppo.gae_lambda)
+            batch, gap, kept_frac = buffer.flat(), None, None
+            if ppo.advantage == "teacher" and not imitating:
+                gaps = teacher_gaps(envs, run.imitate_teacher, ended, teacher_returns)
+                clock.lap("env_wait")
+                buffer.advantages, kept = episode_advantages(buffer.dones, gaps)
+                batch = buffer.flat(kept)
+                gap = float(np.mean([g for eps in gaps for g in eps])) if finished else None
+                kept_frac = float(kept.float().mean())
             if imitating:
-                stats = imitation_update(agent, optimizer, buffer.flat(), store, ppo)
+                stats = imitation_update(agent, optimizer, batch, store, ppo)
+            elif batch.values.shape[0] == 0:  # no episode ended in the rollout: nothing to learn from
+                stats = UpdateStats(*[float("nan")] * 6, 0)
             else:
                 critic_only = state.update < ppo.critic_only_updates
-                stats = ppo_update(agent, optimizer, buffer.flat(), store, ppo, critic_only=critic_only)
+                stats = ppo_update(agent, optimizer, batch, store, ppo, critic_only=critic_only)
             clock.lap("update")
             state.update += 1
             state.welford = asdict(welford)
@@ -411,6 +462,7 @@ def train(
                 "approx_kl": stats.approx_kl, "clip_frac": stats.clip_frac, "explained_variance": stats.explained_variance,
                 "epochs_run": stats.epochs_run, "episodes": finished, "ep_coverage_pct": cov_recent,
                 "ep_return": float(np.mean([g for _, g in recent])) if recent else float("nan"), "val_coverage_pct": val,
+                "teacher_gap": gap, "kept_frac": kept_frac,
             }  # fmt: skip
             state.log.append(row)
             scalars.add(row)

@@ -39,8 +39,11 @@ def surrogate_loss(
     ``critic_only``: the total loss is the value term alone (the authors' warm-up). A head with
     parts (the node head under ``cfg.node_ratio = patch``) has one ratio per part that acted,
     each clipped on its own with the state's advantage; the losses, KL and clip fraction are
-    then means over those parts."""
-    ev = agent.head.evaluate(agent, mb.frames, mb.memory, mb.valid, stored, per_part=cfg.node_ratio == "patch")
+    then means over those parts. The stored actions are re-scored at ``cfg.temperature``, the
+    temperature they were drawn at."""
+    ev = agent.head.evaluate(
+        agent, mb.frames, mb.memory, mb.valid, stored, per_part=cfg.node_ratio == "patch", temperature=cfg.temperature
+    )
     new_log_prob, old_log_prob, value, entropy_all, counts = ev.new_log_prob, ev.old_log_prob, ev.value, ev.entropy, ev.weights
     log_ratio = new_log_prob - old_log_prob
     ratio = log_ratio.exp()

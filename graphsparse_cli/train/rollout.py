@@ -23,7 +23,7 @@ from graphsparse_cli.train.config import TRAIN_SEED_BASE, TRAIN_SEED_END, TrainC
 from graphsparse_cli.train.env import PruneEnv, VecEnv
 from graphsparse_cli.train.gae import compute_gae
 from graphsparse_cli.train.ppo import fit_value
-from graphsparse_cli.train.reward import Reward
+from graphsparse_cli.train.reward import TrainingReward
 
 
 class WorldSeeds:
@@ -67,20 +67,24 @@ def collect(
     teacher: Teacher | None = None,
     lap: Callable[[str], None] = lambda name: None,
     on_step: Callable[[], None] = lambda: None,
+    temperature: float = 1.0,
 ) -> None:
     """Fill ``buffer`` (but its rewards) and ``store`` with one update's rollout.
 
     After every step ``on_result(i, reward, done, coverage)`` takes environment i's outcome and
     returns (the reward the critic sees, the world of its next episode: read when ``done``);
     ``teacher`` takes the actions instead of the policy; ``lap(name)`` books the time since
-    the last lap (the trainer's clock); ``on_step()`` runs after each step of all environments."""
+    the last lap (the trainer's clock); ``on_step()`` runs after each step of all environments;
+    the policy's draws are at ``temperature`` (``ppo.temperature``)."""
     head, n = agent.head, envs.n
     for t in range(buffer.steps):
         lap("other")
         fr = torch.from_numpy(np.stack(actors.frames)).to(device)
         inputs = head.batch(actors.extras, device)
         with torch.no_grad():
-            decision = head.decide(agent, fr, actors.memory, actors.valid, inputs, SAMPLE, with_value=True, teacher=teacher)
+            decision = head.decide(
+                agent, fr, actors.memory, actors.valid, inputs, SAMPLE, with_value=True, teacher=teacher, temperature=temperature
+            )
         buffer.add(t, fr, actors.memory, actors.valid, decision.value)
         actors.memory, actors.valid = roll_memory(actors.memory, actors.valid, decision.entered)
         lap("policy")
@@ -101,7 +105,7 @@ def collect(
 
 @torch.no_grad()
 def play_episodes(
-    agent: Agent, sim: SimConfig, reward: Reward, seeds: list[int], device: torch.device, how: str = GREEDY
+    agent: Agent, sim: SimConfig, reward: TrainingReward, seeds: list[int], device: torch.device, how: str = GREEDY
 ) -> tuple[list[float], list[float]]:
     """Play one episode per seed in lockstep in this process, batching the forward passes (the
     validation); returns (coverage fractions, returns)."""
@@ -133,7 +137,8 @@ def play_episodes(
 
 
 def warm_up_critic(agent, optimizer, envs: VecEnv, seeds: WorldSeeds, cfg: TrainConfig, device, bar) -> float:
-    """Play ``warmup_episodes`` episodes with the initial policy, set the reward scale to the
+    """Play ``warmup_episodes`` episodes with the initial policy (its draws at
+    ``ppo.temperature``), set the reward scale to the
     std of their discounted returns, start the critic's output at their mean and fit it to them;
     unfinished episodes are dropped. Returns the reward scale."""
     ppo, acfg = cfg.ppo, cfg.agent
@@ -146,7 +151,7 @@ def warm_up_critic(agent, optimizer, envs: VecEnv, seeds: WorldSeeds, cfg: Train
     while len(done_eps) < ppo.warmup_episodes:
         fr = torch.from_numpy(np.stack(frames)).to(device)
         with torch.no_grad():
-            decision = head.decide(agent, fr, memory, valid, head.batch(extras, device), SAMPLE)
+            decision = head.decide(agent, fr, memory, valid, head.batch(extras, device), SAMPLE, temperature=ppo.temperature)
         results = envs.step(head.env_actions(decision, extras))
         seen, seen_valid = memory, valid  # what each action was taken with
         memory, valid = roll_memory(memory, valid, decision.entered)

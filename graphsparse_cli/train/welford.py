@@ -3,7 +3,9 @@
 The authors' trainer (pysparse/py/welford.py and runner.py of c7232a2) passes every training
 reward through it: the statistics take the reward in first, then the reward is returned as
 ``(r - mean) / (std + eps)``, std with ddof 1, and 1 while fewer than two rewards were seen.
-Evaluation does not touch it. The state is three numbers, saved with the run so that a resumed
+A reward that is not centred (:attr:`graphsparse_cli.train.reward.PotentialReward.centred`)
+goes through :meth:`Welford.rescale` instead, ``r / (std + eps)``, the same statistics without
+the mean subtraction. Evaluation does not touch it. The state is three numbers, saved with the run so that a resumed
 run normalises as one never stopped.
 """
 
@@ -35,3 +37,8 @@ class Welford:
         """Take ``x`` into the statistics, then return it normalised by them."""
         self.update(x)
         return (x - self.mean) / self.std()
+
+    def rescale(self, x: float) -> float:
+        """Take ``x`` into the statistics, then return it divided by their std (not centred)."""
+        self.update(x)
+        return x / self.std()

@@ -407,3 +407,100 @@ def test_a_gmm_run_saved_before_node_ratio_resumes_and_a_node_run_must_keep_its_
             with pytest.raises(CheckpointError, match="node_ratio"):
                 check_resume(resolve("tiny", sets=sets, rules="fair"), run)
             check_resume(resolve("tiny", sets=[*sets, "ppo.node_ratio=joint"], rules="fair"), run)
+
+
+def _node_agent_on_a_state(seed: int = 11):
+    """An agent with the node head (scores that differ between nodes) and a real state six
+    timesteps into a fair dense episode: (agent, env, frame [1, H, W, C], memory, valid,
+    inputs, extras)."""
+    from dataclasses import replace
+
+    from graphsparse_cli.agent.gtrxl import empty_memory
+    from graphsparse_cli.agent.policy import Agent
+    from graphsparse_cli.config import PROFILES, make_sim_config
+    from graphsparse_cli.train.config import PRESETS
+    from graphsparse_cli.train.env import PruneEnv
+
+    cfg = replace(PRESETS["tiny"].agent, action="nodes")
+    torch.manual_seed(seed)
+    agent = Agent(cfg)
+    with torch.no_grad():
+        agent.node_scorer.net[-1].weight.normal_(0, 1.0)
+    env = PruneEnv(make_sim_config("dense", 30, rules=PROFILES["fair"]), cfg)
+    frame, _ = env.reset(seed=4)
+    for _ in range(6):  # into the episode, where the patches have nodes to delete
+        frame = env.step(np.zeros(env.extra[0].shape))[0]
+    memory, valid = empty_memory(1, cfg)
+    extras = [env.extra]
+    return agent, env, torch.from_numpy(frame[None]), memory, valid, agent.head.batch(extras, "cpu"), extras
+
+
+def test_tempered_gumbel_keys_are_a_plackett_luce_draw_over_the_scores_divided_by_the_temperature():
+    from graphsparse_cli.agent.plackett_luce import gumbel_keys
+
+    scores = torch.randn(3, 6, 5, generator=torch.Generator().manual_seed(1))
+    scores[:, :, 4] = float("-inf")
+    shares = torch.tensor([[2, 0, 1, 3, 4, 1]] * 3)
+    # the untempered keys are the formula's to the bit (runs at the default are unchanged)
+    u = torch.rand(scores.shape, generator=torch.Generator().manual_seed(7), dtype=scores.dtype).clamp_(1e-20, 1.0)
+    assert torch.equal(gumbel_keys(scores, torch.Generator().manual_seed(7)), scores - torch.log(-torch.log(u)))
+    for t in (0.3, 2.0):
+        keys = gumbel_keys(scores, torch.Generator().manual_seed(7), temperature=t)
+        same_noise = gumbel_keys(scores / t, torch.Generator().manual_seed(7))  # scores / T + standard Gumbel
+        torch.testing.assert_close(keys / t, same_noise)
+        tempered = gumbel_top_k(keys, shares)  # the draw the keys make (greedy over the keys)
+        assert torch.equal(tempered, gumbel_top_k(same_noise, shares))
+    # T -> 0: the draw is the greedy one, the k best scores in order
+    keys = gumbel_keys(scores, torch.Generator().manual_seed(7), temperature=1e-6)
+    assert torch.equal(gumbel_top_k(keys, shares), gumbel_top_k(scores, shares))
+
+
+def test_the_node_head_s_tempered_draw_is_scored_over_scores_divided_by_the_temperature():
+    from graphsparse_cli.agent.heads.base import GREEDY, SAMPLE
+    from graphsparse_cli.agent.plackett_luce import ranks_from_keys
+
+    agent, env, fr, memory, valid, inputs, extras = _node_agent_on_a_state()
+    head = agent.head
+    with torch.no_grad():
+        raw = head.scores(agent, fr, memory, valid, inputs, with_value=False)[0]
+        greedy = head.decide(agent, fr, memory, valid, inputs, GREEDY, with_value=True)
+        cold = head.decide(agent, fr, memory, valid, inputs, SAMPLE, with_value=True, temperature=1e-7)
+    occupied = inputs[1]
+    # T -> 0: the sampled keys order every patch as the greedy keys do
+    order = lambda k: torch.argsort(k.masked_fill(~occupied, float("-inf")), dim=-1, descending=True, stable=True)  # noqa: E731
+    first = occupied.sum(-1, keepdim=True) > torch.arange(occupied.shape[-1])  # the occupied ranks of each patch
+    assert torch.equal(order(cold.action)[first], order(greedy.action)[first])
+    for t in (0.3, 1.0, 3.0):
+        with torch.no_grad():
+            d = head.decide(agent, fr, memory, valid, inputs, SAMPLE, with_value=True, temperature=t)
+        torch.testing.assert_close(d.scores, raw / t)  # the logits of the draw's distribution
+        keys = head.env_actions(d, extras)[0]
+        env_copy = env.get_state()
+        env.step(keys)
+        store = head.new_store(1, "cpu")
+        recorded = head.record(store, 0, d, 0, inputs, env.feedback)
+        rank = ranks_from_keys(d.action[0], torch.from_numpy(env.feedback))
+        assert (rank != NOT_DRAWN).any()
+        torch.testing.assert_close(recorded, plackett_luce_log_prob(raw[0] / t, rank))
+        with torch.no_grad():
+            same = head.evaluate(agent, fr, memory, valid, store.batch(torch.arange(1)), per_part=True, temperature=t)
+            other = head.evaluate(agent, fr, memory, valid, store.batch(torch.arange(1)), per_part=False, temperature=2 * t)
+        torch.testing.assert_close(same.new_log_prob, same.old_log_prob, rtol=1e-5, atol=1e-4)  # PPO's first ratio is 1
+        torch.testing.assert_close(other.new_log_prob, plackett_luce_log_prob(raw / (2 * t), rank[None]), rtol=1e-5, atol=1e-4)
+        env.set_state(env_copy)
+
+
+def test_the_gmm_head_samples_at_temperature_1_only():
+    from graphsparse_cli.agent.gtrxl import empty_memory
+    from graphsparse_cli.agent.heads.base import SAMPLE
+    from graphsparse_cli.agent.policy import Agent
+    from graphsparse_cli.train.config import PRESETS
+
+    cfg = PRESETS["tiny"].agent
+    agent = Agent(cfg)
+    frames = torch.zeros(1, cfg.image_size, cfg.image_size, cfg.channels, dtype=torch.uint8)
+    memory, valid = empty_memory(1, cfg)
+    with pytest.raises(ValueError, match="the gmm head samples at temperature 1 only"):
+        agent.head.decide(agent, frames, memory, valid, None, SAMPLE, temperature=0.5)
+    with pytest.raises(ValueError, match="ppo.temperature needs agent.action=nodes"):
+        agent.head.evaluate(agent, frames, memory, valid, (torch.zeros(1, cfg.action_dim), torch.zeros(1)), False, 0.5)

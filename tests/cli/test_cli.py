@@ -266,7 +266,7 @@ def test_every_default_output_is_a_folder_git_ignores():
     """Each command's default output is runs/<command>, which git ignores, so running on the
     defaults never dirties the checkout; report's input default is the committed results/sweep."""
     outs = _default_outputs()
-    assert outs == {name: Path("runs") / name for name in ("train", "eval", "render", "sweep", "report")}
+    assert outs == {name: Path("runs") / name for name in ("train", "evolve", "eval", "render", "sweep", "report")}
     for name, out in outs.items():
         probe = str(out / "episodes-x-part0000.parquet")
         assert subprocess.run(["git", "check-ignore", "-q", "--no-index", probe], cwd=ROOT).returncode == 0, name

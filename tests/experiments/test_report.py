@@ -226,12 +226,12 @@ def test_cli_bad_format_exits_2_and_writes_nothing(dataset, tmp_path, bad):
 def test_speedup_values(dataset):
     grid = rep.speedup_grid(pl.read_parquet(dataset / "episodes-*.parquet"))
     assert grid.densities == ["sparse", "dense"] and grid.horizons == [100, 1000]
-    # wall: none = w + 0.01 s, learned = w / 2 + 0.01 s, means over the seeds present.
+    # wall: none = w + 0.01 s, learned = w / 2 + 0.01 s, means over the worlds both ran in one run.
     expect_sparse_100 = (2.0 + 0.015) / (1.0 + 0.015)
     assert grid.speedup[0, 0] == pytest.approx(expect_sparse_100)
     assert math.isnan(grid.speedup[0, 1])  # no sparse 1000
-    assert grid.speedup[1, 1] == pytest.approx((12.0 + 0.015) / 6.0)  # learned: seed 0 only
-    assert grid.n_none[1, 1] == 4 and grid.n_learned[1, 1] == 1
+    assert grid.speedup[1, 1] == pytest.approx(12.0 / 6.0)  # learned: seed 0 only, so none's seed 0 only
+    assert grid.n_pairs[1, 1] == 1 and grid.unpaired == 3  # none's seeds 1-3 at dense 1000 have no partner
 
 
 def test_graph_size_curves_carry_ended_episodes(tmp_path):

@@ -366,7 +366,9 @@ def test_tensorboard_scalars_hold_every_logged_field_once_across_a_resume(tmp_pa
     assert [s for s, _ in _scalars(tmp_path / "cut")["train/policy_loss"]] == [32, 64, 96]
     train(cfg, tmp_path / "cut", resume=True, device="cpu", progress=False, processes=False)
     a, b = _scalars(tmp_path / "whole"), _scalars(tmp_path / "cut")
-    numeric = [c for c in whole.log.columns if c != "timesteps" and whole.log[c].dtype.is_numeric()]
+    # every column that holds a number (teacher_gap and kept_frac are null under ppo.advantage = gae)
+    log = whole.log
+    numeric = [c for c in log.columns if c != "timesteps" and log[c].dtype.is_numeric() and log[c].null_count() < log.height]
     assert {f"train/{c}" for c in numeric} <= set(a) and "validation/coverage_pct" in a
     steps = whole.log["timesteps"].to_list()
     assert [s for s, _ in a["train/policy_loss"]] == steps

@@ -141,11 +141,14 @@ class ActionHead(ABC):
         how: str = GREEDY,
         with_value: bool = False,
         teacher: Teacher | None = None,
+        temperature: float = 1.0,
     ) -> Decision:
         """A decision for frames uint8[B, H, W, C] and memory ([B, L, M, d], bool[B, M]);
         ``how`` is :data:`GREEDY` or :data:`SAMPLE`; ``teacher`` (imitation) takes the action
         instead of the policy; ``with_value`` also runs the critic and gives what a rollout
-        stores (:meth:`record`)."""
+        stores (:meth:`record`); ``temperature`` (``ppo.temperature``) tempers a
+        :data:`SAMPLE` draw, whose log-probability is then the tempered distribution's (a head
+        without tempering refuses any but 1)."""
 
     @abstractmethod
     def env_actions(self, decision: Decision, extras: list[Any]) -> list[np.ndarray]:
@@ -161,9 +164,10 @@ class ActionHead(ABC):
         returns the log-probability of what was done under the rollout's policy."""
 
     @abstractmethod
-    def evaluate(self, agent: Agent, frames, memory, valid, stored: Any, per_part: bool) -> HeadEval:
+    def evaluate(self, agent: Agent, frames, memory, valid, stored: Any, per_part: bool, temperature: float = 1.0) -> HeadEval:
         """The stored actions of a minibatch (``stored`` = :meth:`RolloutStore.batch`) under the
-        current weights; ``per_part``: one ratio per part of the action where the head has parts."""
+        current weights, at the ``temperature`` they were drawn at (:meth:`decide`);
+        ``per_part``: one ratio per part of the action where the head has parts."""
 
     def imitation_loss(self, agent: Agent, frames, memory, valid, stored: Any) -> tuple[torch.Tensor, torch.Tensor]:
         """(mean negative log-likelihood of the stored draws, value [B]): behaviour cloning."""

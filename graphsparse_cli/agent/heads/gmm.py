@@ -32,6 +32,14 @@ def gaussian_entropy(log_std: torch.Tensor, batch: int) -> torch.Tensor:
     return (log_std + 0.5 * (1.0 + math.log(2.0 * math.pi))).sum().expand(batch)
 
 
+def require_untempered(temperature: float) -> None:
+    """The GMM head samples its Gaussian as it is: ``ppo.temperature`` is the node head's."""
+    if temperature != 1.0:
+        raise ValueError(
+            f"the gmm head samples at temperature 1 only, got {temperature}; ppo.temperature needs agent.action=nodes"
+        )
+
+
 def check_finite(action: torch.Tensor) -> np.ndarray:
     """The action as float64 NumPy; raises ValueError if the actor produced NaN or inf."""
     return require_finite(action.detach().cpu().double().numpy())
@@ -74,10 +82,12 @@ class GMMHead(ActionHead):
         return action_bounds(self.cfg.components)
 
     def decide(
-        self, agent, frames, memory, valid, inputs, how=GREEDY, with_value=False, teacher: Teacher | None = None
+        self, agent, frames, memory, valid, inputs, how=GREEDY, with_value=False, teacher: Teacher | None = None,
+        temperature: float = 1.0,
     ) -> Decision:
         if teacher is not None:
             raise ValueError("the gmm head has no imitation teacher")
+        require_untempered(temperature)
         tokens, entered = agent.encode(frames, memory, valid)
         features = agent.features(tokens)
         mean = agent.mean_action(features)
@@ -97,7 +107,8 @@ class GMMHead(ActionHead):
         store.log_probs[k] = decision.log_prob[row]
         return decision.log_prob[row]
 
-    def evaluate(self, agent, frames, memory, valid, stored, per_part: bool) -> HeadEval:
+    def evaluate(self, agent, frames, memory, valid, stored, per_part: bool, temperature: float = 1.0) -> HeadEval:
+        require_untempered(temperature)
         actions, old_log_prob = stored
         features = agent.features(agent.encode(frames, memory, valid)[0])
         mean = agent.mean_action(features)

@@ -8,7 +8,9 @@ Its action is a *deletion key* per slot, float[T, M]: in the environment a node'
 is minus its key, so each patch deletes its largest keys within its share. Greedy keys are the
 scores (the deterministic action); sampled keys are the scores plus Gumbel noise, a
 Plackett-Luce draw of deletions inside each patch (:mod:`graphsparse_cli.agent.plackett_luce`),
-scored for PPO against what the environment reports it deleted (:meth:`NodeHead.feedback`).
+scored for PPO against what the environment reports it deleted (:meth:`NodeHead.feedback`). At
+a temperature T (``ppo.temperature``) the noise is T x Gumbel and the draw is scored over
+scores / T; T -> 0 is the greedy draw.
 There is no closed-form entropy; the entropy term is 0 (our rule).
 """
 
@@ -131,16 +133,20 @@ class NodeHead(ActionHead):
         return agent.node_scorer(tokens, feats, occupied), value, entered
 
     def decide(
-        self, agent, frames, memory, valid, inputs, how=GREEDY, with_value=False, teacher: Teacher | None = None
+        self, agent, frames, memory, valid, inputs, how=GREEDY, with_value=False, teacher: Teacher | None = None,
+        temperature: float = 1.0,
     ) -> Decision:
+        """``Decision.scores`` are the logits of the draw's distribution: the scores, divided
+        by ``temperature`` under :data:`SAMPLE` (what :meth:`record` scores the draw by)."""
         scores, value, entered = self.scores(agent, frames, memory, valid, inputs, with_value)
         feats, occupied = inputs
         if teacher is not None:
             keys = teacher(feats, occupied)
         elif how == GREEDY:  # each patch's best scores
             keys = scores.masked_fill(~occupied, 0.0)
-        else:  # Gumbel-top-k: a Plackett-Luce draw
-            keys = gumbel_keys(scores).masked_fill(~occupied, 0.0)
+        else:  # Gumbel-top-k at the temperature: a Plackett-Luce draw over scores / temperature
+            keys = gumbel_keys(scores, temperature=temperature).masked_fill(~occupied, 0.0)
+            scores = scores / temperature
         return Decision(keys, entered, value, scores=scores)
 
     def env_actions(self, decision: Decision, extras: list[Table]) -> list[np.ndarray]:
@@ -161,10 +167,12 @@ class NodeHead(ActionHead):
         store.add(k, feats[row, :, :m].cpu(), occupied[row, :, :m].cpu(), rank.cpu(), patch_lp.cpu())
         return patch_lp.sum()
 
-    def evaluate(self, agent, frames, memory, valid, stored, per_part: bool) -> HeadEval:
-        """``per_part``: every patch that deleted has its own ratio (``ppo.node_ratio = patch``)."""
+    def evaluate(self, agent, frames, memory, valid, stored, per_part: bool, temperature: float = 1.0) -> HeadEval:
+        """``per_part``: every patch that deleted has its own ratio (``ppo.node_ratio = patch``);
+        the draws are scored over ``scores / temperature``, the distribution they were drawn from."""
         feats, occupied, rank, patch_lp = (x.to(frames.device) for x in stored)
         scores, value, _ = self.scores(agent, frames, memory, valid, (feats, occupied), with_value=True)
+        scores = scores / temperature
         entropy = torch.zeros_like(value)
         if per_part:
             weights = (rank != NOT_DRAWN).any(dim=-1).float()  # [B, T]: the patches that deleted

@@ -1,0 +1,76 @@
+"""What a search of ``gsparse evolve`` found, for its run folder and for ``gsparse report
+--evolve``: the learning curve (gain over ``tipsdest`` per generation) and the table of its
+validations. It reads only the search's files (:data:`LOG`, :data:`VALIDATION`,
+:data:`CONFIG`), so the report needs neither ``cma`` nor the search's code.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+from matplotlib.figure import Figure
+
+from graphsparse_cli.experiments import plots
+from graphsparse_cli.experiments.results import ResultsError
+from graphsparse_cli.experiments.summary import md_table
+
+CONFIG, LOG, VALIDATION = "es_config.json", "es_log.parquet", "es_validation.parquet"
+#: The report's figure of a search.
+ES_CURVE = "es_curve"
+
+
+def cell_names(config: dict) -> list[tuple[str, str]]:
+    """(column suffix, words) of each cell of a search's config: ``("dense1000", "dense 1000")``."""
+    return [(f"{c['density']}{c['moves']}", f"{c['density']} {c['moves']}") for c in config["cells"]]
+
+
+def curve_figure(log: list[dict], validations: list[dict], config: dict) -> Figure:
+    """Per generation, the population's mean gain over tipsdest per cell (training worlds) and
+    the validated mean's gain per cell (validation worlds, +- 1 SE as a band), pp; 0 is tipsdest."""
+    x = np.array([r["generation"] for r in log], dtype=float)
+    series = []
+    for c, (key, words) in enumerate(cell_names(config)):
+        series.append(plots.Series(f"{words}: population mean, training worlds", x,
+                                   np.array([r[f"mean_gain_{key}"] for r in log]), plots.PALETTE[2 * c]))  # fmt: skip
+        if validations:
+            vx = np.array([v["generation"] for v in validations], dtype=float)
+            gains = np.array([v[f"gain_{key}"] for v in validations])
+            series.append(plots.Series(f"{words}: search mean, validation worlds", vx, gains, plots.PALETTE[2 * c + 1]))
+    return plots.line_plot(series, title=f"CMA-ES over the linear rule, rules {config['rules']}: gain over tipsdest",
+                           x_label="generation", y_label="coverage gain over tipsdest (pp)",
+                           x_range=(0.0, max(float(x.max()) if len(x) else 1.0, 1.0)), from_zero=False)  # fmt: skip
+
+
+def read_search(run_dir: Path) -> tuple[dict, list[dict], list[dict]]:
+    """(config, log rows, validation rows) of a search folder; :class:`ResultsError` naming what is missing."""
+    run_dir = Path(run_dir)
+    for name in (CONFIG, LOG):
+        if not (run_dir / name).is_file():
+            raise ResultsError(f"{run_dir} holds no {name}; pass the --run-dir of a gsparse evolve search")
+    config = json.loads((run_dir / CONFIG).read_text())
+    log = pl.read_parquet(run_dir / LOG).to_dicts()
+    validations = pl.read_parquet(run_dir / VALIDATION).to_dicts() if (run_dir / VALIDATION).is_file() else []
+    return config, log, validations
+
+
+def search_section(run_dir: Path, config: dict, log: list[dict], validations: list[dict], embed: str | None) -> list[str]:
+    """report.md's section of a search: what it ran, the curve, every validation of its mean."""
+    cells = cell_names(config)
+    worlds = ", ".join(f"{words} on {c['worlds']}" for (_, words), c in zip(cells, config["cells"]))
+    lines = ["## Learning beyond tipsdest: CMA-ES over the linear rule", "",
+             f"From `{run_dir}`: {len(log)} generations of {config['population']} candidates (seed {config['seed']}, "
+             f"rules {config['rules']}), each generation on fresh training worlds ({worlds} worlds); a candidate's "
+             "fitness is the smaller z of its paired gain over tipsdest in the cells. The search's mean, validated on "
+             "the validation worlds (seeds 2^36 + i) paired with tipsdest there, gain +- 1 SE in pp:", ""]  # fmt: skip
+    if embed is not None:
+        lines[2:2] = [embed, ""]
+    rows = [[str(v["generation"]), *(f"{v[f'gain_{k}']:+.2f} +- {v[f'se_{k}']:.2f} (n={v[f'n_{k}']})" for k, _ in cells),
+             f"{v['fitness']:+.2f}"] for v in validations]  # fmt: skip
+    if not rows:
+        return lines + ["No validation yet."]
+    best = max(validations, key=lambda v: (v["fitness"], -v["generation"]))
+    return lines + [md_table(["generation", *(w for _, w in cells), "fitness (smaller z)"], rows), "",
+                    f"Picked on validation (best.pt): generation {best['generation']}."]  # fmt: skip
