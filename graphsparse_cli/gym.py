@@ -146,7 +146,8 @@ class LearnedPolicy:
     ``deterministic=True`` is the greedy decision, as ``gsparse eval`` takes it; otherwise a
     draw from the policy. A node-head checkpoint reads :class:`NodeHeadEnv`'s Dict
     observations and gives its keys. Loads torch. ``rules``: without ``checkpoint``, the
-    shipped default of that profile."""
+    shipped network of that profile (under ``fair`` the node-head network, not the linear
+    rule that is its default pruner)."""
 
     def __init__(self, checkpoint: str | None = None, rules: str = "paper") -> None:
         import torch  # here, not at module level: registering the env needs no torch
@@ -154,13 +155,13 @@ class LearnedPolicy:
         from graphsparse_cli.agent.checkpoint import load_agent
         from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
         from graphsparse_cli.agent.heads.base import GREEDY, SAMPLE
-        from graphsparse_cli.agent.shipped import checkpoint_path
+        from graphsparse_cli.agent.shipped import checkpoint_path, network_checkpoint
 
         self._torch, self._empty_memory, self._roll_memory = torch, empty_memory, roll_memory
         self._how = {True: GREEDY, False: SAMPLE}
         if rules not in PROFILES:
             raise ValueError(f"rules takes a profile name: {', '.join(PROFILES)}; got {rules!r}")
-        self.agent, _ = load_agent(checkpoint_path(checkpoint, PROFILES[rules]))
+        self.agent, _ = load_agent(network_checkpoint(PROFILES[rules]) if checkpoint is None else checkpoint_path(checkpoint))
         self.cfg = self.agent.cfg
 
     @property

@@ -23,7 +23,7 @@ from graphsparse_cli.agent.checkpoint import RULE, load_agent, read_checkpoint, 
 from graphsparse_cli.agent.config import STATE
 from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
 from graphsparse_cli.agent.heads.base import GREEDY
-from graphsparse_cli.agent.shipped import checkpoint_label, checkpoint_path
+from graphsparse_cli.agent.shipped import SHIPPED_PREFIX, checkpoint_label, checkpoint_path, network_checkpoint
 from graphsparse_cli.config import Rules
 from graphsparse_cli.prune.base import Pruner, PruneView
 from graphsparse_cli.prune.linear import LinearPruner
@@ -37,7 +37,7 @@ def load_pruner(checkpoint: str | Path | None = None, rules: Rules | None = None
     path = checkpoint_path(checkpoint, rules)
     ckpt = read_checkpoint(path)
     if ckpt.get("kind") != RULE:
-        return LearnedPruner(checkpoint, label=label, rules=rules)
+        return LearnedPruner(path, label=label if label is not None else checkpoint_label(checkpoint, rules))
     shown = label if label is not None else checkpoint_label(checkpoint, rules)
     return LinearPruner(rule_weights(ckpt), LearnedPruner.name, shown, rules_of(ckpt))
 
@@ -53,21 +53,22 @@ class LearnedPruner(Pruner):
         threads: int | None = 1,
         rules: Rules | None = None,
     ) -> None:
-        """``rules``: with ``checkpoint`` None, the shipped default of these rules is loaded
-        (None: ``paper``'s). ``label``: what rows record as the checkpoint [default: the label
+        """``rules``: with ``checkpoint`` None, the shipped network of these rules is loaded
+        (:func:`~graphsparse_cli.agent.shipped.network_checkpoint`; None: ``paper``'s). ``label``: what rows record as the checkpoint [default: the label
         of ``checkpoint``]; the Ray executor loads a copy of the driver's file and keeps the
         driver's label. ``threads``: torch threads for this process (``torch.set_num_threads``,
         process-wide), 1 by default: a decision's forward is small, a second thread gains
         little and contends with a busy core, and in a pool every worker is one process on one
         core anyway (docs/findings.md). None leaves the process's setting."""
-        agent, ckpt = load_agent(checkpoint_path(checkpoint, rules), device)
+        path = network_checkpoint(rules) if checkpoint is None else checkpoint_path(checkpoint)
+        agent, ckpt = load_agent(path, device)
         agent.trace_encoder()  # every decision is one state without autograd
         self.agent = agent
         self.cfg = agent.cfg
         self.head = agent.head
         self.scorer = self.head.scorer()
         self.device = torch.device(device)
-        self.checkpoint = label if label is not None else checkpoint_label(checkpoint, rules)
+        self.checkpoint = label if label is not None else SHIPPED_PREFIX + path.name if checkpoint is None else str(checkpoint)
         self.trained = ckpt["meta"]
         self.trained_rules = rules_of(ckpt)
         if threads is not None:

@@ -21,12 +21,19 @@ if TYPE_CHECKING:
 CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints"
 #: ``paper``'s default: the GMM head trained under ``paper`` (docs: "The shipped checkpoints").
 SHIPPED_CHECKPOINT = CHECKPOINT_DIR / "learned-dense-paper-authors-cpu.pt"
-#: ``fair``'s default: the node head trained under ``fair`` (docs: "The shipped checkpoints").
-FAIR_CHECKPOINT = CHECKPOINT_DIR / "learned-fair-cpu.pt"
+#: ``fair``'s default: the linear rule ``gsparse evolve`` found under ``fair``, picked on
+#: validation worlds, where it beat the node-head network below (docs: "The shipped checkpoints").
+FAIR_CHECKPOINT = CHECKPOINT_DIR / "learned-fair-es.pt"
+#: The node-head network trained under ``fair`` (its default before the linear rule): the
+#: network a run under ``fair`` takes where it needs one (:func:`network_checkpoint`).
+FAIR_NETWORK = CHECKPOINT_DIR / "learned-fair-cpu.pt"
 #: The default checkpoint of each rule profile. ``clean`` has none of its own (the one trained
 #: under it read the retired v1 actor): it takes ``paper``'s, and its rows are flagged
 #: ``rules_mismatch`` with a warning, as for any checkpoint run under other rules.
 SHIPPED_BY_PROFILE: dict[str, Path] = {"paper": SHIPPED_CHECKPOINT, "clean": SHIPPED_CHECKPOINT, "fair": FAIR_CHECKPOINT}
+#: The shipped network of each profile: what :class:`~graphsparse_cli.agent.pruner.LearnedPruner`
+#: and Gym's ``LearnedPolicy`` load without a checkpoint (they run networks only).
+NETWORK_BY_PROFILE: dict[str, Path] = {"paper": SHIPPED_CHECKPOINT, "clean": SHIPPED_CHECKPOINT, "fair": FAIR_NETWORK}
 SHIPPED_PREFIX = "shipped:"
 SHIPPED_LABEL = SHIPPED_PREFIX + SHIPPED_CHECKPOINT.name
 
@@ -34,6 +41,11 @@ SHIPPED_LABEL = SHIPPED_PREFIX + SHIPPED_CHECKPOINT.name
 def shipped_checkpoint(rules: Rules | None = None) -> Path:
     """The default checkpoint of a run under ``rules`` (None: the ``paper`` profile's)."""
     return SHIPPED_CHECKPOINT if rules is None else SHIPPED_BY_PROFILE[rules.profile()]
+
+
+def network_checkpoint(rules: Rules | None = None) -> Path:
+    """The shipped network of a run under ``rules`` (None: ``paper``'s)."""
+    return SHIPPED_CHECKPOINT if rules is None else NETWORK_BY_PROFILE[rules.profile()]
 
 
 def checkpoint_label(path: Path | str | None, rules: Rules | None = None) -> str:

@@ -173,20 +173,27 @@ class ESRunError(ValueError):
     """A run folder that cannot be started or resumed with these settings (one line)."""
 
 
+def _file(checkpoint: str | None) -> str | None:
+    """A candidate by its file's name: rows record the path, which moves with the folder."""
+    return None if checkpoint is None else Path(checkpoint).name
+
+
 @dataclass
 class _Store:
-    """Coverage of every finished episode of the run, by (config hash, pruner, checkpoint, seed)."""
+    """Coverage of every finished episode of the run, by (config hash, pruner, checkpoint file
+    name, seed): a run folder moved elsewhere resumes without rerunning anything."""
 
     coverage: dict[tuple[str, str, str | None, int], float] = field(default_factory=dict)
 
     def add(self, row: dict) -> None:
-        self.coverage[(row["config_hash"], row["pruner"], row["checkpoint"], int(row["seed"]))] = float(row["coverage_pct"])
+        key = (row["config_hash"], row["pruner"], _file(row["checkpoint"]), int(row["seed"]))
+        self.coverage[key] = float(row["coverage_pct"])
 
     def has(self, unit: Unit) -> bool:
-        return (unit.config.digest(), unit.pruner, unit.checkpoint, unit.seed) in self.coverage
+        return (unit.config.digest(), unit.pruner, _file(unit.checkpoint), unit.seed) in self.coverage
 
     def of(self, config: SimConfig, pruner: str, checkpoint: str | None, seed: int) -> float:
-        return self.coverage[(config.digest(), pruner, checkpoint, seed)]
+        return self.coverage[(config.digest(), pruner, _file(checkpoint), seed)]
 
     @classmethod
     def load(cls, folder: Path) -> "_Store":

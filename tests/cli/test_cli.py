@@ -212,8 +212,8 @@ def test_eval_rows_carry_the_rules(tmp_path, capsys):
 
 @pytest.mark.parametrize(
     "rules, file, trained",
-    [("fair", "learned-fair-cpu.pt", "fair"), ("paper", "learned-dense-paper-authors-cpu.pt", "paper"),
-     ("fair+node_clearance=3", "learned-fair-cpu.pt", "fair")],  # fmt: skip
+    [("fair", "learned-fair-es.pt", "fair"), ("paper", "learned-dense-paper-authors-cpu.pt", "paper"),
+     ("fair+node_clearance=3", "learned-fair-es.pt", "fair")],  # fmt: skip
 )
 def test_the_default_checkpoint_follows_the_run_s_rules(tmp_path, capsys, rules, file, trained):
     """Without --checkpoint, a fair run takes the checkpoint shipped for fair and a paper run
@@ -235,14 +235,16 @@ def test_the_default_checkpoint_follows_the_run_s_rules(tmp_path, capsys, rules,
 def test_paper_and_fair_ship_a_checkpoint_trained_under_them_and_clean_takes_papers():
     from graphsparse_cli.agent.checkpoint import read_checkpoint, rules_of
     from graphsparse_cli.agent.pruner import LearnedPruner
-    from graphsparse_cli.agent.shipped import SHIPPED_CHECKPOINT, shipped_checkpoint
+    from graphsparse_cli.agent.shipped import SHIPPED_CHECKPOINT, network_checkpoint, shipped_checkpoint
     from graphsparse_cli.config import PROFILES
 
     assert shipped_checkpoint(None) == SHIPPED_CHECKPOINT == shipped_checkpoint(PROFILES["paper"])
     for name in ("paper", "fair"):
         assert rules_of(read_checkpoint(shipped_checkpoint(PROFILES[name]))) == PROFILES[name], name
     assert shipped_checkpoint(PROFILES["clean"]) == SHIPPED_CHECKPOINT  # none of its own (the v1 one is retired)
+    # fair's default is a linear rule; the network a run under fair takes where it needs one is the node head's
     assert LearnedPruner(rules=PROFILES["fair"]).checkpoint == "shipped:learned-fair-cpu.pt"
+    assert rules_of(read_checkpoint(network_checkpoint(PROFILES["fair"]))) == PROFILES["fair"]
 
 
 ROOT = next(p for p in Path(__file__).resolve().parents if (p / "pyproject.toml").is_file())

@@ -550,12 +550,12 @@ def test_fig4_takes_the_checkpoint_the_rows_rules_default_to(tmp_path):
 
     rows = []
     for rules in ("fair", "paper"):
-        for ckpt in ("shipped:learned-dense-paper-authors-cpu.pt", "shipped:learned-fair-cpu.pt"):
+        for ckpt in ("shipped:learned-dense-paper-authors-cpu.pt", "shipped:learned-fair-es.pt"):
             row = episode_row("dense", 100, "learned", 0)
             row.update(checkpoint=ckpt, rules=rules)
             rows.append(row)
     episodes = label_checkpoints(pl.from_dicts(rows))
     pruners = episodes["pruner"].unique().to_list()
-    assert speedup_arm(episodes.filter(pl.col("rules") == "fair"), pruners) == "learned@learned-fair-cpu"
+    assert speedup_arm(episodes.filter(pl.col("rules") == "fair"), pruners) == "learned@learned-fair-es"
     assert speedup_arm(episodes.filter(pl.col("rules") == "paper"), pruners) == "learned@learned-dense-paper-authors-cpu"
     assert speedup_arm(episodes, pruners) is None  # two defaults in one dataset: no single arm

@@ -177,3 +177,14 @@ def test_the_report_shows_the_search(whole, tmp_path):
     for v in validations.iter_rows(named=True):
         assert f"| {v['generation']} | {v['gain_moderate12']:+.2f} +- {v['se_moderate12']:.2f} (n=2)" in text
     assert any(str(p).endswith("es_curve.png") for p in outcome.files)
+
+
+def test_a_moved_search_resumes_without_rerunning(whole, tmp_path):
+    import shutil
+
+    moved = tmp_path / "moved"
+    shutil.copytree(whole, moved)
+    parts = sorted((moved / "episodes").glob("episodes-*.parquet"))
+    result = evolve(CFG, moved, InterruptAfter(0), resume=True, progress=False)  # any episode run would interrupt it
+    assert not result.interrupted and result.generations == 3
+    assert sorted((moved / "episodes").glob("episodes-*.parquet")) == parts
