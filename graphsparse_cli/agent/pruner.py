@@ -54,9 +54,10 @@ class LearnedPruner(Pruner):
         rules: Rules | None = None,
     ) -> None:
         """``rules``: with ``checkpoint`` None, the shipped network of these rules is loaded
-        (:func:`~graphsparse_cli.agent.shipped.network_checkpoint`; None: ``paper``'s). ``label``: what rows record as the checkpoint [default: the label
-        of ``checkpoint``]; the Ray executor loads a copy of the driver's file and keeps the
-        driver's label. ``threads``: torch threads for this process (``torch.set_num_threads``,
+        (:func:`~graphsparse_cli.agent.shipped.network_checkpoint`; None: ``paper``'s).
+        ``label``: what rows record as the checkpoint [default: the label of ``checkpoint``];
+        the Ray executor loads a copy of the driver's file and keeps the driver's label.
+        ``threads``: torch threads for this process (``torch.set_num_threads``,
         process-wide), 1 by default: a decision's forward is small, a second thread gains
         little and contends with a busy core, and in a pool every worker is one process on one
         core anyway (docs/findings.md). None leaves the process's setting."""
@@ -68,7 +69,8 @@ class LearnedPruner(Pruner):
         self.head = agent.head
         self.scorer = self.head.scorer()
         self.device = torch.device(device)
-        self.checkpoint = label if label is not None else SHIPPED_PREFIX + path.name if checkpoint is None else str(checkpoint)
+        shown = SHIPPED_PREFIX + path.name if checkpoint is None else str(checkpoint)
+        self.checkpoint = label if label is not None else shown
         self.trained = ckpt["meta"]
         self.trained_rules = rules_of(ckpt)
         if threads is not None:

@@ -101,7 +101,8 @@ def test_report_writes_every_file(dataset, tmp_path):
     out = tmp_path / "report"
     outcome = build_report(dataset, out)
     names = {p.name for p in outcome.files}
-    optional = {rep.ABLATION_MD, rep.DECOMPOSITION_MD, *figure_names(rep.ABLATION_NONE, rep.ABLATION_GAP, rep.DECOMPOSITION_FIG)}
+    optional = {rep.ABLATION_MD, rep.DECOMPOSITION_MD,
+                *figure_names(rep.ABLATION_NONE, rep.ABLATION_GAP, rep.DECOMPOSITION_FIG, rep.ES_CURVE)}  # fmt: skip
     assert names == set(rep.targets_of(plots.FORMATS)) - optional
     assert all(p.is_file() and p.stat().st_size > 0 for p in outcome.files)
     assert outcome.skipped == {} and outcome.speedup_written
@@ -264,7 +265,7 @@ def test_no_learned_rows_means_no_fig4(tmp_path):
     assert "sparse 100: learned" in text and outcome.missing_pruners["dense 1000"] == ("learned",)
     assert "Checkpoints: none" in text
     absent = {rep.ABLATION_MD, rep.DECOMPOSITION_MD}
-    absent |= figure_names(rep.FIG4, rep.ABLATION_NONE, rep.ABLATION_GAP, rep.DECOMPOSITION_FIG)
+    absent |= figure_names(rep.FIG4, rep.ABLATION_NONE, rep.ABLATION_GAP, rep.DECOMPOSITION_FIG, rep.ES_CURVE)
     assert {p.name for p in outcome.files} == set(rep.targets_of(plots.FORMATS)) - absent
 
 

@@ -131,9 +131,9 @@ def test_fair_is_paper_with_the_exact_count():
     ],
 )
 def test_the_shipped_checkpoints_score_as_before(profile, seed, coverage, pruned, end):
-    """Each profile's shipped network (under fair the node head's, no longer its default pruner),
-    under its own rules, gives the rows the release before the action-head interface wrote (eac30ec; the v1 checkpoint this test pinned
-    before was retired with the v1 actor)."""
+    """Each profile's shipped network (under fair the node head's, no longer its default
+    pruner), under its own rules, gives the rows the release before the action-head interface
+    wrote (eac30ec; the v1 checkpoint this test pinned before was retired with the v1 actor)."""
     from graphsparse_cli.agent.pruner import LearnedPruner
 
     pruner = LearnedPruner(rules=PROFILES[profile])
