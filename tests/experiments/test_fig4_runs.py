@@ -11,6 +11,7 @@ from pathlib import Path
 
 import polars as pl
 import pytest
+from executors import InterruptAfter
 
 from graphsparse_cli import __version__
 from graphsparse_cli.cli.app import main
@@ -33,22 +34,6 @@ from graphsparse_cli.experiments.sweep import GRIDS, Cell, Grid, plan, run_sweep
 
 GRID = Grid("tiny", (Cell("dense", 12, 3),), ("none", "random"), seed=40)
 MACHINE = {"host": "bench-1", "cpu_model": "AMD EPYC 7B13", "logical_cores": 16}
-
-
-class InterruptAfter:
-    """A local pool 'killed' (Ctrl-C) after ``n`` finished episodes."""
-
-    kind = "local"
-    worker_count = 1
-
-    def __init__(self, n: int) -> None:
-        self.n = n
-
-    def run(self, units):
-        for k, result in enumerate(LocalPool(1).run(units)):
-            if k == self.n:
-                raise KeyboardInterrupt
-            yield result
 
 
 def rows_of(folder: Path) -> pl.DataFrame:

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import polars as pl
 import pytest
+from executors import InterruptAfter
 
 from graphsparse_cli.experiments.evaluate import LocalPool
 from graphsparse_cli.experiments.pruners import PRUNERS
@@ -16,19 +17,6 @@ from graphsparse_cli.experiments.sweep import Cell, Grid, GridError, load_grid, 
 
 GRID = Grid("tiny", (Cell("sparse", 8, 3), Cell("dense", 12, 2)), ("none", "random"), seed=40)
 VOLATILE = ["run_id", "timestamp", *TIMING_COLUMNS]
-
-
-class InterruptAfter:
-    """An executor that is 'killed' (Ctrl-C) after ``n`` finished episodes."""
-
-    def __init__(self, n: int) -> None:
-        self.n = n
-
-    def run(self, units):
-        for k, result in enumerate(LocalPool(1).run(units)):
-            if k == self.n:
-                raise KeyboardInterrupt
-            yield result
 
 
 def _rows(folder: Path) -> pl.DataFrame:

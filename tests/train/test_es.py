@@ -13,10 +13,11 @@ import pytest
 
 pytest.importorskip("cma")
 
+from executors import InterruptAfter
+
 from graphsparse_cli.agent.checkpoint import CheckpointError, load_agent  # noqa: E402
 from graphsparse_cli.agent.pruner import load_pruner  # noqa: E402
 from graphsparse_cli.cli.app import main  # noqa: E402
-from graphsparse_cli.experiments.evaluate import LocalPool  # noqa: E402
 from graphsparse_cli.prune.linear import TIPSDEST, LinearPruner  # noqa: E402
 from graphsparse_cli.train.es import (  # noqa: E402
     BEST,
@@ -37,21 +38,6 @@ SEARCH = ["generation", "candidates", "fitness", "sigma", "mean"]
 
 def _log(run_dir: Path) -> pl.DataFrame:
     return pl.read_parquet(run_dir / LOG).select(SEARCH)
-
-
-class InterruptAfter:
-    """The local pool, with Ctrl-C once ``n`` episodes have finished, counted over its runs (a
-    kill mid-generation)."""
-
-    def __init__(self, n: int) -> None:
-        self.left = n
-
-    def run(self, units):
-        for result in LocalPool(1).run(units):
-            if self.left == 0:
-                raise KeyboardInterrupt
-            self.left -= 1
-            yield result
 
 
 @pytest.fixture(scope="module")
