@@ -134,9 +134,14 @@ def load_weights(agent: Agent, ckpt: dict, path: Path) -> None:
 def load_agent(path: Path, device: str | torch.device = "cpu") -> tuple[Agent, dict]:
     """(agent in eval mode, checkpoint dict) from any checkpoint kind."""
     ckpt = read_checkpoint(path, device)
+    return agent_from(ckpt, path, device), ckpt
+
+
+def agent_from(ckpt: dict, path: Path, device: str | torch.device = "cpu") -> Agent:
+    """The agent, in eval mode, of a checkpoint already read by :func:`read_checkpoint` from ``path``."""
     if ckpt.get("kind") == RULE:
         raise CheckpointError(f"checkpoint {path} holds a linear rule of gsparse evolve, not a network")
     agent = Agent(agent_config_of(ckpt)).to(device)
     load_weights(agent, ckpt, path)
     agent.eval()
-    return agent, ckpt
+    return agent

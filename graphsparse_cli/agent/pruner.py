@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from graphsparse_cli.agent.checkpoint import RULE, load_agent, read_checkpoint, rule_weights, rules_of
+from graphsparse_cli.agent.checkpoint import RULE, agent_from, load_agent, read_checkpoint, rule_weights, rules_of
 from graphsparse_cli.agent.config import STATE
 from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
 from graphsparse_cli.agent.heads.base import GREEDY
@@ -37,7 +37,7 @@ def load_pruner(checkpoint: str | Path | None = None, rules: Rules | None = None
     path = checkpoint_path(checkpoint, rules)
     ckpt = read_checkpoint(path)
     if ckpt.get("kind") != RULE:
-        return LearnedPruner(path, label=label if label is not None else checkpoint_label(checkpoint, rules))
+        return LearnedPruner(path, label=label if label is not None else checkpoint_label(checkpoint, rules), ckpt=ckpt)
     shown = label if label is not None else checkpoint_label(checkpoint, rules)
     return LinearPruner(rule_weights(ckpt), LearnedPruner.name, shown, rules_of(ckpt))
 
@@ -52,6 +52,7 @@ class LearnedPruner(Pruner):
         label: str | None = None,
         threads: int | None = 1,
         rules: Rules | None = None,
+        ckpt: dict | None = None,
     ) -> None:
         """``rules``: with ``checkpoint`` None, the shipped network of these rules is loaded
         (:func:`~graphsparse_cli.agent.shipped.network_checkpoint`; None: ``paper``'s).
@@ -60,9 +61,13 @@ class LearnedPruner(Pruner):
         ``threads``: torch threads for this process (``torch.set_num_threads``,
         process-wide), 1 by default: a decision's forward is small, a second thread gains
         little and contends with a busy core, and in a pool every worker is one process on one
-        core anyway (docs/findings.md). None leaves the process's setting."""
+        core anyway (docs/findings.md). None leaves the process's setting. ``ckpt``: the
+        checkpoint at ``checkpoint`` already read (:func:`load_pruner` reads it once)."""
         path = network_checkpoint(rules) if checkpoint is None else checkpoint_path(checkpoint)
-        agent, ckpt = load_agent(path, device)
+        if ckpt is None:
+            agent, ckpt = load_agent(path, device)
+        else:
+            agent = agent_from(ckpt, path, device)
         agent.trace_encoder()  # every decision is one state without autograd
         self.agent = agent
         self.cfg = agent.cfg
