@@ -259,9 +259,12 @@ def select_prune(
     ties = np.zeros(len(node_ids), dtype=np.int64) if tie_key is None else np.asarray(tie_key)
     if ties.shape != (len(node_ids),):
         raise ValueError(f"tie key has shape {ties.shape} for {len(node_ids)} nodes")
-    order = np.lexsort((node_ids, ties, scores, patch))  # by patch, then score, then tie key, then age
+    # Only the nodes of patches with a share are ranked: by patch, then score, tie key, age.
+    node_ids = np.asarray(node_ids)
+    ranked = np.flatnonzero(shares[patch] > 0)
+    order = ranked[np.lexsort((node_ids[ranked], ties[ranked], scores[ranked], patch[ranked]))]
     sorted_patch = patch[order]
     first = np.searchsorted(sorted_patch, sorted_patch, side="left")
     rank = np.arange(len(order)) - first
     chosen = order[rank < shares[sorted_patch]]
-    return np.sort(np.asarray(node_ids)[chosen])
+    return np.sort(node_ids[chosen])

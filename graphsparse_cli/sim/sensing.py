@@ -42,6 +42,10 @@ from graphsparse_cli.sim.knownmap import (
 )
 
 
+#: Half-width (rad) of the band along the cone's edge where the authors' cone test runs atan2.
+CONE_BAND = 1e-6
+
+
 @njit(cache=True, inline="always")
 def _spread(flags, x, y, disk, bit):
     h, w = flags.shape
@@ -206,6 +210,17 @@ def _cast_authors(
         lo += two_pi
         hi += two_pi
     first_hit = touch.shape[0] == 0
+    # Under the touch rule a sensing cast (no FOV output) can change nothing at a cone pixel
+    # already observed free or an obstacle: its line marks no obstacle (only first_hit does), and
+    # the pixel itself is not marked again. Such pixels skip the angle test and the line walk.
+    settled = np.uint8(FREE_SEEN | OBSTACLE) if mark and not write_fov and not first_hit else np.uint8(0)
+    # The cone test is atan2's; a dot product decides first wherever it is sure, 1e-6 rad away
+    # from the cone's edge (float error is ~1e-15 there), so atan2 only runs along the edge.
+    c = math.cos(heading)
+    s = math.sin(heading)
+    banded = CONE_BAND < half_angle < math.pi - CONE_BAND
+    cos_out = math.cos(half_angle + CONE_BAND)
+    cos_in = math.cos(half_angle - CONE_BAND)
     cells = np.empty((2 * radius + 2, 2), dtype=np.int32)
     r2 = radius * radius
     x_lo = max(ox - radius, 0)
@@ -217,13 +232,24 @@ def _cast_authors(
                 continue
             ddx = tx - x
             ddy = ty - y
-            if ddx * ddx + ddy * ddy > r2:
+            d2 = ddx * ddx + ddy * ddy
+            if d2 > r2:
                 continue
-            angle = math.atan2(ddy, ddx)
-            if ddy < 0.0 or hi > two_pi:
-                angle += two_pi
-            if not lo <= angle <= hi:
+            if flags[ty, tx] & settled:
                 continue
+            inside = False
+            if banded:
+                dot = ddx * c + ddy * s
+                dd = math.sqrt(d2)
+                if dot < cos_out * dd:
+                    continue
+                inside = dot > cos_in * dd
+            if not inside:
+                angle = math.atan2(ddy, ddx)
+                if ddy < 0.0 or hi > two_pi:
+                    angle += two_pi
+                if not lo <= angle <= hi:
+                    continue
             n = authors_line(ox, oy, tx, ty, cells)
             blocked = False
             from_q = cells[0, 0] != ox or cells[0, 1] != oy  # the line runs toward the robot

@@ -12,6 +12,7 @@ from graphsparse_cli.prune.base import (
     Pruner,
     PruneView,
     RandomPruner,
+    floor_shares,
     patch_of,
     patch_shares,
     prune_budget,
@@ -74,6 +75,31 @@ def test_select_prune_takes_each_patch_share_of_lowest_scores():
         kept = [i for i in members if ids[i] not in chosen_set]
         if gone and kept:  # every pruned node scores no higher than every kept one in its patch
             assert max(scores[gone]) <= min(scores[kept])
+
+
+@pytest.mark.parametrize("count", ["floor", "largest_remainder"])
+def test_select_prune_equals_a_per_patch_sort(count):
+    """Against a plain per-patch sort by (score, tie key, id), with many equal scores and
+    patches of every size, so that under ``floor`` most patches have no share."""
+    rng = np.random.default_rng(11)
+    for trial in range(30):
+        n = int(rng.integers(50, 3000))
+        ids = np.sort(rng.choice(20 * n, n, replace=False))
+        xy = rng.uniform(0, 249, (n, 2)) ** rng.uniform(0.5, 1.5) % 249
+        scores = rng.integers(0, 4, n).astype(float)
+        ties = rng.random(n)
+        growth = int(rng.integers(1, n))
+        budget = int(0.96 * growth)
+        chosen = select_prune(ids, xy, scores, budget, 25, 250, count=count, growth=growth, alive=n + 2,
+                              prune_frac=0.96, tie_key=ties)  # fmt: skip
+        patch = patch_of(xy, 25, 10)
+        counts = np.bincount(patch, minlength=100)
+        shares = floor_shares(counts, growth, n + 2, 0.96) if count == "floor" else patch_shares(counts, budget)
+        expected = []
+        for p in range(100):
+            members = sorted(np.flatnonzero(patch == p), key=lambda i: (scores[i], ties[i], ids[i]))
+            expected += [ids[i] for i in members[: shares[p]]]
+        assert chosen.tolist() == sorted(expected), trial
 
 
 def test_select_prune_rejects_bad_scores():
