@@ -217,6 +217,13 @@ def _coerce_rule(key: str, current: object, value: object) -> object:
     return str(text)
 
 
+#: World seeds: training worlds are drawn in [TRAIN_SEED_BASE, TRAIN_SEED_END), validation
+#: worlds are VALIDATION_SEED_BASE + i; both far above the seeds eval and sweep use (0 .. n - 1).
+TRAIN_SEED_BASE = 1 << 40
+TRAIN_SEED_END = 1 << 62
+VALIDATION_SEED_BASE = 1 << 36
+
+
 #: The rule profiles (docs/rules.md §0): ``paper`` (the default: the authors' later revision, as
 #: Table I was made), ``clean`` (= v1 behaviour) and ``fair`` (``paper`` with every pruner
 #: deleting exactly the budget: a difference between pruners is a difference of choice).

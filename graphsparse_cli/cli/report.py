@@ -41,6 +41,11 @@ def report_command(
         typer.Option(help="The --run-dir of a gsparse evolve search: adds its learning curve and validations.",
                      show_default=False),
     ] = None,
+    validated: Annotated[
+        Optional[list[Path]],
+        typer.Option(help="With --evolve: a dataset of gsparse eval of learned checkpoints on the search's validation "
+                     "worlds (--seed 68719476736), shown beside its validations (repeatable).", show_default=False),
+    ] = None,
     format: Annotated[
         str,
         typer.Option("--format", help=f"Figure formats, a comma list of {', '.join(FORMATS)} (PNG: report, PDF: papers)."),
@@ -52,7 +57,10 @@ def report_command(
     except ValueError as err:
         raise usage_error(str(err)) from None
     try:
-        outcome = build_report(results, out, ablation, decomposition, formats, speedup_dir=speedup, evolve_dir=evolve)
+        outcome = build_report(
+            results, out, ablation, decomposition, formats, speedup_dir=speedup, evolve_dir=evolve,
+            validated_dirs=tuple(validated or ()),
+        )  # fmt: skip
     except ResultsError as err:
         raise usage_error(str(err)) from None
     except FileExistsError as err:

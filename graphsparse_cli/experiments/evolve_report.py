@@ -1,7 +1,9 @@
 """What a search of ``gsparse evolve`` found, for its run folder and for ``gsparse report
 --evolve``: the learning curve (gain over ``tipsdest`` per generation) and the table of its
-validations. It reads only the search's files (:data:`LOG`, :data:`VALIDATION`,
-:data:`CONFIG`), so the report needs neither ``cma`` nor the search's code.
+validations, and beside them other checkpoints scored on the same validation worlds
+(``gsparse report --validated``: rows of ``gsparse eval``, paired with the search's own
+``tipsdest`` episodes there). It reads only the search's files (:data:`LOG`, :data:`VALIDATION`,
+:data:`CONFIG`, its episode store), so the report needs neither ``cma`` nor the search's code.
 """
 
 from __future__ import annotations
@@ -13,11 +15,15 @@ import numpy as np
 import polars as pl
 from matplotlib.figure import Figure
 
+from graphsparse_cli.config import VALIDATION_SEED_BASE
 from graphsparse_cli.experiments import plots
+from graphsparse_cli.experiments.dataset import EPISODE_REQUIRED, read_kind
 from graphsparse_cli.experiments.results import ResultsError
 from graphsparse_cli.experiments.summary import md_table
 
-CONFIG, LOG, VALIDATION = "es_config.json", "es_log.parquet", "es_validation.parquet"
+CONFIG, LOG, VALIDATION, EPISODES = "es_config.json", "es_log.parquet", "es_validation.parquet", "episodes"
+#: The pruner every gain is paired against.
+TEACHER = "tipsdest"
 #: The report's figure of a search.
 ES_CURVE = "es_curve"
 
@@ -56,8 +62,45 @@ def read_search(run_dir: Path) -> tuple[dict, list[dict], list[dict]]:
     return config, log, validations
 
 
-def search_section(run_dir: Path, config: dict, log: list[dict], validations: list[dict], embed: str | None) -> list[str]:
-    """report.md's section of a search: what it ran, the curve, every validation of its mean."""
+def validated_rows(run_dir: Path, config: dict, folders: list[Path]) -> list[list[str]]:
+    """One table row per checkpoint of the ``learned`` rows in ``folders`` (datasets of ``gsparse
+    eval`` under the search's rules): its paired gain over tipsdest +- 1 SE (n) per cell, paired by
+    world with the search's tipsdest episodes on the validation worlds. Rows on other worlds, of
+    other pruners or rules are left out; :class:`ResultsError` if a folder has none to pair."""
+    teacher = (
+        read_kind(Path(run_dir) / EPISODES, "episodes", EPISODE_REQUIRED)
+        .filter((pl.col("pruner") == TEACHER) & (pl.col("seed") >= VALIDATION_SEED_BASE))
+        .unique(subset=["density", "max_moves", "seed"], keep="first")
+        .select("density", "max_moves", "seed", pl.col("coverage_pct").alias("teacher_pct"))
+    )
+    rows = []
+    for folder in folders:
+        paired = (
+            read_kind(Path(folder), "episodes", EPISODE_REQUIRED)
+            .filter((pl.col("pruner") == "learned") & (pl.col("rules") == config["rules"]))
+            .unique(subset=["checkpoint", "density", "max_moves", "seed"], keep="first")
+            .join(teacher, on=["density", "max_moves", "seed"])
+            .with_columns((pl.col("coverage_pct") - pl.col("teacher_pct")).alias("gain"))
+        )
+        if paired.height == 0:
+            raise ResultsError(f"{folder} holds no learned rows (rules {config['rules']}) on the validation worlds "
+                               f"of {run_dir}; score a checkpoint with gsparse eval --seed {VALIDATION_SEED_BASE}")  # fmt: skip
+        for checkpoint in sorted(paired["checkpoint"].unique().to_list()):
+            cells = []
+            for c in config["cells"]:
+                g = paired.filter((pl.col("checkpoint") == checkpoint) & (pl.col("density") == c["density"])
+                                  & (pl.col("max_moves") == c["moves"]))["gain"]  # fmt: skip
+                cells.append(f"{g.mean():+.2f} +- {g.std() / np.sqrt(g.len()):.2f} (n={g.len()})" if g.len() > 1 else "-")
+            rows.append([f"`{checkpoint}`", *cells])
+    return rows
+
+
+def search_section(
+    run_dir: Path, config: dict, log: list[dict], validations: list[dict], embed: str | None,
+    validated: list[list[str]] | None = None,
+) -> list[str]:  # fmt: skip
+    """report.md's section of a search: what it ran, the curve, every validation of its mean, and
+    the ``validated`` rows of other checkpoints (:func:`validated_rows`)."""
     cells = cell_names(config)
     worlds = ", ".join(f"{words} on {c['worlds']}" for (_, words), c in zip(cells, config["cells"]))
     lines = ["## Learning beyond tipsdest: CMA-ES over the linear rule", "",
@@ -70,7 +113,13 @@ def search_section(run_dir: Path, config: dict, log: list[dict], validations: li
     rows = [[str(v["generation"]), *(f"{v[f'gain_{k}']:+.2f} +- {v[f'se_{k}']:.2f} (n={v[f'n_{k}']})" for k, _ in cells),
              f"{v['fitness']:+.2f}"] for v in validations]  # fmt: skip
     if not rows:
-        return lines + ["No validation yet."]
-    best = max(validations, key=lambda v: (v["fitness"], -v["generation"]))
-    return lines + [md_table(["generation", *(w for _, w in cells), "fitness (smaller z)"], rows), "",
-                    f"Picked on validation (best.pt): generation {best['generation']}."]  # fmt: skip
+        lines += ["No validation yet."]
+    else:
+        best = max(validations, key=lambda v: (v["fitness"], -v["generation"]))
+        lines += [md_table(["generation", *(w for _, w in cells), "fitness (smaller z)"], rows), "",
+                  f"Picked on validation (best.pt): generation {best['generation']}."]  # fmt: skip
+    if validated:
+        lines += ["", "Other checkpoints on the same validation worlds, paired with the search's tipsdest episodes "
+                  "there (gain over tipsdest +- 1 SE in pp, n worlds):", "",
+                  md_table(["checkpoint", *(w for _, w in cells)], validated)]  # fmt: skip
+    return lines

@@ -54,7 +54,7 @@ from graphsparse_cli.experiments.dataset import (
     read_kind,
 )
 from graphsparse_cli.experiments.decomposition import decomposition_figure, decomposition_frame, decomposition_markdown
-from graphsparse_cli.experiments.evolve_report import ES_CURVE, curve_figure, read_search, search_section
+from graphsparse_cli.experiments.evolve_report import ES_CURVE, curve_figure, read_search, search_section, validated_rows
 from graphsparse_cli.experiments.graph_size import graph_size_curves, graph_size_figure, graph_size_reduction, graph_size_section
 from graphsparse_cli.experiments.pairs import pairs_frame, pairs_section
 from graphsparse_cli.experiments.results import ResultsError, prepare_output_dir, read_run_infos, write_bytes_new
@@ -317,6 +317,7 @@ def build_report(
     formats: tuple[str, ...] = plots.FORMATS,
     speedup_dir: Path | None = None,
     evolve_dir: Path | None = None,
+    validated_dirs: tuple[Path, ...] = (),
 ) -> ReportOutcome:
     """Read the dataset in ``results_dir`` and write the report files into ``out_dir``.
 
@@ -343,6 +344,9 @@ def build_report(
     evolve_dir : Path, optional
         The ``--run-dir`` of a ``gsparse evolve`` search: adds its learning curve and the table
         of its validations (:mod:`graphsparse_cli.experiments.evolve_report`).
+    validated_dirs : tuple of Path
+        With ``evolve_dir``: datasets of ``gsparse eval`` of other learned checkpoints on the
+        search's validation worlds, shown in its section paired with its tipsdest episodes there.
 
     Raises
     ------
@@ -401,8 +405,11 @@ def build_report(
         drawn[ABLATION_NONE] = ablation_figure(frame, "none_pp", "Rule ablation: unpruned (none) coverage shift")
         drawn[ABLATION_GAP] = ablation_figure(frame, "gap_pp", "Rule ablation: shift of the random - none gap")
     search = None
+    if validated_dirs and evolve_dir is None:
+        raise ResultsError("--validated compares checkpoints on the validation worlds of a search: give its --evolve too")
     if evolve_dir is not None:
         search = read_search(Path(evolve_dir))
+        validated = validated_rows(Path(evolve_dir), search[0], list(validated_dirs))
         drawn[ES_CURVE] = curve_figure(*search[1:], search[0])
     if decomposition_dir is not None:
         patch_rows, _ = drop_repeats(read_kind(Path(decomposition_dir), "episodes", EPISODE_REQUIRED))
@@ -431,7 +438,7 @@ def build_report(
                            f"rows of `{decomposition_dir}`: see `{DECOMPOSITION_MD}`, "
                            + ", ".join(f"`{n}`" for n in figure_files(DECOMPOSITION_FIG, formats)) + "."]  # fmt: skip
     if search is not None:
-        extra_sections += ["", *search_section(Path(evolve_dir), search[0], search[1], search[2], embed(ES_CURVE))]
+        extra_sections += ["", *search_section(Path(evolve_dir), *search, embed(ES_CURVE), validated)]
     if ablation_dir is not None:
         names = ", ".join(f"`{n}`" for s in (ABLATION_NONE, ABLATION_GAP) for n in figure_files(s, formats))
         extra_sections += ["", "## Rule ablation", "", f"From `{ablation_dir}`: see `{ABLATION_MD}`, {names}."]

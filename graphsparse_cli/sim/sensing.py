@@ -41,7 +41,6 @@ from graphsparse_cli.sim.knownmap import (
     KnownMap,
 )
 
-
 #: Half-width (rad) of the band along the cone's edge where the authors' cone test runs atan2.
 CONE_BAND = 1e-6
 

@@ -219,11 +219,6 @@ class RunConfig:
 BEFORE_PPO: dict[str, object] = {"lr_end_frac": 0.0, "critic_only_updates": 0, "reward_norm": "none", "node_ratio": "joint"}
 BEFORE_RUN: dict[str, object] = {"reward_constant": 0.0}
 
-#: World seeds: training worlds are drawn in [TRAIN_SEED_BASE, TRAIN_SEED_END), validation
-#: worlds are VALIDATION_SEED_BASE + i; both far above the seeds eval and sweep use (0 .. n - 1).
-TRAIN_SEED_BASE = 1 << 40
-TRAIN_SEED_END = 1 << 62
-VALIDATION_SEED_BASE = 1 << 36
 
 
 @dataclass(frozen=True)

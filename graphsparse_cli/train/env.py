@@ -45,11 +45,10 @@ import numpy as np
 
 from graphsparse_cli.agent.config import STATE, AgentConfig
 from graphsparse_cli.agent.heads import make_head
-from graphsparse_cli.config import SimConfig
+from graphsparse_cli.config import TRAIN_SEED_BASE, TRAIN_SEED_END, SimConfig
 from graphsparse_cli.episode import END_TIME, Episode
 from graphsparse_cli.experiments.pruners import make_pruner
 from graphsparse_cli.prune.base import Pruner
-from graphsparse_cli.train.config import TRAIN_SEED_BASE, TRAIN_SEED_END
 from graphsparse_cli.train.reward import Reward, TrainingReward
 from graphsparse_cli.workers import single_threaded_children
 

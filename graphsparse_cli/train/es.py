@@ -51,12 +51,19 @@ from typing import Callable
 import numpy as np
 import polars as pl
 
-from graphsparse_cli.config import PROFILES, Rules, SimConfig, make_sim_config
+from graphsparse_cli.config import (
+    PROFILES,
+    TRAIN_SEED_BASE,
+    TRAIN_SEED_END,
+    VALIDATION_SEED_BASE,
+    Rules,
+    SimConfig,
+    make_sim_config,
+)
 from graphsparse_cli.experiments.evaluate import Executor, LocalPool, Unit, run_units
 from graphsparse_cli.experiments.evolve_report import CONFIG, LOG, VALIDATION, curve_figure
 from graphsparse_cli.experiments.results import new_run_id
 from graphsparse_cli.prune.linear import MAX_WEIGHT, TIPSDEST
-from graphsparse_cli.train.config import TRAIN_SEED_BASE, TRAIN_SEED_END, VALIDATION_SEED_BASE
 
 EPISODES, CANDIDATES, BEST, MEAN, CURVE = "episodes", "candidates", "best.pt", "mean.pt", "learning_curve.png"
 #: The reference the fitness is paired against.

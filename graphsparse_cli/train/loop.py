@@ -87,9 +87,9 @@ from graphsparse_cli.agent.checkpoint import (
 )
 from graphsparse_cli.agent.gtrxl import empty_memory
 from graphsparse_cli.agent.policy import Agent
-from graphsparse_cli.config import SimConfig, make_sim_config
+from graphsparse_cli.config import VALIDATION_SEED_BASE, SimConfig, make_sim_config
 from graphsparse_cli.train.buffer import RolloutBuffer
-from graphsparse_cli.train.config import VALIDATION_SEED_BASE, TrainConfig
+from graphsparse_cli.train.config import TrainConfig
 from graphsparse_cli.train.env import VecEnv
 from graphsparse_cli.train.gae import episode_advantages
 from graphsparse_cli.train.imitation import teacher_keys

@@ -17,9 +17,9 @@ import torch
 from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
 from graphsparse_cli.agent.heads.base import GREEDY, SAMPLE, RolloutStore, Teacher
 from graphsparse_cli.agent.policy import Agent
-from graphsparse_cli.config import SimConfig
+from graphsparse_cli.config import TRAIN_SEED_BASE, TRAIN_SEED_END, SimConfig
 from graphsparse_cli.train.buffer import RolloutBuffer
-from graphsparse_cli.train.config import TRAIN_SEED_BASE, TRAIN_SEED_END, TrainConfig
+from graphsparse_cli.train.config import TrainConfig
 from graphsparse_cli.train.env import PruneEnv, VecEnv
 from graphsparse_cli.train.gae import compute_gae
 from graphsparse_cli.train.ppo import fit_value

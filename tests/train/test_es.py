@@ -165,6 +165,38 @@ def test_the_report_shows_the_search(whole, tmp_path):
     assert any(str(p).endswith("es_curve.png") for p in outcome.files)
 
 
+def _ok(args: list[str]) -> None:
+    with pytest.raises(SystemExit) as stop:
+        main(args)
+    assert stop.value.code == 0
+
+
+def test_the_report_pairs_other_checkpoints_on_the_validation_worlds(whole, tmp_path):
+    """best.pt scored by gsparse eval on the validation worlds, through --validated, gains what
+    the search's own validation of that generation gained."""
+    rows = tmp_path / "rows"
+    for cell in CFG.cells:
+        _ok(["eval", "--rules", CFG.rules, "--pruner", "learned", "--checkpoint", str(whole / BEST), "--density",
+             cell.density, "--moves", str(cell.moves), "--episodes", str(cell.validation), "--seed", str(1 << 36),
+             "--workers", "1", "--out", str(rows), "--no-progress"])  # fmt: skip
+    _ok(["report", "--results", str(whole / "episodes"), "--out", str(tmp_path / "report"), "--evolve", str(whole),
+         "--validated", str(rows), "--format", "png"])  # fmt: skip
+    text = (tmp_path / "report" / "report.md").read_text()
+    validations = pl.read_parquet(whole / "es_validation.parquet").to_dicts()
+    best = max(validations, key=lambda v: (v["fitness"], -v["generation"]))
+    row = next(line for line in text.splitlines() if line.startswith(f"| `{whole / BEST}`"))
+    for key in ("moderate12", "dense25"):
+        assert f"{best[f'gain_{key}']:+.2f} +- {best[f'se_{key}']:.2f} (n=2)" in row
+
+
+def test_validated_rows_need_a_search(whole, tmp_path, capsys):
+    with pytest.raises(SystemExit) as stop:
+        main(["report", "--results", str(whole / "episodes"), "--out", str(tmp_path / "report"),
+              "--validated", str(whole / "episodes")])  # fmt: skip
+    assert stop.value.code == 2 and "give its --evolve too" in capsys.readouterr().err
+    assert not (tmp_path / "report").exists()
+
+
 def test_a_moved_search_resumes_without_rerunning(whole, tmp_path):
     import shutil
 
