@@ -56,6 +56,7 @@ FIGURES: dict[str, str] = {
     **{f"fair/{s}.png": f"results/report-fair/{s}.png" for s in REPORT_FIGURES},
     **{f"train/{run}.png": f"results/train/{run}/learning_curve.png" for run in TRAIN_RUNS},
     "evolve/fair-s1.png": "results/evolve/fair-s1/learning_curve.png",
+    "ppo-mended/learning_curve.png": "results/ppo-mended/train/learning_curve.png",
 }
 
 MARKER = re.compile(r'^<!-- section: (?P<path>\S+) "(?P<heading>#+ [^"]+)"(?: table(?P<nth> \d+)?(?P<table>))? -->$')

@@ -9,6 +9,7 @@ validations, and beside them other checkpoints scored on the same validation wor
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -62,36 +63,49 @@ def read_search(run_dir: Path) -> tuple[dict, list[dict], list[dict]]:
     return config, log, validations
 
 
+def _natural(text: str) -> list:
+    """Sort key that orders the numbers in a name by value: update20 before update100."""
+    return [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", text)]
+
+
 def validated_rows(run_dir: Path, config: dict, folders: list[Path]) -> list[list[str]]:
     """One table row per checkpoint of the ``learned`` rows in ``folders`` (datasets of ``gsparse
     eval`` under the search's rules): its paired gain over tipsdest +- 1 SE (n) per cell, paired by
     world with the search's tipsdest episodes on the validation worlds. Rows on other worlds, of
     other pruners or rules are left out; :class:`ResultsError` if a folder has none to pair."""
+    if not folders:
+        return []
     teacher = (
         read_kind(Path(run_dir) / EPISODES, "episodes", EPISODE_REQUIRED)
         .filter((pl.col("pruner") == TEACHER) & (pl.col("seed") >= VALIDATION_SEED_BASE))
         .unique(subset=["density", "max_moves", "seed"], keep="first")
         .select("density", "max_moves", "seed", pl.col("coverage_pct").alias("teacher_pct"))
     )
-    rows = []
+    parts = []
     for folder in folders:
         paired = (
             read_kind(Path(folder), "episodes", EPISODE_REQUIRED)
             .filter((pl.col("pruner") == "learned") & (pl.col("rules") == config["rules"]))
-            .unique(subset=["checkpoint", "density", "max_moves", "seed"], keep="first")
+            .select("checkpoint", "density", "max_moves", "seed", "coverage_pct")
             .join(teacher, on=["density", "max_moves", "seed"])
-            .with_columns((pl.col("coverage_pct") - pl.col("teacher_pct")).alias("gain"))
         )
         if paired.height == 0:
             raise ResultsError(f"{folder} holds no learned rows (rules {config['rules']}) on the validation worlds "
                                f"of {run_dir}; score a checkpoint with gsparse eval --seed {VALIDATION_SEED_BASE}")  # fmt: skip
-        for checkpoint in sorted(paired["checkpoint"].unique().to_list()):
-            cells = []
-            for c in config["cells"]:
-                g = paired.filter((pl.col("checkpoint") == checkpoint) & (pl.col("density") == c["density"])
-                                  & (pl.col("max_moves") == c["moves"]))["gain"]  # fmt: skip
-                cells.append(f"{g.mean():+.2f} +- {g.std() / np.sqrt(g.len()):.2f} (n={g.len()})" if g.len() > 1 else "-")
-            rows.append([f"`{checkpoint}`", *cells])
+        parts.append(paired)
+    paired = (
+        pl.concat(parts)
+        .unique(subset=["checkpoint", "density", "max_moves", "seed"], keep="first", maintain_order=True)
+        .with_columns((pl.col("coverage_pct") - pl.col("teacher_pct")).alias("gain"))
+    )
+    rows = []
+    for checkpoint in sorted(paired["checkpoint"].unique().to_list(), key=_natural):
+        cells = []
+        for c in config["cells"]:
+            g = paired.filter((pl.col("checkpoint") == checkpoint) & (pl.col("density") == c["density"])
+                              & (pl.col("max_moves") == c["moves"]))["gain"]  # fmt: skip
+            cells.append(f"{g.mean():+.2f} +- {g.std() / np.sqrt(g.len()):.2f} (n={g.len()})" if g.len() > 1 else "-")
+        rows.append([f"`{checkpoint}`", *cells])
     return rows
 
 
