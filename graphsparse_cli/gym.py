@@ -155,13 +155,13 @@ class LearnedPolicy:
         from graphsparse_cli.agent.checkpoint import load_agent
         from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
         from graphsparse_cli.agent.heads.base import GREEDY, SAMPLE
-        from graphsparse_cli.agent.shipped import checkpoint_path, network_checkpoint
+        from graphsparse_cli.agent.shipped import network_path
 
         self._torch, self._empty_memory, self._roll_memory = torch, empty_memory, roll_memory
         self._how = {True: GREEDY, False: SAMPLE}
         if rules not in PROFILES:
             raise ValueError(f"rules takes a profile name: {', '.join(PROFILES)}; got {rules!r}")
-        self.agent, _ = load_agent(network_checkpoint(PROFILES[rules]) if checkpoint is None else checkpoint_path(checkpoint))
+        self.agent, _ = load_agent(network_path(checkpoint, PROFILES[rules]))
         self.cfg = self.agent.cfg
 
     @property

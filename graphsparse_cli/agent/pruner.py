@@ -23,7 +23,7 @@ from graphsparse_cli.agent.checkpoint import RULE, agent_from, load_agent, read_
 from graphsparse_cli.agent.config import STATE
 from graphsparse_cli.agent.gtrxl import empty_memory, roll_memory
 from graphsparse_cli.agent.heads.base import GREEDY
-from graphsparse_cli.agent.shipped import SHIPPED_PREFIX, checkpoint_label, checkpoint_path, network_checkpoint
+from graphsparse_cli.agent.shipped import SHIPPED_PREFIX, checkpoint_label, checkpoint_path, network_path
 from graphsparse_cli.config import Rules
 from graphsparse_cli.prune.base import Pruner, PruneView
 from graphsparse_cli.prune.linear import LinearPruner
@@ -63,7 +63,7 @@ class LearnedPruner(Pruner):
         little and contends with a busy core, and in a pool every worker is one process on one
         core anyway (docs/findings.md). None leaves the process's setting. ``ckpt``: the
         checkpoint at ``checkpoint`` already read (:func:`load_pruner` reads it once)."""
-        path = network_checkpoint(rules) if checkpoint is None else checkpoint_path(checkpoint)
+        path = network_path(checkpoint, rules)
         if ckpt is None:
             agent, ckpt = load_agent(path, device)
         else:

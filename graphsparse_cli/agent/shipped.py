@@ -48,6 +48,11 @@ def network_checkpoint(rules: Rules | None = None) -> Path:
     return SHIPPED_CHECKPOINT if rules is None else NETWORK_BY_PROFILE[rules.profile()]
 
 
+def network_path(checkpoint: Path | str | None, rules: Rules | None = None) -> Path:
+    """The network file a ``--checkpoint`` value names (None: :func:`network_checkpoint` of ``rules``)."""
+    return network_checkpoint(rules) if checkpoint is None else checkpoint_path(checkpoint)
+
+
 def checkpoint_label(path: Path | str | None, rules: Rules | None = None) -> str:
     """The label rows record for a ``--checkpoint`` value (None = the default of ``rules``)."""
     return SHIPPED_PREFIX + shipped_checkpoint(rules).name if path is None else str(path)

@@ -23,8 +23,8 @@ from graphsparse_cli.experiments.results import ResultsError
 from graphsparse_cli.experiments.summary import md_table
 
 CONFIG, LOG, VALIDATION, EPISODES = "es_config.json", "es_log.parquet", "es_validation.parquet", "episodes"
-#: The pruner every gain is paired against.
-TEACHER = "tipsdest"
+#: The pruner every gain is paired against (the search's reference).
+REFERENCE = "tipsdest"
 #: The report's figure of a search.
 ES_CURVE = "es_curve"
 
@@ -77,7 +77,7 @@ def validated_rows(run_dir: Path, config: dict, folders: list[Path]) -> list[lis
         return []
     teacher = (
         read_kind(Path(run_dir) / EPISODES, "episodes", EPISODE_REQUIRED)
-        .filter((pl.col("pruner") == TEACHER) & (pl.col("seed") >= VALIDATION_SEED_BASE))
+        .filter((pl.col("pruner") == REFERENCE) & (pl.col("seed") >= VALIDATION_SEED_BASE))
         .unique(subset=["density", "max_moves", "seed"], keep="first")
         .select("density", "max_moves", "seed", pl.col("coverage_pct").alias("teacher_pct"))
     )

@@ -61,13 +61,11 @@ from graphsparse_cli.config import (
     make_sim_config,
 )
 from graphsparse_cli.experiments.evaluate import Executor, LocalPool, Unit, run_units
-from graphsparse_cli.experiments.evolve_report import CONFIG, LOG, VALIDATION, curve_figure
+from graphsparse_cli.experiments.evolve_report import CONFIG, EPISODES, LOG, REFERENCE, VALIDATION, curve_figure
 from graphsparse_cli.experiments.results import new_run_id
 from graphsparse_cli.prune.linear import MAX_WEIGHT, TIPSDEST
 
-EPISODES, CANDIDATES, BEST, MEAN, CURVE = "episodes", "candidates", "best.pt", "mean.pt", "learning_curve.png"
-#: The reference the fitness is paired against.
-REFERENCE = "tipsdest"
+CANDIDATES, BEST, MEAN, CURVE = "candidates", "best.pt", "mean.pt", "learning_curve.png"
 
 
 @dataclass(frozen=True)
