@@ -11,8 +11,8 @@ log-std 13; the mixture weights are ``softmax(w)`` over the components on.
 
 A node's score is ``exp(log_prob)`` of the mixture in float32 (:func:`authors_scores`): far from
 every active component it underflows to exactly 0.0, and with every component off all nodes
-score the same, so the patch rule's tie order decides (docs/rules.md §5): the untrained
-policy, whose components all start off, *is* the tie-order pruner. Initial output
+score the same (:func:`all_off_score`), so the patch rule's tie order decides (docs/rules.md
+§5): the untrained policy, whose components all start off, *is* the tie-order pruner. Initial output
 (:func:`authors_initial_bias`, with the output layer's weights exactly 0): means on a 4 x 8
 grid of cell centres jittered by 0.3 cell (clamped inside the cell), stds 1.5 x 0.125 = 0.19
 with 10 % jitter, written through the inverse of the log-std squash (our reading of the rule;
@@ -23,6 +23,7 @@ e^-1 = 0.37) switches about 20 % of the components on in a sampled action.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -88,36 +89,45 @@ def authors_scores(action: np.ndarray, node_xy: np.ndarray, map_size: float, thr
     Only the components that are on are evaluated at the nodes: an off component's term is
     about -1e10, so its share of the mixture, ``exp(term - max)``, is exactly 0.0 and it is
     never the maximum; the shares are summed over all K columns in their places, as the full
-    computation sums them, so the result is the same to the bit. With every component off the
-    distance term (``z`` ~ 1e-6 at log-std 13) vanishes below float32 resolution of the rest,
-    so every node scores the same: the value is computed at one node and repeated."""
+    computation sums them, so the result is the same to the bit. With every component off every
+    node scores the same constant of K, whatever the means (:func:`all_off_score`)."""
     a = require_finite(action)
     if a.ndim != 1 or a.shape[0] % 5:
         raise ValueError(f"a GMM action has 5 values per component, got shape {a.shape}")
     p = a.reshape(-1, 5).astype(np.float32)
-    w = p[:, WEIGHT]
-    on = w >= np.float32(threshold)
-    logits = np.where(on, w, np.float32(OFF_LOGIT)).astype(np.float32)
+    on = p[:, WEIGHT] >= np.float32(threshold)
+    if not on.any():
+        return np.full(len(node_xy), all_off_score(len(on)))
+    return _mixture(p, on, np.asarray(node_xy, dtype=np.float32) / np.float32(map_size))
+
+
+def _mixture(p: np.ndarray, on: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """float64[n]: the mixture of the components ``p`` float32[K, 5] (``on`` bool[K]) at the
+    normalised points ``pts`` float32[n, 2], evaluating the components that are on (all K if none is)."""
+    logits = np.where(on, p[:, WEIGHT], np.float32(OFF_LOGIT)).astype(np.float32)
     log_std = np.where(on[:, None], p[:, SIGMA], np.float32(OFF_LOG_STD)).astype(np.float32)
     shifted = logits - logits.max()
     log_w = shifted - np.log(np.exp(shifted).sum(dtype=np.float32))  # log_softmax, as torch orders it
     log_norm = np.float32(-math.log(2.0 * math.pi)) - log_std.sum(axis=1)  # [K]
-    pts = (np.asarray(node_xy, dtype=np.float32) / np.float32(map_size))[:, None, :]  # [n, 1, 2]
-    n = pts.shape[0]
-    alike = not on.any()  # every node scores the same: evaluate one
-    if alike:
-        if n == 0:
-            return np.empty(0)
-        pts = pts[:1]
-    k = np.arange(len(on)) if alike else np.flatnonzero(on)
-    z = (pts - p[None, k][:, :, MU]) * np.exp(-log_std[k])[None]  # [n, K_on, 2]
+    k = np.flatnonzero(on) if on.any() else np.arange(len(on))
+    z = (pts[:, None, :] - p[None, k][:, :, MU]) * np.exp(-log_std[k])[None]  # [n, K_on, 2]
     terms = log_w[None, k] + log_norm[None, k] - np.float32(0.5) * (z * z).sum(axis=2, dtype=np.float32)
     top = terms.max(axis=1, keepdims=True) if len(pts) else np.zeros((0, 1), np.float32)
     shares = np.zeros((len(pts), len(on)), dtype=np.float32)
     shares[:, k] = np.exp(terms - top)
     log_p = top[:, 0] + np.log(shares.sum(axis=1, dtype=np.float32))
-    scores = np.exp(log_p.astype(np.float32)).astype(np.float64)
-    return np.full(n, scores[0]) if alike else scores
+    return np.exp(log_p.astype(np.float32)).astype(np.float64)
+
+
+@functools.lru_cache(maxsize=None)
+def all_off_score(components: int) -> float:
+    """The score of every node when all ``components`` are off. Each has logit -1e10 and
+    log-std 13, so ``z = (x - mu) e^-13`` is at most 3 x 2.3e-6 for means inside the action
+    space and nodes on the map, and ``z^2 / 2`` (below 1e-10) vanishes in float32 beside the rest
+    of the term (about -31, whose resolution is 2e-6): the value is that of any one node under
+    any all-off mixture, computed here at the origin."""
+    p = np.zeros((components, 5), dtype=np.float32)
+    return float(_mixture(p, np.zeros(components, dtype=bool), np.zeros((1, 2), dtype=np.float32))[0])
 
 
 def action_bounds(components: int) -> tuple[np.ndarray, np.ndarray]:

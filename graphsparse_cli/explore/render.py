@@ -64,10 +64,21 @@ def _line(out, cells, x0, y0, x1, y1, palette):
         _put(out, cells[k, 0], cells[k, 1], palette, P_EDGE)
 
 
+def _colour_table(palette: np.ndarray) -> np.ndarray:
+    """uint8[512, C]: the colour of a map pixel by ``fov * 256 + flags`` (flags uint8, fov 0 or
+    1): a known obstacle over everything, then the field of view, then observed free, else unknown."""
+    flags = np.arange(256, dtype=np.uint8)
+    base = np.where(flags & OBSTACLE_KNOWN, P_OBSTACLE, np.where(flags & FREE_SEEN, P_FREE, P_UNKNOWN))
+    seen = np.where(flags & OBSTACLE_KNOWN, P_OBSTACLE, P_FOV)
+    return palette[np.concatenate([base, seen])]
+
+
+#: :func:`_colour_table` of each palette.
+COLOURS = {state: _colour_table(palette) for state, palette in PALETTES.items()}
 
 
 @njit(cache=True)
-def _draw(km, xy, parent, ids, rx, ry, heading, palette, out):
+def _draw(km, xy, parent, ids, rx, ry, heading, palette, colours, out):
     flags = km.flags
     fov = km.fov_buf
     h, w = flags.shape
@@ -76,17 +87,9 @@ def _draw(km, xy, parent, ids, rx, ry, heading, palette, out):
     cast_fov(km, rx, ry, heading, False, True)
     for y in range(h):  # every pixel is inside: no bounds test (not through _put)
         for x in range(w):
-            f = flags[y, x]
-            if f & OBSTACLE_KNOWN:
-                k = P_OBSTACLE
-            elif fov[y, x]:
-                k = P_FOV
-            elif f & FREE_SEEN:
-                k = P_FREE
-            else:
-                k = P_UNKNOWN
+            k = (fov[y, x] != 0) * 256 + flags[y, x]
             for c in range(channels):
-                out[y, x, c] = palette[k, c]
+                out[y, x, c] = colours[k, c]
     # The graph: the given (alive) node ids only, no scan of dead ids; edges first, then the
     # nodes over them (one colour for both in RGB, two levels in gray).
     cells = np.empty((h + w + 1, 2), dtype=np.int32)
@@ -122,7 +125,8 @@ def render_frame(
         out = np.empty((h, w, c), dtype=np.uint8)
     elif out.shape != (h, w, c) or out.dtype != np.uint8:
         raise ValueError(f"{state} frame buffer must be uint8[{h}, {w}, {c}], got {out.dtype}{list(out.shape)}")
-    _draw(km, node_xy, node_parent, node_ids, float(robot_xy[0]), float(robot_xy[1]), float(heading), PALETTES[state], out)
+    rx, ry = float(robot_xy[0]), float(robot_xy[1])
+    _draw(km, node_xy, node_parent, node_ids, rx, ry, float(heading), PALETTES[state], COLOURS[state], out)
     return out
 
 

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
+from numba import njit
 
 from graphsparse_cli.config import Rules
 from graphsparse_cli.sim.world import STREAM_PRUNER, episode_streams
@@ -175,10 +176,28 @@ def prune_budget(size_now: int, size_after_last_prune: int, prune_frac: float, p
 
 
 def patch_of(node_xy: np.ndarray, patch_size: int, patches_per_row: int) -> np.ndarray:
-    """int64[n]: patch index ``row * patches_per_row + col`` of each position."""
-    col = np.clip((node_xy[:, 0] + 0.5) // patch_size, 0, patches_per_row - 1).astype(np.int64)
-    row = np.clip((node_xy[:, 1] + 0.5) // patch_size, 0, patches_per_row - 1).astype(np.int64)
-    return row * patches_per_row + col
+    """int64[n]: patch index ``row * patches_per_row + col`` of each position (px float[n, 2]):
+    column and row ``(v + 0.5) // patch_size`` (the rounded pixel's patch), clamped to the map."""
+    return _patch_index(np.asarray(node_xy, dtype=np.float64), int(patch_size), int(patches_per_row))
+
+
+@njit(cache=True, inline="always")
+def _floor_div(v, d):
+    """``v // d`` for an integer ``d > 0``: ``floor(v / d)``, one less where the rounded quotient
+    reached the next integer (``q * d`` is exact), without ``//``'s fmod."""
+    q = math.floor(v / d)
+    return q - 1.0 if q * d > v else q
+
+
+@njit(cache=True)
+def _patch_index(xy, patch_size, per_row):
+    out = np.empty(xy.shape[0], dtype=np.int64)
+    top = float(per_row - 1)
+    for i in range(xy.shape[0]):
+        col = min(max(_floor_div(xy[i, 0] + 0.5, patch_size), 0.0), top)
+        row = min(max(_floor_div(xy[i, 1] + 0.5, patch_size), 0.0), top)
+        out[i] = int(row) * per_row + int(col)
+    return out
 
 
 def patch_shares(counts: np.ndarray, budget: int) -> np.ndarray:
@@ -237,7 +256,7 @@ def select_prune(
 
     count : ``largest_remainder`` (``budget`` split over patches, exactly) or ``floor``
         (:func:`floor_shares` of ``growth``, ``alive`` and ``prune_frac``; at most ``budget``).
-    tie_key : one value per node (any sortable dtype), lowest pruned first among equal scores;
+    tie_key : one value per node (any numeric dtype), lowest pruned first among equal scores;
         None = oldest (lowest id) first.
     """
     scores = np.asarray(scores, dtype=np.float64)
@@ -259,12 +278,52 @@ def select_prune(
     ties = np.zeros(len(node_ids), dtype=np.int64) if tie_key is None else np.asarray(tie_key)
     if ties.shape != (len(node_ids),):
         raise ValueError(f"tie key has shape {ties.shape} for {len(node_ids)} nodes")
-    # Only the nodes of patches with a share are ranked: by patch, then score, tie key, age.
-    node_ids = np.asarray(node_ids)
-    ranked = np.flatnonzero(shares[patch] > 0)
-    order = ranked[np.lexsort((node_ids[ranked], ties[ranked], scores[ranked], patch[ranked]))]
-    sorted_patch = patch[order]
-    first = np.searchsorted(sorted_patch, sorted_patch, side="left")
-    rank = np.arange(len(order)) - first
-    chosen = order[rank < shares[sorted_patch]]
-    return np.sort(node_ids[chosen])
+    return _lowest_per_patch(patch, shares, scores, ties, np.asarray(node_ids, dtype=np.int64))
+
+
+@njit(cache=True, inline="always")
+def _before(a, b, scores, ties, ids):
+    """Whether node ``a`` goes before node ``b``: lower score, then lower tie key, then lower id."""
+    if scores[a] != scores[b]:
+        return scores[a] < scores[b]
+    if ties[a] != ties[b]:
+        return ties[a] < ties[b]
+    return ids[a] < ids[b]
+
+
+@njit(cache=True)
+def _lowest_per_patch(patch, shares, scores, ties, ids):
+    """int64[k] ascending: the ids of each patch's ``shares[p]`` first nodes in the order of
+    :func:`_before`. The nodes are bucketed by patch (a counting sort); in a patch with a share
+    the first ``s`` are kept in a sorted list of ``s`` (one pass, O(n_p * s)); patches without a
+    share are skipped."""
+    n = patch.shape[0]
+    start = np.zeros(shares.shape[0] + 1, dtype=np.int64)
+    for i in range(n):
+        start[patch[i] + 1] += 1
+    for p in range(shares.shape[0]):
+        start[p + 1] += start[p]
+    fill = start[:-1].copy()
+    members = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        members[fill[patch[i]]] = i
+        fill[patch[i]] += 1
+    out = np.empty(n, dtype=np.int64)
+    taken = 0
+    for p in range(shares.shape[0]):
+        s = min(shares[p], start[p + 1] - start[p])
+        if s <= 0:
+            continue
+        kept = 0  # out[taken : taken + kept] holds the first `kept` so far, in order
+        for j in range(start[p], start[p + 1]):
+            i = members[j]
+            if kept == s and not _before(i, out[taken + s - 1], scores, ties, ids):
+                continue
+            k = min(kept, s - 1)  # insert i at its place, dropping the last when full
+            while k > 0 and _before(i, out[taken + k - 1], scores, ties, ids):
+                out[taken + k] = out[taken + k - 1]
+                k -= 1
+            out[taken + k] = i
+            kept = min(kept + 1, s)
+        taken += s
+    return np.sort(ids[out[:taken]])

@@ -46,18 +46,39 @@ KNOWN = FREE_SEEN | OBSTACLE_KNOWN
 
 @njit(cache=True)
 def unknown_near(flags, xy, ids, radius):
-    """float64[n]: unknown pixels in the (2 radius + 1)^2 box around each node's pixel."""
+    """float64[n]: unknown pixels in the (2 radius + 1)^2 box around each node's pixel (clipped
+    to the map). Where the boxes hold more pixels than the map, the counts come from a
+    summed-area table of the unknown pixels (four reads a node) instead of every box's pixels."""
     h, w = flags.shape
-    out = np.zeros(ids.shape[0])
-    for k in range(ids.shape[0]):
+    n = ids.shape[0]
+    out = np.zeros(n)
+    side = 2 * radius + 1
+    if n * side * side <= h * w:
+        for k in range(n):
+            cx = pixel_of(xy[ids[k], 0])
+            cy = pixel_of(xy[ids[k], 1])
+            c = 0
+            for y in range(max(cy - radius, 0), min(cy + radius + 1, h)):
+                for x in range(max(cx - radius, 0), min(cx + radius + 1, w)):
+                    if flags[y, x] & KNOWN == 0:
+                        c += 1
+            out[k] = c
+        return out
+    table = np.zeros((h + 1, w + 1), dtype=np.int32)  # table[y, x]: unknown pixels above and left of (x, y)
+    for y in range(h):
+        row = 0
+        for x in range(w):
+            if flags[y, x] & KNOWN == 0:
+                row += 1
+            table[y + 1, x + 1] = table[y, x + 1] + row
+    for k in range(n):
         cx = pixel_of(xy[ids[k], 0])
         cy = pixel_of(xy[ids[k], 1])
-        c = 0
-        for y in range(max(cy - radius, 0), min(cy + radius + 1, h)):
-            for x in range(max(cx - radius, 0), min(cx + radius + 1, w)):
-                if flags[y, x] & KNOWN == 0:
-                    c += 1
-        out[k] = c
+        x0 = min(max(cx - radius, 0), w)
+        y0 = min(max(cy - radius, 0), h)
+        x1 = max(min(cx + radius + 1, w), x0)
+        y1 = max(min(cy + radius + 1, h), y0)
+        out[k] = table[y1, x1] - table[y0, x1] - table[y1, x0] + table[y0, x0]
     return out
 
 

@@ -508,6 +508,25 @@ def test_authors_scores_equal_the_full_mixture_to_the_bit(seed):
             assert np.array_equal(gmm.authors_scores(action.ravel(), xy, 250, 0.5), want), (on_count, n)
 
 
+def test_all_off_scores_are_one_constant_whatever_the_means_and_stds():
+    """With every component off the full mixture gives every node :func:`all_off_score`, for
+    means and stds anywhere in the action space (clipped bounds) and nodes anywhere on the map."""
+    from naive import authors_scores_full
+
+    rng = np.random.default_rng(5)
+    low, high = gmm.action_bounds(32)
+    xy = np.concatenate([rng.uniform(0, 250, (400, 2)), [[0, 0], [249.9, 249.9], [0, 249.9]]])
+    for _ in range(20):
+        action = rng.uniform(low, high).reshape(32, 5)
+        action[:, gmm.WEIGHT] = rng.uniform(low[gmm.WEIGHT], 0.5, 32) * rng.uniform(0, 1)
+        for corner in (low, high):  # the extreme means and stds too
+            extreme = action.copy()
+            extreme[:, :4] = corner.reshape(32, 5)[:, :4]
+            want = authors_scores_full(extreme.ravel(), xy, 250, 0.5)
+            assert np.all(want == gmm.all_off_score(32))
+        assert np.array_equal(gmm.authors_scores(action.ravel(), xy, 250, 0.5), authors_scores_full(action.ravel(), xy, 250, 0.5))
+
+
 @pytest.mark.parametrize("action", ["gmm", "nodes"])
 def test_the_traced_encoder_gives_the_eager_values_and_keeps_the_state_dict(action):
     torch.manual_seed(3)

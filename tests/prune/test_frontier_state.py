@@ -12,7 +12,7 @@ from graphsparse_cli.episode import Episode, run_episode
 from graphsparse_cli.experiments.pruners import make_pruner
 from graphsparse_cli.explore.render import GRAY_LEVELS, P_EDGE, P_NODE, P_ROBOT, PALETTES
 from graphsparse_cli.prune.base import MapGraph, PruneView
-from graphsparse_cli.prune.frontier import GUARD, FrontierPruner
+from graphsparse_cli.prune.frontier import GUARD, KNOWN, FrontierPruner, unknown_near
 from graphsparse_cli.sim.knownmap import CORRIDOR_AUTHORS, FREE_SEEN, MODE_CORRIDOR, N_MODES, OBSTACLE_KNOWN
 
 NONE = -1
@@ -45,6 +45,23 @@ def scores(pruner: FrontierPruner, graph: MapGraph, ids: list[int]) -> np.ndarra
     pruner.reset(0)
     view = PruneView(np.array(ids), graph.xy[ids], (250, 250), 1, lambda state="rgb": None, graph)
     return pruner.retention_scores(view)
+
+
+@pytest.mark.parametrize("nodes", [5, 3000])  # boxes counted one by one / the summed-area table
+def test_unknown_near_counts_each_box_of_the_map(nodes):
+    """Unknown pixels in each node's clipped box, on random maps, with nodes at the map's edges
+    and corners (pixel 250 included) and the radius of the pruner and others."""
+    rng = np.random.default_rng(nodes)
+    for trial in range(6):
+        flags = rng.choice(np.array([0, FREE_SEEN, OBSTACLE_KNOWN, FREE_SEEN | 8], dtype=np.uint8), (250, 250))
+        xy = rng.uniform(-0.49, 250.49, (nodes, 2))
+        xy[: min(nodes, 4)] = [[0, 0], [249.6, 249.6], [0, 249.9], [249.5, 0]][: min(nodes, 4)]
+        ids = rng.permutation(nodes)
+        for radius in (1, 4, 9):
+            px = np.floor(xy[ids] + 0.5).astype(int)
+            unknown = (flags & KNOWN) == 0
+            want = [unknown[max(y - radius, 0) : y + radius + 1, max(x - radius, 0) : x + radius + 1].sum() for x, y in px]
+            assert unknown_near(flags, xy, ids, radius).tolist() == want, (trial, radius)
 
 
 def test_frontier_keeps_the_node_next_to_unknown_space_over_an_interior_one():
