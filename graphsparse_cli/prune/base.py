@@ -278,7 +278,7 @@ def select_prune(
     ties = np.zeros(len(node_ids), dtype=np.int64) if tie_key is None else np.asarray(tie_key)
     if ties.shape != (len(node_ids),):
         raise ValueError(f"tie key has shape {ties.shape} for {len(node_ids)} nodes")
-    return _lowest_per_patch(patch, shares, scores, ties, np.asarray(node_ids, dtype=np.int64))
+    return _lowest_per_patch(patch, counts, shares, scores, ties, np.asarray(node_ids, dtype=np.int64))
 
 
 @njit(cache=True, inline="always")
@@ -292,17 +292,14 @@ def _before(a, b, scores, ties, ids):
 
 
 @njit(cache=True)
-def _lowest_per_patch(patch, shares, scores, ties, ids):
+def _lowest_per_patch(patch, counts, shares, scores, ties, ids):
     """int64[k] ascending: the ids of each patch's ``shares[p]`` first nodes in the order of
-    :func:`_before`. The nodes are bucketed by patch (a counting sort); in a patch with a share
-    the first ``s`` are kept in a sorted list of ``s`` (one pass, O(n_p * s)); patches without a
-    share are skipped."""
+    :func:`_before`. The nodes are bucketed by patch (a counting sort by ``counts``, the nodes
+    per patch); in a patch with a share the first ``s`` are kept in a sorted list of ``s`` (one
+    pass, O(n_p * s)); patches without a share are skipped."""
     n = patch.shape[0]
     start = np.zeros(shares.shape[0] + 1, dtype=np.int64)
-    for i in range(n):
-        start[patch[i] + 1] += 1
-    for p in range(shares.shape[0]):
-        start[p + 1] += start[p]
+    start[1:] = np.cumsum(counts)
     fill = start[:-1].copy()
     members = np.empty(n, dtype=np.int64)
     for i in range(n):

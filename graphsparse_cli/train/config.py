@@ -220,7 +220,6 @@ BEFORE_PPO: dict[str, object] = {"lr_end_frac": 0.0, "critic_only_updates": 0, "
 BEFORE_RUN: dict[str, object] = {"reward_constant": 0.0}
 
 
-
 @dataclass(frozen=True)
 class TrainConfig:
     preset: str
